@@ -1,0 +1,37 @@
+"""equitissue: cell-resolved mechanics of embryonic tissue (Czirok & Isai).
+
+Cells are particles with a position and an orientation, joined by elastic
+beams that bend, twist and stretch. Mechanical equilibrium is found by
+Newton's method on the sparse stiffness matrix; the paper's RK4 relaxation
+is kept as the reference path.
+"""
+
+from __future__ import annotations
+
+from .errors import (
+    ConvergenceError,
+    EquitissueError,
+    InvalidLoadsError,
+    InvalidTissueError,
+    NoEquilibriumError,
+)
+from .forces import energy, forces, link_energies, link_forces
+from .loads import Loads
+from .tissue import Tissue
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "ConvergenceError",
+    "EquitissueError",
+    "InvalidLoadsError",
+    "InvalidTissueError",
+    "Loads",
+    "NoEquilibriumError",
+    "Tissue",
+    "__version__",
+    "energy",
+    "forces",
+    "link_energies",
+    "link_forces",
+]

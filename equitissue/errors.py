@@ -1,0 +1,58 @@
+"""Exceptions raised by equitissue."""
+
+from __future__ import annotations
+
+__all__ = [
+    "ConvergenceError",
+    "EquitissueError",
+    "InvalidLoadsError",
+    "InvalidTissueError",
+    "NoEquilibriumError",
+]
+
+
+class EquitissueError(Exception):
+    """Base class of every error equitissue raises on purpose."""
+
+
+class InvalidTissueError(EquitissueError, ValueError):
+    """A tissue field is malformed.
+
+    Attributes
+    ----------
+    field : str
+        Name of the offending field (``"positions"``, ``"links"``, ...).
+    index : int or None
+        First offending particle or link index, where there is one.
+    """
+
+    def __init__(self, field: str, message: str, index: int | None = None) -> None:
+        where = f"{field}[{index}]" if index is not None else field
+        super().__init__(f"{where}: {message}")
+        self.field = field
+        self.index = index
+
+
+class InvalidLoadsError(EquitissueError, ValueError):
+    """External loads or constraints are malformed (same attributes as
+    :class:`InvalidTissueError`)."""
+
+    def __init__(self, field: str, message: str, index: int | None = None) -> None:
+        where = f"{field}[{index}]" if index is not None else field
+        super().__init__(f"{where}: {message}")
+        self.field = field
+        self.index = index
+
+
+class NoEquilibriumError(EquitissueError):
+    """The loads admit no mechanical equilibrium (e.g. a net external force
+    or torque on a body that is free to translate or rotate)."""
+
+
+class ConvergenceError(EquitissueError):
+    """Raised by ``equilibrate(..., raise_on_failure=True)`` when the solver
+    stops without converging. ``result`` holds the unconverged result."""
+
+    def __init__(self, message: str, result: object = None) -> None:
+        super().__init__(message)
+        self.result = result

@@ -1,0 +1,106 @@
+"""Paper-form forces, torques and energy, written by hand.
+
+This module is the independent reference: it implements eqs ``Mbend``,
+``Mtorque``, ``MA``, ``MB``, ``Fpara`` and the torque balance
+``torq_balance`` directly, in the coordinate-free form
+``F_A = k3 (d - ell) u - u x (M_A + M_B) / d`` (``design.md``), without the
+generated kernels. The RK4 reference relaxer and the tests use it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["energy", "forces", "link_energies", "link_forces"]
+
+
+def link_forces(tissue) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Force on end A and torques on both ends of every link.
+
+    Returns
+    -------
+    F_A : ndarray (L, 3)
+        Force of link ``l`` on particle ``links[l, 0]``; the force on
+        ``links[l, 1]`` is ``-F_A`` (eqs ``Fcompos``-``Fpara``).
+    M_A, M_B : ndarray (L, 3)
+        Torques on the two ends (eqs ``MA``, ``MB``).
+    """
+    d, tA, tB, nA, nB = tissue.link_vectors()
+    length = np.linalg.norm(d, axis=1)
+    u = d / length[:, None]
+    k1, k2, k3 = tissue.k1[:, None], tissue.k2[:, None], tissue.k3[:, None]
+    twist = k2 * np.cross(nA, nB)  # eq Mtorque
+    M_A = k1 * np.cross(tA, u) + twist  # eq MA
+    M_B = -k1 * np.cross(tB, u) - twist  # eq MB (u_BA = -u_AB)
+    axial = k3 * (length - tissue.rest_length)[:, None] * u  # eq Fpara
+    shear = -np.cross(u, M_A + M_B) / length[:, None]  # eq torq_balance solved for F_A
+    return axial + shear, M_A, M_B
+
+
+def forces(tissue, loads=None, *, constrained: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """Net force ``F_i`` and torque ``M_i`` on every particle.
+
+    ``F_i = F_i^ext + sum_l F_{i,l} - k0_i (r_i - r0_i)`` and
+    ``M_i = M_i^ext + sum_l M_{i,l}`` (section "Mechanical equilibrium",
+    eq ``fix1`` for anchors).
+
+    Parameters
+    ----------
+    tissue : Tissue
+    loads : Loads, optional
+    constrained : bool
+        If True (default), return ``P_i F_i`` and ``Q_i M_i`` (eqs ``relaxF``,
+        ``relaxM``): the components along fixed degrees of freedom are zeroed.
+        At equilibrium these vanish.
+
+    Returns
+    -------
+    F, M : ndarray (N, 3)
+    """
+    n = tissue.n_particles
+    a, b = tissue.links[:, 0], tissue.links[:, 1]
+    F_A, M_A, M_B = link_forces(tissue)
+    F = np.zeros((n, 3))
+    M = np.zeros((n, 3))
+    for k in range(3):
+        F[:, k] = np.bincount(a, F_A[:, k], n) - np.bincount(b, F_A[:, k], n)
+        M[:, k] = np.bincount(a, M_A[:, k], n) + np.bincount(b, M_B[:, k], n)
+    if loads is not None:
+        loads.check(tissue)
+        F += loads.forces + loads.anchor_forces(tissue.positions)
+        M += loads.torques
+        if constrained:
+            F *= loads.free_translation
+            M *= loads.free_rotation
+    return F, M
+
+
+def link_energies(tissue) -> np.ndarray:
+    """Elastic energy of every link (L,):
+    ``E_l = k1 (2 - t_A.u + t_B.u) + k2 (1 - n_A.n_B) + k3/2 (d - ell)^2``.
+
+    Its gradient is minus the forces and torques of :func:`link_forces`
+    (proved in ``derivations/``).
+    """
+    d, tA, tB, nA, nB = tissue.link_vectors()
+    length = np.linalg.norm(d, axis=1)
+    u = d / length[:, None]
+    dot = lambda x, y: np.einsum("ij,ij->i", x, y)  # noqa: E731
+    bend = tissue.k1 * (2.0 - dot(tA, u) + dot(tB, u))
+    twist = tissue.k2 * (1.0 - dot(nA, nB))
+    stretch = 0.5 * tissue.k3 * (length - tissue.rest_length) ** 2
+    return bend + twist + stretch
+
+
+def energy(tissue, loads=None) -> float:
+    """Total potential energy ``Pi`` (``design.md``): link energies, anchor
+    springs (eq ``fix1``) and the potential ``-sum_i F_ext_i . r_i`` of dead forces.
+
+    Dead external torques have no global potential on SO(3) and are not
+    included (the Newton line search accounts for their work along each step).
+    """
+    total = float(link_energies(tissue).sum())
+    if loads is not None:
+        loads.check(tissue)
+        total += loads.anchor_energy(tissue.positions) - float(np.sum(loads.forces * tissue.positions))
+    return total

@@ -1,0 +1,85 @@
+"""Rotations and link frames (paper eqs ``rot1``, ``rot2``).
+
+Orientations are rotation matrices, body to lab. Infinitesimal rotations are
+spatial rotation vectors ``theta`` applied as ``R <- exp([theta]x) R``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["expmap", "hat", "link_normal", "rotation_error", "unit"]
+
+
+def hat(v: np.ndarray) -> np.ndarray:
+    """Cross-product matrices ``[v]x`` of vectors ``v`` (..., 3) -> (..., 3, 3)."""
+    v = np.asarray(v, dtype=float)
+    z = np.zeros(v.shape[:-1])
+    x, y, w = v[..., 0], v[..., 1], v[..., 2]
+    return np.stack(
+        [np.stack([z, -w, y], -1), np.stack([w, z, -x], -1), np.stack([-y, x, z], -1)],
+        -2,
+    )
+
+
+def expmap(theta: np.ndarray) -> np.ndarray:
+    """Rotation matrices ``exp([theta]x)`` by Rodrigues' formula, (..., 3) -> (..., 3, 3).
+
+    Accurate for all angles, including angles beyond pi and near zero
+    (series expansion below 1e-4 rad).
+    """
+    theta = np.asarray(theta, dtype=float)
+    angle = np.linalg.norm(theta, axis=-1)
+    small = angle < 1e-4
+    a2 = angle * angle
+    safe = np.where(small, 1.0, angle)
+    s = np.where(small, 1.0 - a2 / 6.0 + a2 * a2 / 120.0, np.sin(safe) / safe)
+    c = np.where(small, 0.5 - a2 / 24.0 + a2 * a2 / 720.0, (1.0 - np.cos(safe)) / (safe * safe))
+    K = hat(theta)
+    eye = np.broadcast_to(np.eye(3), K.shape)
+    return eye + s[..., None, None] * K + c[..., None, None] * (K @ K)
+
+
+def rotation_error(R: np.ndarray) -> np.ndarray:
+    """Distance of each matrix from SO(3): ``max |R^T R - I|`` per matrix, or
+    ``inf`` where the determinant is not positive."""
+    R = np.asarray(R, dtype=float)
+    err = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max(axis=(-1, -2))
+    return np.where(np.linalg.det(R) > 0, err, np.inf)
+
+
+def unit(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit vectors and norms of ``v`` (..., 3)."""
+    norm = np.linalg.norm(v, axis=-1)
+    return v / np.where(norm > 0, norm, 1.0)[..., None], norm
+
+
+def link_normal(u: np.ndarray, rule: str = "sheet") -> np.ndarray:
+    """A unit normal perpendicular to each link direction ``u`` (L, 3).
+
+    Parameters
+    ----------
+    u : ndarray (L, 3)
+        Unit link directions.
+    rule : {"sheet", "reference"}
+        ``"sheet"`` (default): the part of ``e_z`` perpendicular to ``u``, so a
+        planar sheet in the z = 0 plane gets ``n = e_z`` and, as the paper
+        states for planar deformations, its links never twist. ``"reference"``:
+        ``normalise(u x e_z)`` as in the authors' reference code (in-plane for a
+        planar sheet, so twist then couples to in-plane bending). Either rule
+        falls back to ``e_x`` when ``u`` is (nearly) parallel to ``e_z``.
+    """
+    u = np.asarray(u, dtype=float)
+    ez = np.array([0.0, 0.0, 1.0])
+    ex = np.array([1.0, 0.0, 0.0])
+    if rule == "sheet":
+        n = ez - u[:, 2:3] * u
+        alt = ex - u[:, 0:1] * u
+    elif rule == "reference":
+        n = np.cross(u, ez)
+        alt = np.cross(u, ex)
+    else:
+        raise ValueError(f"normal rule must be 'sheet' or 'reference', not {rule!r}")
+    parallel = np.linalg.norm(n, axis=1) < 1e-6
+    n[parallel] = alt[parallel]
+    return unit(n)[0]

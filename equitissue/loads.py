@@ -1,0 +1,197 @@
+"""External loads and constraints: dead forces and torques, anchor springs
+(eq ``fix1``) and the projectors ``P_i``, ``Q_i`` of eqs ``relaxF``, ``relaxM``.
+
+Constraints are per degree of freedom in the lab frame: each of a particle's
+three translations and three rotations is free or fixed. "Along one axis"
+(``P_i = e e^T`` with ``e`` a coordinate axis) is fixing the other two.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import InvalidLoadsError
+
+__all__ = ["Loads"]
+
+_AXES = {"x": 0, "y": 1, "z": 2}
+
+
+def _axes(axes: str) -> list[int]:
+    try:
+        return [_AXES[a] for a in axes]
+    except KeyError:
+        raise InvalidLoadsError("axes", f"must be letters from 'xyz', got {axes!r}") from None
+
+
+class Loads:
+    """Everything acting on a tissue from outside.
+
+    Parameters
+    ----------
+    tissue : Tissue
+        The tissue the loads apply to (fixes the particle count N and the
+        default anchor points).
+    forces, torques : array_like (N, 3), optional
+        Dead external forces ``F_ext`` and torques ``M_ext`` (model units,
+        force unit ``F0 = k3 d0``).
+    anchor_stiffness : array_like (N,) or float, optional
+        Spring constants ``k0`` of anchors (eq ``fix1``); 0 = no anchor.
+    anchor_points : array_like (N, 3), optional
+        Anchor points ``r0``; default the tissue's current positions.
+    free_translation, free_rotation : array_like (N, 3) of bool, optional
+        Which lab-frame translations and rotations may move (the diagonal of
+        ``P_i`` and ``Q_i``); default all free.
+
+    Raises
+    ------
+    InvalidLoadsError
+        Wrong shapes, NaN/Inf, negative stiffness, naming the first bad particle.
+    """
+
+    def __init__(
+        self,
+        tissue,
+        forces=None,
+        torques=None,
+        anchor_stiffness=None,
+        anchor_points=None,
+        free_translation=None,
+        free_rotation=None,
+    ) -> None:
+        n = tissue.n_particles
+        self.n_particles = n
+        self.forces = _vectors("forces", forces, n)
+        self.torques = _vectors("torques", torques, n)
+        k0 = np.zeros(n) if anchor_stiffness is None else np.asarray(anchor_stiffness, float)
+        if k0.ndim == 0:
+            k0 = np.full(n, float(k0))
+        self.anchor_stiffness = _checked("anchor_stiffness", k0, (n,))
+        if (self.anchor_stiffness < 0).any():
+            i = int(np.flatnonzero(self.anchor_stiffness < 0)[0])
+            raise InvalidLoadsError("anchor_stiffness", "must be non-negative", i)
+        points = tissue.positions if anchor_points is None else anchor_points
+        self.anchor_points = _checked("anchor_points", np.array(points, float), (n, 3))
+        self.free_translation = _mask("free_translation", free_translation, n)
+        self.free_rotation = _mask("free_rotation", free_rotation, n)
+
+    # --------------------------------------------------------------- builders
+    def _particles(self, particles) -> np.ndarray:
+        idx = np.asarray(particles).reshape(-1)
+        if idx.dtype == bool:
+            if idx.size != self.n_particles:
+                raise InvalidLoadsError("particles", f"boolean mask of size {idx.size}, expected {self.n_particles}")
+            return np.flatnonzero(idx)
+        if idx.size and not np.issubdtype(idx.dtype, np.integer):
+            raise InvalidLoadsError("particles", f"must be integer indices, got {idx.dtype}")
+        bad = (idx < 0) | (idx >= self.n_particles)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise InvalidLoadsError("particles", f"particle {idx[i]} does not exist (N = {self.n_particles})", i)
+        return idx.astype(np.int64)
+
+    def fix(self, particles, axes: str = "xyz") -> Loads:
+        """Fix the translations of ``particles`` along ``axes`` (eq ``relaxF``)."""
+        self.free_translation[np.ix_(self._particles(particles), _axes(axes))] = False
+        return self
+
+    def slide(self, particles, axis: str) -> Loads:
+        """Let ``particles`` translate along one coordinate ``axis`` only
+        (``P_i = e e^T``; the shear scene uses ``axis="x"``)."""
+        others = "".join(a for a in "xyz" if a != axis)
+        if len(others) != 2:
+            raise InvalidLoadsError("axis", f"must be one of 'x', 'y', 'z', got {axis!r}")
+        return self.fix(particles, others)
+
+    def lock_rotation(self, particles, axes: str = "xyz") -> Loads:
+        """Lock the rotations of ``particles`` (``Q_i = 0``, eq ``relaxM``)."""
+        self.free_rotation[np.ix_(self._particles(particles), _axes(axes))] = False
+        return self
+
+    def anchor(self, particles, k0: float, points=None) -> Loads:
+        """Tie ``particles`` by springs of constant ``k0`` to ``points``
+        (default: their anchor points, initially the current positions), eq ``fix1``."""
+        idx = self._particles(particles)
+        if not np.isfinite(k0) or k0 < 0:
+            raise InvalidLoadsError("k0", f"must be finite and non-negative, got {k0!r}")
+        self.anchor_stiffness[idx] = k0
+        if points is not None:
+            self.anchor_points[idx] = _checked("points", np.array(points, float), (len(idx), 3))
+        return self
+
+    def add_force(self, particles, force) -> Loads:
+        """Add the dead force ``force`` (3,) or (K, 3) to ``particles``."""
+        idx = self._particles(particles)
+        f = np.broadcast_to(np.asarray(force, float), (len(idx), 3))
+        np.add.at(self.forces, idx, _checked("force", np.array(f), (len(idx), 3)))
+        return self
+
+    # ---------------------------------------------------------------- queries
+    def copy(self) -> Loads:
+        new = object.__new__(Loads)
+        new.__dict__ = {k: v.copy() if isinstance(v, np.ndarray) else v for k, v in self.__dict__.items()}
+        return new
+
+    @property
+    def has_anchors(self) -> bool:
+        return bool(self.anchor_stiffness.any())
+
+    @property
+    def is_constrained(self) -> bool:
+        return not (self.free_translation.all() and self.free_rotation.all())
+
+    def check(self, tissue) -> None:
+        """Raise :class:`InvalidLoadsError` if these loads do not fit ``tissue``."""
+        if tissue.n_particles != self.n_particles:
+            raise InvalidLoadsError(
+                "loads", f"built for {self.n_particles} particles, tissue has {tissue.n_particles}"
+            )
+        for name in ("forces", "torques", "anchor_points"):
+            _checked(name, getattr(self, name), (self.n_particles, 3))
+        _checked("anchor_stiffness", self.anchor_stiffness, (self.n_particles,))
+
+    def anchor_forces(self, positions: np.ndarray) -> np.ndarray:
+        """Forces of the anchor springs ``-k0 (r - r0)`` (eq ``fix1``), (N, 3)."""
+        return -self.anchor_stiffness[:, None] * (positions - self.anchor_points)
+
+    def anchor_energy(self, positions: np.ndarray) -> float:
+        """``sum_i k0_i/2 |r_i - r0_i|^2``."""
+        dr = positions - self.anchor_points
+        return 0.5 * float(np.sum(self.anchor_stiffness * np.einsum("ij,ij->i", dr, dr)))
+
+    def __repr__(self) -> str:
+        loaded = int(np.any(self.forces != 0, axis=1).sum())
+        return (
+            f"Loads(n_particles={self.n_particles}, loaded={loaded}, "
+            f"anchored={int((self.anchor_stiffness > 0).sum())}, "
+            f"fixed_dofs={int((~self.free_translation).sum() + (~self.free_rotation).sum())})"
+        )
+
+
+def _checked(field: str, a: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    if a.shape != shape:
+        raise InvalidLoadsError(field, f"has shape {a.shape}, expected {shape}")
+    bad = ~np.isfinite(a)
+    if bad.any():
+        i = int(np.flatnonzero(bad.reshape(shape[0], -1).any(axis=1))[0])
+        raise InvalidLoadsError(field, "is NaN or infinite", i)
+    return a
+
+
+def _vectors(field: str, value, n: int) -> np.ndarray:
+    if value is None:
+        return np.zeros((n, 3))
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InvalidLoadsError(field, f"not convertible to float ({exc})") from None
+    return _checked(field, arr, (n, 3))
+
+
+def _mask(field: str, value, n: int) -> np.ndarray:
+    if value is None:
+        return np.ones((n, 3), dtype=bool)
+    arr = np.array(value)
+    if arr.shape != (n, 3) or arr.dtype != bool:
+        raise InvalidLoadsError(field, f"must be a boolean (N, 3) = ({n}, 3) mask, got {arr.dtype} {arr.shape}")
+    return arr

@@ -1,0 +1,412 @@
+"""The tissue state: particles and the elastic links between them.
+
+A :class:`Tissue` is a struct of numpy arrays (never one Python object per
+particle or link). Particle ``i`` has a position ``positions[i]`` and an
+orientation ``orientations[i]`` (rotation matrix, body to lab). Link ``l``
+joins particles ``links[l, 0]`` (end A) and ``links[l, 1]`` (end B); at each
+end it carries a preferred direction ``t0[l, e]`` and normal ``n0[l, e]`` in
+the body frame of that end's particle (paper eqs ``rot1``, ``rot2``), a rest
+length ``rest_length[l]`` (``ell`` of eq ``Fpara``) and per-link stiffnesses
+``k1`` (bend, eq ``Mbend``), ``k2`` (twist, eq ``Mtorque``), ``k3`` (stretch,
+eq ``Fpara``) and Bell force scale ``f_star`` (eq ``link_removal``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from .errors import InvalidTissueError
+from .geometry import link_normal, rotation_error, unit
+
+__all__ = ["MIN_LINK_LENGTH", "Tissue"]
+
+#: Links shorter than this (model length units) are rejected: their direction
+#: is undefined and their bending forces diverge as ``1/d``.
+MIN_LINK_LENGTH = 1e-6
+#: Tolerance for orientations being rotations and t0, n0 being unit vectors.
+FRAME_TOL = 1e-9
+
+_LINK_PARAMETERS = ("k1", "k2", "k3", "f_star")
+
+
+def _first(mask: np.ndarray) -> int:
+    """Index of the first True along axis 0 of a (possibly multi-dim) mask."""
+    flat = mask.reshape(mask.shape[0], -1).any(axis=1)
+    return int(np.flatnonzero(flat)[0])
+
+
+def _check_finite(field: str, a: np.ndarray) -> None:
+    bad = ~np.isfinite(a)
+    if bad.any():
+        raise InvalidTissueError(field, "is NaN or infinite", _first(bad))
+
+
+def _as_float(field: str, a, shape: tuple[int, ...]) -> np.ndarray:
+    try:
+        out = np.array(a, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InvalidTissueError(field, f"not convertible to float ({exc})") from None
+    if out.shape != shape:
+        raise InvalidTissueError(field, f"has shape {out.shape}, expected {shape}")
+    _check_finite(field, out)
+    return out
+
+
+def _per_link(field: str, value, n_links: int, positive: bool = False) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        arr = np.full(n_links, float(arr))
+    arr = _as_float(field, arr, (n_links,))
+    bad = arr <= 0 if positive else arr < 0
+    if bad.any():
+        rule = "positive" if positive else "non-negative"
+        i = _first(bad)
+        raise InvalidTissueError(field, f"must be {rule}, got {arr[i]!r}", i)
+    return arr
+
+
+def _as_links(links, n_particles: int) -> np.ndarray:
+    arr = np.asarray(links)
+    if arr.size == 0:
+        arr = arr.reshape(0, 2)
+    if arr.ndim != 2 or arr.shape[1] != 2:
+        raise InvalidTissueError("links", f"has shape {arr.shape}, expected (L, 2)")
+    if not (np.issubdtype(arr.dtype, np.integer) or arr.size == 0):
+        if not np.issubdtype(arr.dtype, np.floating) or np.any(arr != np.round(arr)):
+            raise InvalidTissueError("links", f"must hold integer particle indices, got {arr.dtype}")
+    arr = arr.astype(np.int64)
+    out = (arr < 0) | (arr >= n_particles)
+    if out.any():
+        i = _first(out)
+        raise InvalidTissueError(
+            "links", f"particle index {arr[i].tolist()} out of range [0, {n_particles})", i
+        )
+    selfs = arr[:, 0] == arr[:, 1]
+    if selfs.any():
+        i = _first(selfs)
+        raise InvalidTissueError("links", f"joins particle {arr[i, 0]} to itself", i)
+    return arr
+
+
+def _duplicate(keys: np.ndarray) -> int | None:
+    """Index of the first key equal to an earlier key, or None."""
+    order = np.argsort(keys, kind="stable")
+    same = keys[order][1:] == keys[order][:-1]
+    if not same.any():
+        return None
+    return int(order[1:][same].min())
+
+
+def _link_keys(links: np.ndarray, n_particles: int) -> np.ndarray:
+    lo, hi = np.minimum(links[:, 0], links[:, 1]), np.maximum(links[:, 0], links[:, 1])
+    return lo * np.int64(n_particles) + hi
+
+
+class Tissue:
+    """Particles joined by elastic beams (the paper's section "Mechanics").
+
+    Parameters
+    ----------
+    positions : array_like (N, 3)
+        Particle positions (model length unit: mean cell size, ~10 um).
+    links : array_like (L, 2) of int
+        Particle index pairs ``(A, B)``.
+    orientations : array_like (N, 3, 3), optional
+        Rotation matrices, body to lab. Default: identity.
+    t0, n0 : array_like (L, 2, 3), optional
+        Preferred direction and normal of each link in the body frame of each
+        end (``[:, 0]`` belongs to ``links[:, 0]``); unit vectors. Default:
+        the stress-free frames of the given positions (see
+        :func:`stress_free_frames`).
+    rest_length : array_like (L,), optional
+        Rest length ``ell`` of each link (eq ``Fpara``). Default: the current
+        link length (stress-free).
+    k1, k2, k3 : float or array_like (L,)
+        Bend (eq ``Mbend``), twist (eq ``Mtorque``) and stretch (eq ``Fpara``)
+        stiffness, >= 0. Defaults 0.01, 0.01, 1: the paper's example
+        ``k1 = k2 = 0.01 k3`` (its force unit sets ``k3 = 1``).
+    f_star : float or array_like (L,), optional
+        Bell force scale ``F*`` of eq ``link_removal``, > 0. Default ``F0/3``
+        with ``F0 = k3 d0`` and ``d0`` the mean rest length (paper's section
+        "Intercellular forces").
+    normal_rule : {"sheet", "reference"}
+        How stress-free normals are chosen (:func:`equitissue.geometry.link_normal`).
+
+    Raises
+    ------
+    InvalidTissueError
+        Naming the field and first offending particle or link index.
+    """
+
+    def __init__(
+        self,
+        positions,
+        links,
+        orientations=None,
+        t0=None,
+        n0=None,
+        rest_length=None,
+        k1=0.01,
+        k2=0.01,
+        k3=1.0,
+        f_star=None,
+        *,
+        normal_rule: str = "sheet",
+    ) -> None:
+        pos = np.asarray(positions, dtype=float) if positions is not None else None
+        if pos is None or pos.ndim != 2 or pos.shape[1] != 3:
+            shape = None if pos is None else pos.shape
+            raise InvalidTissueError("positions", f"has shape {shape}, expected (N, 3)")
+        n = pos.shape[0]
+        pos = _as_float("positions", pos, (n, 3))
+        if orientations is None:
+            rot = np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
+        else:
+            rot = _as_float("orientations", orientations, (n, 3, 3))
+            _check_rotations(rot)
+        lk = _as_links(links, n)
+        _check_unique(lk, n)
+        _check_lengths(pos, lk)
+        n_links = len(lk)
+        self.normal_rule = normal_rule
+        st0, sn0, sell = stress_free_frames(pos, rot, lk, normal_rule)
+        self.positions = pos
+        self.orientations = rot
+        self.links = lk
+        self.t0 = st0 if t0 is None else _as_unit("t0", t0, n_links)
+        self.n0 = sn0 if n0 is None else _as_unit("n0", n0, n_links)
+        self.rest_length = sell if rest_length is None else _per_link("rest_length", rest_length, n_links)
+        self.k1 = _per_link("k1", k1, n_links)
+        self.k2 = _per_link("k2", k2, n_links)
+        self.k3 = _per_link("k3", k3, n_links)
+        if f_star is None:
+            d0 = float(self.rest_length.mean()) if n_links else 1.0
+            f_star = self.k3 * d0 / 3.0 if n_links else 1.0
+            f_default = None if np.ndim(k3) else float(k3) * d0 / 3.0
+        else:
+            f_default = None if np.ndim(f_star) else float(f_star)
+        self.f_star = _per_link("f_star", f_star, n_links, positive=True)
+        #: Parameters given to new links by :meth:`add_links` when not passed
+        #: explicitly (None where the tissue was built with per-link arrays).
+        self.link_defaults = {
+            "k1": None if np.ndim(k1) else float(k1),
+            "k2": None if np.ndim(k2) else float(k2),
+            "k3": None if np.ndim(k3) else float(k3),
+            "f_star": f_default,
+        }
+
+    # ------------------------------------------------------------------ sizes
+    @property
+    def n_particles(self) -> int:
+        """Number of particles N."""
+        return self.positions.shape[0]
+
+    @property
+    def n_links(self) -> int:
+        """Number of links L."""
+        return self.links.shape[0]
+
+    def __repr__(self) -> str:
+        return f"Tissue(n_particles={self.n_particles}, n_links={self.n_links})"
+
+    # ---------------------------------------------------------------- frames
+    def link_vectors(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Lab-frame link geometry ``(d, tA, tB, nA, nB)``, each (L, 3).
+
+        ``d = r_B - r_A``; ``t = R t0`` and ``n = R n0`` at each end
+        (eqs ``rot1``, ``rot2``).
+        """
+        a, b = self.links[:, 0], self.links[:, 1]
+        d = self.positions[b] - self.positions[a]
+        RA, RB = self.orientations[a], self.orientations[b]
+        tA = np.einsum("lij,lj->li", RA, self.t0[:, 0])
+        tB = np.einsum("lij,lj->li", RB, self.t0[:, 1])
+        nA = np.einsum("lij,lj->li", RA, self.n0[:, 0])
+        nB = np.einsum("lij,lj->li", RB, self.n0[:, 1])
+        return d, tA, tB, nA, nB
+
+    def link_lengths(self) -> np.ndarray:
+        """Current link lengths ``|r_B - r_A|`` (L,)."""
+        a, b = self.links[:, 0], self.links[:, 1]
+        return np.linalg.norm(self.positions[b] - self.positions[a], axis=1)
+
+    def degree(self) -> np.ndarray:
+        """Number of links at each particle (N,)."""
+        return np.bincount(self.links.ravel(), minlength=self.n_particles)
+
+    # ---------------------------------------------------------------- copies
+    def copy(self) -> Tissue:
+        """A deep copy (all arrays copied)."""
+        new = object.__new__(Tissue)
+        for key, value in self.__dict__.items():
+            new.__dict__[key] = value.copy() if isinstance(value, np.ndarray | dict) else value
+        return new
+
+    def with_state(self, positions: np.ndarray, orientations: np.ndarray) -> Tissue:
+        """A copy with new particle positions and orientations (links unchanged).
+
+        Used by the solvers; values are validated for finiteness only.
+        """
+        new = self.copy()
+        new.positions = _as_float("positions", positions, self.positions.shape)
+        new.orientations = _as_float("orientations", orientations, self.orientations.shape)
+        return new
+
+    # ------------------------------------------------------------ link edits
+    def add_links(
+        self,
+        pairs,
+        *,
+        k1=None,
+        k2=None,
+        k3=None,
+        f_star=None,
+    ) -> np.ndarray:
+        """Insert links stress-free (paper section "Plasticity": "A new link is
+        assumed to be stress free immediately after insertion").
+
+        Rest length = current distance, ``t0``/``n0`` from the current
+        positions and orientations (:func:`stress_free_frames`). The tissue is
+        unchanged if anything is invalid.
+
+        Parameters
+        ----------
+        pairs : array_like (K, 2) of int
+            Particle pairs to link.
+        k1, k2, k3, f_star : float or array_like (K,), optional
+            Parameters of the new links; default ``link_defaults``.
+
+        Returns
+        -------
+        ndarray (K,)
+            Indices of the new links.
+
+        Raises
+        ------
+        InvalidTissueError
+            For out-of-range, self, duplicate or too-short links (index counts
+            within ``pairs``), or bad parameters.
+        """
+        new = _as_links(pairs, self.n_particles)
+        keys = _link_keys(np.concatenate([self.links, new]), self.n_particles)
+        dup = _duplicate(keys)
+        if dup is not None:
+            raise InvalidTissueError(
+                "links", f"pair {new[dup - self.n_links].tolist()} is already linked", dup - self.n_links
+            )
+        _check_lengths(self.positions, new)
+        params = {}
+        for name, value in zip(_LINK_PARAMETERS, (k1, k2, k3, f_star), strict=True):
+            if value is None:
+                value = self.link_defaults[name]
+            if value is None:
+                raise InvalidTissueError(name, "tissue has per-link values: pass it for new links")
+            params[name] = _per_link(name, value, len(new), positive=name == "f_star")
+        t0, n0, ell = stress_free_frames(self.positions, self.orientations, new, self.normal_rule)
+        first = self.n_links
+        self.links = np.concatenate([self.links, new])
+        self.t0 = np.concatenate([self.t0, t0])
+        self.n0 = np.concatenate([self.n0, n0])
+        self.rest_length = np.concatenate([self.rest_length, ell])
+        for name, value in params.items():
+            setattr(self, name, np.concatenate([getattr(self, name), value]))
+        return np.arange(first, self.n_links)
+
+    def remove_links(self, indices: Sequence[int] | np.ndarray) -> None:
+        """Remove links by index (paper eq ``link_removal``). The remaining
+        links keep their order. The tissue is unchanged if an index is invalid.
+        """
+        idx = np.asarray(indices).reshape(-1)
+        if idx.size and not np.issubdtype(idx.dtype, np.integer):
+            raise InvalidTissueError("indices", f"must be integers, got {idx.dtype}")
+        idx = idx.astype(np.int64)
+        bad = (idx < 0) | (idx >= self.n_links)
+        if bad.any():
+            i = _first(bad)
+            raise InvalidTissueError("indices", f"link {idx[i]} out of range [0, {self.n_links})", i)
+        if _duplicate(idx) is not None:
+            i = _duplicate(idx)
+            raise InvalidTissueError("indices", f"link {idx[i]} given twice", i)
+        keep = np.ones(self.n_links, dtype=bool)
+        keep[idx] = False
+        for name in ("links", "t0", "n0", "rest_length", *_LINK_PARAMETERS):
+            setattr(self, name, getattr(self, name)[keep])
+
+    def validate(self) -> None:
+        """Check every field; raise :class:`InvalidTissueError` on the first problem."""
+        n, L = self.n_particles, self.n_links
+        _as_float("positions", self.positions, (n, 3))
+        _as_float("orientations", self.orientations, (n, 3, 3))
+        _check_rotations(self.orientations)
+        links = _as_links(self.links, n)
+        _check_unique(links, n)
+        _check_lengths(self.positions, links)
+        _as_unit("t0", self.t0, L)
+        _as_unit("n0", self.n0, L)
+        _per_link("rest_length", self.rest_length, L)
+        for name in _LINK_PARAMETERS:
+            _per_link(name, getattr(self, name), L, positive=name == "f_star")
+
+
+def _check_rotations(rot: np.ndarray) -> None:
+    bad = rotation_error(rot) > FRAME_TOL
+    if bad.any():
+        i = _first(bad)
+        err = rotation_error(rot[i])
+        raise InvalidTissueError(
+            "orientations", f"is not a rotation matrix (|R^T R - I| = {err:.3g} or det <= 0)", i
+        )
+
+
+def _check_unique(links: np.ndarray, n_particles: int) -> None:
+    dup = _duplicate(_link_keys(links, n_particles))
+    if dup is not None:
+        raise InvalidTissueError("links", f"pair {links[dup].tolist()} appears twice", dup)
+
+
+def _check_lengths(positions: np.ndarray, links: np.ndarray) -> None:
+    d = np.linalg.norm(positions[links[:, 1]] - positions[links[:, 0]], axis=1)
+    short = d < MIN_LINK_LENGTH
+    if short.any():
+        i = _first(short)
+        a, b = links[i]
+        raise InvalidTissueError(
+            "links",
+            f"particles {a} and {b} are {d[i]:.3g} apart, below MIN_LINK_LENGTH = {MIN_LINK_LENGTH}"
+            " (nearly coincident particles)",
+            i,
+        )
+
+
+def _as_unit(field: str, a, n_links: int) -> np.ndarray:
+    arr = _as_float(field, a, (n_links, 2, 3))
+    bad = np.abs(np.linalg.norm(arr, axis=2) - 1.0) > FRAME_TOL
+    if bad.any():
+        i = _first(bad)
+        raise InvalidTissueError(field, "is not a unit vector", i)
+    return arr
+
+
+def stress_free_frames(
+    positions: np.ndarray,
+    orientations: np.ndarray,
+    links: np.ndarray,
+    normal_rule: str = "sheet",
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Body-frame ``t0``, ``n0`` and rest length making ``links`` stress free.
+
+    ``ell = d``, ``t0_A = R_A^T u``, ``t0_B = -R_B^T u``, ``n0_A = R_A^T n``,
+    ``n0_B = R_B^T n`` with ``u`` the unit vector from A to B and ``n`` a unit
+    normal perpendicular to ``u`` (:func:`equitissue.geometry.link_normal`).
+    Then the torques of eqs ``MA``, ``MB`` and the force of eq ``Fpara`` vanish.
+    """
+    a, b = links[:, 0], links[:, 1]
+    u, ell = unit(positions[b] - positions[a])
+    n = link_normal(u, normal_rule)
+    RA_T = np.swapaxes(orientations[a], 1, 2)
+    RB_T = np.swapaxes(orientations[b], 1, 2)
+    t0 = np.stack([np.einsum("lij,lj->li", RA_T, u), -np.einsum("lij,lj->li", RB_T, u)], axis=1)
+    n0 = np.stack([np.einsum("lij,lj->li", RA_T, n), np.einsum("lij,lj->li", RB_T, n)], axis=1)
+    return t0, n0, ell
