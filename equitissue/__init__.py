@@ -16,7 +16,11 @@ from .errors import (
     NoEquilibriumError,
 )
 from .forces import energy, forces, link_energies, link_forces
+from . import scenes
 from .loads import Loads
+from .result import Equilibrium, Reason
+from .scenes import force_unit
+from .solve import equilibrate
 from .tissue import Tissue
 
 __version__ = "0.1.0"
@@ -26,12 +30,17 @@ __all__ = [
     "EquitissueError",
     "InvalidLoadsError",
     "InvalidTissueError",
+    "Equilibrium",
     "Loads",
+    "Reason",
     "NoEquilibriumError",
     "Tissue",
     "__version__",
     "energy",
+    "equilibrate",
+    "force_unit",
     "forces",
     "link_energies",
     "link_forces",
+    "scenes",
 ]

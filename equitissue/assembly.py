@@ -1,0 +1,157 @@
+"""Sparse assembly of the gradient and stiffness matrix of ``Pi``.
+
+A particle owns a block of ``b`` unknowns: ``(x, y, z, theta_x, theta_y,
+theta_z)`` in space, ``(x, y, theta_z)`` in the plane. A link's local
+Hessian in ``(d, theta_A, theta_B)`` (``d = r_B - r_A``) maps to four
+``b x b`` blocks: (A, A), (B, B), (A, B) and its transpose. The sparsity
+pattern and the scatter ("gather") map from block entries to CSC data are
+computed once per topology and set of unknowns (:class:`DofLayout`) and
+reused every Newton iteration: one bincount for the diagonal blocks and one
+fancy-indexed gather produce the CSC data array.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+__all__ = ["DofLayout", "POSITION", "ROTATION"]
+
+#: Components of a particle block that are translations / rotations, and
+#: their lab axes, for the spatial (b=6) and planar (b=3) layouts.
+POSITION = {6: np.array([0, 1, 2]), 3: np.array([0, 1])}
+ROTATION = {6: np.array([0, 1, 2]), 3: np.array([2])}
+
+
+def _local_maps(b: int) -> tuple[np.ndarray, ...]:
+    """Local variable index and sign of each block component at ends A and B.
+
+    Local variables are ``(d, theta_A, theta_B)``; ``d = r_B - r_A`` so the
+    translation of A enters with sign -1.
+    """
+    p = len(POSITION[b])
+    q = b - p
+    iA = np.concatenate([np.arange(p), p + np.arange(q)])
+    iB = np.concatenate([np.arange(p), p + q + np.arange(q)])
+    sA = np.concatenate([-np.ones(p), np.ones(q)])
+    sB = np.ones(b)
+    return iA, sA, iB, sB
+
+
+class DofLayout:
+    """Unknowns, sparsity pattern and scatter map for one topology.
+
+    Parameters
+    ----------
+    n_particles : int
+    links : ndarray (L, 2)
+    planar : bool
+        Block size 3 (x, y, theta_z) if True, else 6.
+    free : ndarray (N, b) of bool
+        Which unknowns are solved; the others are eliminated (held fixed).
+    triangle : {"full", "lower"}
+        Assemble the whole symmetric matrix or only its lower triangle
+        (CHOLMOD reads only the lower triangle).
+    """
+
+    def __init__(self, n_particles: int, links: np.ndarray, planar: bool, free: np.ndarray,
+                 triangle: str = "full") -> None:
+        b = 3 if planar else 6
+        self.b, self.planar, self.triangle = b, planar, triangle
+        self.n_particles = n_particles
+        self.links = links
+        self.free = np.asarray(free, bool).reshape(n_particles, b)
+        flat = self.free.ravel()
+        self.n_free = int(flat.sum())
+        self.index = np.full(flat.size, -1, dtype=np.int64)
+        self.index[flat] = np.arange(self.n_free)
+        self.iA, self.sA, self.iB, self.sB = _local_maps(b)
+        m = 9 if b == 6 else 4
+        self.m = m
+        # Flattened (m*m) positions and signs of the local Hessian entries
+        # feeding each block entry (row r, column c).
+        r, c = np.divmod(np.arange(b * b), b)
+        self.hAA = self.iA[r] * m + self.iA[c]
+        self.hBB = self.iB[r] * m + self.iB[c]
+        self.hAB = self.iA[r] * m + self.iB[c]
+        self.sAA = self.sA[r] * self.sA[c]
+        self.sBB = self.sB[r] * self.sB[c]
+        self.sAB = self.sA[r] * self.sB[c]
+        self._diag_keys = np.concatenate(
+            [(links[:, 0:1] * b * b + np.arange(b * b)).ravel(), (links[:, 1:2] * b * b + np.arange(b * b)).ravel()]
+        )
+        self._build_pattern()
+
+    # -------------------------------------------------------------- pattern
+    def _build_pattern(self) -> None:
+        b, n, L = self.b, self.n_particles, len(self.links)
+        bb = np.arange(b * b)
+        r, c = np.divmod(bb, b)
+        # Values array layout: [diagonal blocks (N*b*b), AB blocks (L*b*b)];
+        # BA entries read the AB values transposed.
+        part = np.repeat(np.arange(n), b * b)
+        rows = [part * b + np.tile(r, n)]
+        cols = [part * b + np.tile(c, n)]
+        src = [np.arange(n * b * b)]
+        a, bp = self.links[:, 0], self.links[:, 1]
+        ab_src = n * b * b + np.arange(L * b * b)
+        ab_rows = (a[:, None] * b + r).ravel()
+        ab_cols = (bp[:, None] * b + c).ravel()
+        rows += [ab_rows, ab_cols]
+        cols += [ab_cols, ab_rows]
+        src += [ab_src, ab_src]
+        rows, cols, src = (np.concatenate(x) for x in (rows, cols, src))
+        ri, ci = self.index[rows], self.index[cols]
+        keep = (ri >= 0) & (ci >= 0)
+        if self.triangle == "lower":
+            keep &= ri >= ci
+        ri, ci, src = ri[keep], ci[keep], src[keep]
+        order = np.lexsort((ri, ci))
+        self.gather = src[order]
+        self.indices = ri[order].astype(np.int32 if self.n_free < 2**31 else np.int64)
+        counts = np.bincount(ci, minlength=self.n_free)
+        self.indptr = np.concatenate([[0], np.cumsum(counts)]).astype(self.indices.dtype)
+        self.nnz = len(self.gather)
+
+    # ------------------------------------------------------------ assembly
+    def gradient(self, g_local: np.ndarray) -> np.ndarray:
+        """Particle gradient blocks (N, b) from local link gradients (L, m)."""
+        n, b = self.n_particles, self.b
+        gA = g_local[:, self.iA] * self.sA
+        gB = g_local[:, self.iB] * self.sB
+        out = np.empty((n, b))
+        a, bp = self.links[:, 0], self.links[:, 1]
+        for k in range(b):
+            out[:, k] = np.bincount(a, gA[:, k], n) + np.bincount(bp, gB[:, k], n)
+        return out
+
+    def matrix(self, H_local: np.ndarray, diagonal: np.ndarray | None = None) -> sp.csc_matrix:
+        """The stiffness matrix restricted to the free unknowns (CSC).
+
+        Parameters
+        ----------
+        H_local : ndarray (L, m, m)
+            Local link Hessians.
+        diagonal : ndarray (N, b), optional
+            Extra diagonal stiffness per unknown (anchor springs ``k0``, eq ``fix1``).
+        """
+        n, b = self.n_particles, self.b
+        Hf = H_local.reshape(len(H_local), -1)
+        blockA = Hf[:, self.hAA] * self.sAA
+        blockB = Hf[:, self.hBB] * self.sBB
+        diag = np.bincount(self._diag_keys, np.concatenate([blockA.ravel(), blockB.ravel()]), n * b * b)
+        if diagonal is not None:
+            diag.reshape(n, b, b)[:, np.arange(b), np.arange(b)] += diagonal
+        values = np.concatenate([diag, (Hf[:, self.hAB] * self.sAB).ravel()])
+        data = values[self.gather]
+        return sp.csc_matrix((data, self.indices, self.indptr), shape=(self.n_free, self.n_free))
+
+    def restrict(self, blocks: np.ndarray) -> np.ndarray:
+        """Free part of a per-particle array (N, b) as a vector (n_free,)."""
+        return blocks.reshape(-1)[self.free.ravel()]
+
+    def expand(self, vector: np.ndarray) -> np.ndarray:
+        """Per-particle blocks (N, b) from a free-unknown vector, zeros elsewhere."""
+        out = np.zeros(self.n_particles * self.b)
+        out[self.free.ravel()] = vector
+        return out.reshape(self.n_particles, self.b)

@@ -1,0 +1,186 @@
+"""Which unknowns a scene needs: planar detection, constraints, zero modes.
+
+* A planar scene (all z = 0, ``t`` in-plane, ``n = +-e_z``, in-plane forces,
+  torques only about z) stays planar; its unknowns are ``(x, y, theta_z)``
+  per particle (3N instead of 6N).
+* Constraints (the projectors ``P_i``, ``Q_i`` of eqs ``relaxF``,
+  ``relaxM``) remove unknowns; they are eliminated, not penalised.
+* Zero modes: each connected component that is free to translate (no
+  anchor, no fixed translation along that axis) has exact translational zero
+  modes; a component with no external force and no anchor also has
+  rotational ones (anchor springs, eq ``fix1``, count as holding their
+  particle's translation). They are removed by pinning a well-conditioned set of
+  unknowns (pivoted QR of the rigid-body modes). Because internal forces
+  conserve momentum and angular momentum, the pinned unknowns carry no
+  force at equilibrium, so the result is the true equilibrium (the residual
+  is checked on all unknowns, pinned ones included). A net external force on
+  a free component has no equilibrium: :class:`NoEquilibriumError`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+from .assembly import POSITION, ROTATION
+from .errors import NoEquilibriumError
+
+__all__ = ["free_unknowns", "is_planar", "rigid_modes", "zero_mode_pins"]
+
+_PLANAR_TOL = 1e-12
+
+
+def is_planar(tissue, loads) -> bool:
+    """True if the scene stays in the z = 0 plane (see module docstring)."""
+    if tissue.n_particles == 0:
+        return False
+    if np.abs(tissue.positions[:, 2]).max() > _PLANAR_TOL:
+        return False
+    if tissue.n_links:
+        _, tA, tB, nA, nB = tissue.link_vectors()
+        if max(np.abs(tA[:, 2]).max(), np.abs(tB[:, 2]).max()) > _PLANAR_TOL:
+            return False
+        if min(np.abs(nA[:, 2]).min(), np.abs(nB[:, 2]).min()) < 1.0 - _PLANAR_TOL:
+            return False
+    R = tissue.orientations
+    # Orientations must be rotations about z (so body-frame vectors stay in plane).
+    if np.abs(R[:, 2, :2]).max() > _PLANAR_TOL or np.abs(R[:, :2, 2]).max() > _PLANAR_TOL:
+        return False
+    if loads is not None:
+        if np.abs(loads.forces[:, 2]).max() > 0 or np.abs(loads.torques[:, :2]).max() > 0:
+            return False
+        anchored = loads.anchor_stiffness > 0
+        if anchored.any() and np.abs(loads.anchor_points[anchored, 2]).max() > _PLANAR_TOL:
+            return False
+    return True
+
+
+def free_unknowns(loads, n_particles: int, planar: bool) -> np.ndarray:
+    """Boolean (N, b) mask of unknowns allowed by the constraints."""
+    b = 3 if planar else 6
+    free = np.ones((n_particles, b), dtype=bool)
+    if loads is not None:
+        p = len(POSITION[b])
+        free[:, :p] = loads.free_translation[:, POSITION[b]]
+        free[:, p:] = loads.free_rotation[:, ROTATION[b]]
+    return free
+
+
+def rigid_modes(positions: np.ndarray, planar: bool, center: np.ndarray | None = None) -> np.ndarray:
+    """Rigid-body modes per particle block: (N, b, k), k = 3 (planar) or 6.
+
+    Translations along each axis, and rotations about each axis through
+    ``center`` (displacement ``omega x (r - c)``, rotation ``omega``).
+    """
+    n = len(positions)
+    c = positions.mean(axis=0) if center is None else center
+    r = positions - c
+    if planar:
+        V = np.zeros((n, 3, 3))
+        V[:, 0, 0] = 1.0
+        V[:, 1, 1] = 1.0
+        V[:, 0, 2] = -r[:, 1]
+        V[:, 1, 2] = r[:, 0]
+        V[:, 2, 2] = 1.0
+        return V
+    V = np.zeros((n, 6, 6))
+    for k in range(3):
+        V[:, k, k] = 1.0
+        omega = np.zeros(3)
+        omega[k] = 1.0
+        V[:, :3, 3 + k] = np.cross(omega, r)
+        V[:, 3 + k, 3 + k] = 1.0
+    return V
+
+
+def zero_mode_pins(tissue, loads, planar: bool, free: np.ndarray) -> np.ndarray:
+    """Unknowns to pin so that the stiffness matrix has no rigid-body zero modes.
+
+    Returns a boolean (N, b) mask of pinned unknowns (a subset of ``free``).
+
+    Raises
+    ------
+    NoEquilibriumError
+        If a component free to translate carries a net external force, or an
+        isolated particle free to rotate carries an external torque.
+    """
+    n = tissue.n_particles
+    b = free.shape[1]
+    p = len(POSITION[b])
+    pins = _floppy_rotations(tissue, loads, free, p)
+    adjacency = sp.coo_matrix((np.ones(tissue.n_links), (tissue.links[:, 0], tissue.links[:, 1])), shape=(n, n))
+    n_comp, label = connected_components(adjacency, directed=False)
+    forces = np.zeros((n, 3)) if loads is None else loads.forces
+    torques = np.zeros((n, 3)) if loads is None else loads.torques
+    anchored = np.zeros(n, bool) if loads is None else loads.anchor_stiffness > 0
+    ext_f = forces[:, POSITION[b]]
+    ext_m = torques[:, ROTATION[b]]
+    scale = max(np.abs(forces).sum(), np.abs(torques).sum(), 1e-300)
+    order = np.argsort(label, kind="stable")
+    bounds = np.searchsorted(label[order], np.arange(n_comp + 1))
+    loaded = np.any(forces != 0, axis=1) | np.any(torques != 0, axis=1)
+    comp_loaded = np.bincount(label, loaded, n_comp) > 0
+    for comp in range(n_comp):
+        members = order[bounds[comp]:bounds[comp + 1]]
+        V = rigid_modes(tissue.positions[members], planar)  # (m, b, k)
+        if comp_loaded[comp]:
+            V = V[:, :, :p]  # dead forces give rotations a geometric stiffness
+        mask = free[members] & ~pins[members]  # (m, b)
+        mask[:, :p] &= ~anchored[members, None]  # anchors hold translations
+        Vm = V * mask[:, :, None]
+        # Rigid modes compatible with the constraints: null space of the
+        # rows the constraints remove.
+        fixed_rows = V[~mask]  # (n_fixed, k)
+        if len(fixed_rows):
+            w, vecs = np.linalg.eigh(fixed_rows.T @ fixed_rows)
+            basis = vecs[:, w <= 1e-12 * max(w.max(), 1.0)]
+        else:
+            basis = np.eye(V.shape[2])
+        if basis.shape[1] == 0:
+            continue
+        modes = np.einsum("mbk,kj->mbj", Vm, basis).reshape(-1, basis.shape[1])
+        _check_balanced(modes, ext_f[members], ext_m[members], p, scale, comp, members)
+        # Pivoted QR picks a well-conditioned set of unknowns to pin.
+        _, _, piv = scipy.linalg.qr(modes.T, mode="economic", pivoting=True)
+        chosen = piv[: basis.shape[1]]
+        rows, cols = np.divmod(chosen, b)
+        pins[members[rows], cols] = True
+    return pins
+
+
+def _floppy_rotations(tissue, loads, free, p) -> np.ndarray:
+    """Pin the rotations of particles whose links have k1 = k2 = 0 (or that
+    have no links): nothing resists them, and nothing but an external torque
+    acts on them."""
+    n = tissue.n_particles
+    stiff = np.bincount(tissue.links.ravel(), np.repeat(tissue.k1 + tissue.k2, 2), n)
+    pins = np.zeros_like(free)
+    floppy = stiff == 0
+    if not floppy.any():
+        return pins
+    if loads is not None:
+        rot_axes = ROTATION[free.shape[1]]
+        torque = np.abs(loads.torques[:, rot_axes]) * free[:, p:]
+        bad = floppy & torque.any(axis=1)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise NoEquilibriumError(
+                f"no equilibrium: particle {i} carries an external torque but nothing resists its "
+                "rotation (no links with k1 or k2 > 0); lock its rotation or remove the torque"
+            )
+    pins[floppy, p:] = free[floppy, p:]
+    return pins
+
+
+def _check_balanced(modes, ext_f, ext_m, p, scale, comp, members) -> None:
+    load = np.concatenate([ext_f, ext_m], axis=1).reshape(-1)
+    work = modes.T @ load
+    if np.abs(work).max() > 1e-10 * scale:
+        raise NoEquilibriumError(
+            f"no equilibrium: connected component {comp} (particles {members[:5].tolist()}"
+            f"{'...' if len(members) > 5 else ''}) is free to move but carries a net external "
+            f"force/torque {np.abs(work).max():.3g} along a free rigid-body mode; anchor or fix it, "
+            "or balance the loads"
+        )

@@ -1,0 +1,201 @@
+"""Linear solvers for the Newton step, behind one small interface.
+
+Each backend is an object with one job (in the spirit of scikit-sparse's
+``Factor`` and pyamg's multilevel solvers):
+
+``factor(K, shift=0.0)``
+    Prepare to solve with ``K + shift I`` (numeric factorisation or AMG
+    set-up); raise :class:`FactorizationError` if ``K`` is not positive
+    definite or singular.
+``solve(rhs, rtol)``
+    Return ``x`` with ``(K + shift I) x = rhs``.
+
+Backends: :class:`Cholmod` (supernodal CHOLMOD via scikit-sparse; the
+symbolic analysis is kept while the sparsity pattern is unchanged),
+:class:`AMG` (pyamg smoothed aggregation with rigid-body near-null-space
+vectors, as a CG preconditioner) and :class:`SuperLU` (scipy; the fallback
+when scikit-sparse is not installed).
+"""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from .errors import EquitissueError
+
+__all__ = [
+    "AMG",
+    "Cholmod",
+    "FactorizationError",
+    "SuperLU",
+    "available_solvers",
+    "choose_solver",
+    "make_solver",
+]
+
+log = logging.getLogger(__name__)
+
+try:  # pragma: no cover - depends on the installation
+    from sksparse import cholmod as _cholmod
+
+    _CHOLMOD_ERROR = None
+except ImportError as exc:  # pragma: no cover
+    _cholmod = None
+    _CHOLMOD_ERROR = str(exc)
+
+#: Above this many unknowns ``linear_solver="auto"`` uses AMG instead of a
+#: direct factorisation (CHOLMOD's factor of a 2D sheet grows like n log n;
+#: see studies/BENCHMARKS.md for the measured memory).
+AUTO_DIRECT_LIMIT = 2_000_000
+#: Without CHOLMOD, SuperLU (no symmetric fill reduction, slower) is used up to here.
+AUTO_SUPERLU_LIMIT = 200_000
+
+
+class FactorizationError(EquitissueError):
+    """The matrix is not positive definite, or singular, for this backend."""
+
+
+def _shifted(K: sp.spmatrix, shift: float) -> sp.spmatrix:
+    return K if shift == 0.0 else (K + shift * sp.eye(K.shape[0], format="csc")).tocsc()
+
+
+class Cholmod:
+    """Supernodal Cholesky factorisation (CHOLMOD via scikit-sparse).
+
+    Reads only the lower triangle. The symbolic analysis (fill-reducing
+    ordering, supernodes) is computed once per ``pattern`` and reused.
+    """
+
+    name = "cholmod"
+    triangle = "lower"
+    direct = True
+
+    def __init__(self) -> None:
+        if _cholmod is None:
+            raise EquitissueError(f"CHOLMOD is not available (scikit-sparse: {_CHOLMOD_ERROR})")
+        self._factor = None
+        self._pattern = None
+        self.analyses = 0
+
+    def factor(self, K: sp.csc_matrix, shift: float = 0.0, pattern: object = None) -> None:
+        if self._factor is None or pattern is None or pattern is not self._pattern:
+            self._factor = _cholmod.analyze(K, mode="supernodal")
+            self._pattern = pattern
+            self.analyses += 1
+        try:
+            self._factor.cholesky_inplace(K, beta=shift)
+        except _cholmod.CholmodNotPositiveDefiniteError as exc:
+            raise FactorizationError(f"CHOLMOD: not positive definite ({exc})") from None
+
+    def solve(self, rhs: np.ndarray, rtol: float = 0.0) -> np.ndarray:
+        return self._factor(rhs)
+
+
+class SuperLU:
+    """Sparse LU from scipy (SuperLU): works without scikit-sparse and on
+    indefinite matrices (the Newton solver then checks for descent)."""
+
+    name = "superlu"
+    triangle = "full"
+    direct = True
+
+    def __init__(self) -> None:
+        self._lu = None
+        self.analyses = 0
+
+    def factor(self, K: sp.csc_matrix, shift: float = 0.0, pattern: object = None) -> None:
+        try:
+            self._lu = spla.splu(_shifted(K, shift), permc_spec="MMD_AT_PLUS_A",
+                                 diag_pivot_thresh=0.1, options={"SymmetricMode": True})
+        except RuntimeError as exc:
+            raise FactorizationError(f"SuperLU: {exc}") from None
+        self.analyses += 1
+
+    def solve(self, rhs: np.ndarray, rtol: float = 0.0) -> np.ndarray:
+        x = self._lu.solve(rhs)
+        if not np.all(np.isfinite(x)):
+            raise FactorizationError("SuperLU: solution is not finite (singular matrix)")
+        return x
+
+
+class AMG:
+    """Conjugate gradients preconditioned by smoothed-aggregation AMG (pyamg),
+    with the rigid-body modes of the particle blocks as near-null space.
+
+    Parameters
+    ----------
+    max_iter : int
+        CG iteration cap per Newton step.
+    """
+
+    name = "amg"
+    triangle = "full"
+    direct = False
+
+    def __init__(self, max_iter: int = 500) -> None:
+        self.max_iter = max_iter
+        self.near_null_space: np.ndarray | None = None
+        self.analyses = 0
+        self.cg_iterations: list[int] = []
+        self._ml = None
+
+    def factor(self, K: sp.csc_matrix, shift: float = 0.0, pattern: object = None) -> None:
+        import pyamg
+
+        A = _shifted(K, shift).tocsr()
+        if A.diagonal().min() <= 0:
+            raise FactorizationError("AMG: non-positive diagonal (matrix not positive definite)")
+        B = self.near_null_space
+        self._A = A
+        self._ml = pyamg.smoothed_aggregation_solver(
+            A, B=B, symmetry="hermitian", strength=("symmetric", {"theta": 0.0}),
+            smooth=("jacobi", {"omega": 4.0 / 3.0, "degree": 1}), max_coarse=500,
+        )
+        self.analyses += 1
+
+    def solve(self, rhs: np.ndarray, rtol: float = 1e-10) -> np.ndarray:
+        residuals: list[float] = []
+        x = self._ml.solve(rhs, tol=max(rtol, 1e-14), accel="cg", maxiter=self.max_iter,
+                           residuals=residuals)
+        self.cg_iterations.append(len(residuals))
+        achieved = np.linalg.norm(rhs - self._A @ x) / max(np.linalg.norm(rhs), 1e-300)
+        if not np.all(np.isfinite(x)) or achieved > max(10 * rtol, 1e-8):
+            raise FactorizationError(
+                f"AMG-CG: relative residual {achieved:.2e} after {len(residuals)} iterations "
+                f"(asked {rtol:.1e}); matrix may be indefinite"
+            )
+        return x
+
+
+_BACKENDS = {"cholmod": Cholmod, "amg": AMG, "superlu": SuperLU}
+
+
+def available_solvers() -> dict[str, str | None]:
+    """Map backend name -> None if usable, else the reason it is not."""
+    return {"cholmod": None if _cholmod is not None else f"scikit-sparse not importable: {_CHOLMOD_ERROR}",
+            "amg": None, "superlu": None}
+
+
+def choose_solver(n_unknowns: int) -> str:
+    """The backend ``linear_solver="auto"`` picks for ``n_unknowns``.
+
+    CHOLMOD when installed and ``n_unknowns <= AUTO_DIRECT_LIMIT`` (the
+    factor fits in memory on a 24 GB machine), AMG beyond; without CHOLMOD,
+    SuperLU up to ``AUTO_SUPERLU_LIMIT`` and AMG beyond.
+    """
+    if _cholmod is not None:
+        return "cholmod" if n_unknowns <= AUTO_DIRECT_LIMIT else "amg"
+    return "superlu" if n_unknowns <= AUTO_SUPERLU_LIMIT else "amg"
+
+
+def make_solver(name: str, n_unknowns: int):
+    """Instantiate a backend by name (``"auto"``, ``"cholmod"``, ``"amg"``, ``"superlu"``)."""
+    if name == "auto":
+        name = choose_solver(n_unknowns)
+    if name not in _BACKENDS:
+        raise ValueError(f"linear_solver must be 'auto', 'cholmod', 'amg' or 'superlu', not {name!r}")
+    return _BACKENDS[name]()

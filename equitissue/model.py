@@ -1,0 +1,95 @@
+"""Per-link energy, gradient and Hessian, composed from the generated kernels.
+
+The link energy of ``design.md`` (its gradient is minus the paper's forces,
+eqs ``MA``, ``MB``, ``Fpara``, ``torq_balance``) is the sum of three small
+terms, each a generated kernel (:mod:`equitissue.kernels`):
+
+    E_l = k1 (2 - t_A.u + t_B.u)   (bend,    eq Mbend)
+        + k2 (1 - n_A.n_B)         (twist,   eq Mtorque)
+        + k3/2 (d - ell)^2         (stretch, eq Fpara)
+
+Local variables of a link are ``(d, theta_A, theta_B)`` with ``d = r_B - r_A``:
+9 in space, 4 in the plane (``d_x, d_y, theta_Az, theta_Bz``). Terms that a
+scene does not need are skipped: twist when every ``k2`` is 0 and always in a
+planar scene (there ``n = +-e_z`` and ``n_A . n_B`` is constant).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["LinkTerms", "link_terms", "project_psd"]
+
+
+@dataclass
+class LinkTerms:
+    """Energy (L,), gradient (L, m) and Hessian (L, m, m) of every link in its
+    local variables ``(d, theta_A, theta_B)``; ``g``/``H`` are None when not requested."""
+
+    energy: np.ndarray
+    g: np.ndarray | None
+    H: np.ndarray | None
+
+
+def _planar_vectors(tissue) -> tuple[np.ndarray, ...]:
+    d, tA, tB, _, _ = tissue.link_vectors()
+    return d[:, :2], tA[:, :2], tB[:, :2]
+
+
+def link_terms(tissue, *, planar: bool, twist: bool = True, order: int = 2) -> LinkTerms:
+    """Evaluate the link energy and, for ``order`` >= 1 and 2, its gradient and Hessian.
+
+    Parameters
+    ----------
+    tissue : Tissue
+    planar : bool
+        Use the planar kernels (unknowns x, y, theta_z); the caller guarantees
+        the state is planar (:func:`equitissue.newton.is_planar`).
+    twist : bool
+        Include the twist term (ignored when ``planar``).
+    order : {0, 1, 2}
+        0: energy only (line search); 1: energy and gradient; 2: all three.
+    """
+    from .kernels import planar as planar_kernels
+    from .kernels import spatial as spatial_kernels
+
+    suffix = ("e", "eg", "egh")[order]
+    if planar:
+        d, tA, tB = _planar_vectors(tissue)
+        K = planar_kernels
+        stretch = getattr(K, f"stretch_{suffix}")(d, tissue.rest_length, tissue.k3)
+        bend = getattr(K, f"bend_{suffix}")(d, tA, tB, tissue.k1)
+        parts = [(bend, slice(0, 4)), (stretch, slice(0, 2))]
+    else:
+        d, tA, tB, nA, nB = tissue.link_vectors()
+        K = spatial_kernels
+        stretch = getattr(K, f"stretch_{suffix}")(d, tissue.rest_length, tissue.k3)
+        bend = getattr(K, f"bend_{suffix}")(d, tA, tB, tissue.k1)
+        parts = [(bend, slice(0, 9)), (stretch, slice(0, 3))]
+        if twist:
+            parts.append((getattr(K, f"twist_{suffix}")(nA, nB, tissue.k2), slice(3, 9)))
+    if order == 0:
+        return LinkTerms(sum(p for p, _ in parts), None, None)
+    energy = sum(p[0] for p, _ in parts)
+    g = parts[0][0][1]
+    for p, s in parts[1:]:
+        g[:, s] += p[1]
+    H = None
+    if order == 2:
+        H = parts[0][0][2]
+        for p, s in parts[1:]:
+            H[:, s, s] += p[2]
+    return LinkTerms(energy, g, H)
+
+
+def project_psd(H: np.ndarray, floor: float = 0.0) -> np.ndarray:
+    """Project each symmetric local Hessian onto the positive semidefinite cone
+    (negative eigenvalues replaced by ``floor``): the guaranteed-descent
+    fallback of the Newton solver where links are compressed or buckle."""
+    w, V = np.linalg.eigh(H)
+    if (w >= floor).all():
+        return H
+    w = np.maximum(w, floor)
+    return np.einsum("lij,lj,lkj->lik", V, w, V)

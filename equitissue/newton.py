@@ -1,0 +1,306 @@
+"""Newton's method for mechanical equilibrium.
+
+Equilibrium (all ``F_i = 0``, ``M_i = 0``, section "Mechanical
+equilibrium") is a stationary point of
+
+    Pi = sum_l E_l - sum_i F_ext_i . r_i - sum_i M_ext_i . theta_i
+         + sum_i k0_i/2 |r_i - r0_i|^2                       (design.md, eq fix1)
+
+Unknowns are translations and infinitesimal rotations; orientations are
+updated by the exponential map ``R <- exp([theta]x) R``. Each iteration
+assembles the exact sparse Hessian from the generated kernels, solves for
+the Newton direction, and takes a backtracking line search on ``Pi``.
+Where the Hessian is indefinite (compressed or buckling links) or the
+factorisation fails, the direction falls back to the Hessian with every
+link's local block projected onto the positive semidefinite cone, then to
+Levenberg-Marquardt damping: each step is then guaranteed to descend.
+"""
+
+from __future__ import annotations
+
+import time
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import dofs
+from .assembly import POSITION, ROTATION, DofLayout
+from .errors import EquitissueError
+from .forces import energy as total_energy
+from .forces import forces as paper_forces
+from .geometry import expmap
+from .linsolve import FactorizationError, make_solver
+from .loads import Loads
+from .model import link_terms, project_psd
+from .result import Equilibrium, Reason
+
+__all__ = ["newton"]
+
+_EPS = np.finfo(float).eps
+
+
+@dataclass
+class _Clock:
+    timings: dict = field(default_factory=dict)
+
+    @contextmanager
+    def __call__(self, phase: str):
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.timings[phase] = self.timings.get(phase, 0.0) + time.perf_counter() - t0
+
+
+class _Problem:
+    """Everything fixed during one solve: scene, layout, solver, loads as blocks."""
+
+    def __init__(self, tissue, loads: Loads, planar: bool, linear_solver: str, clock: _Clock) -> None:
+        self.tissue = tissue
+        self.loads = loads
+        self.planar = planar
+        self.b = 3 if planar else 6
+        self.pos = POSITION[self.b]
+        self.rot = ROTATION[self.b]
+        self.p = len(self.pos)
+        self.twist = (not planar) and bool(np.any(tissue.k2 > 0))
+        with clock("setup"):
+            self.user_free = dofs.free_unknowns(loads, tissue.n_particles, planar)
+            pins = dofs.zero_mode_pins(tissue, loads, planar, self.user_free)
+            self.pins = pins
+            unknowns = self.user_free & ~pins
+            self.solver = make_solver(linear_solver, int(unknowns.sum()))
+            self.layout = DofLayout(tissue.n_particles, tissue.links, planar, unknowns, self.solver.triangle)
+        n = tissue.n_particles
+        self.ext = np.zeros((n, self.b))
+        self.ext[:, : self.p] = loads.forces[:, self.pos]
+        self.ext[:, self.p :] = loads.torques[:, self.rot]
+        self.k0 = loads.anchor_stiffness
+        self.anchor_diag = None
+        if loads.has_anchors:
+            self.anchor_diag = np.zeros((n, self.b))
+            self.anchor_diag[:, : self.p] = self.k0[:, None]
+
+    # -------------------------------------------------------------- state
+    def gradient(self, g_local: np.ndarray) -> np.ndarray:
+        """Gradient of Pi per particle block (N, b)."""
+        G = self.layout.gradient(g_local) - self.ext
+        if self.loads.has_anchors:
+            dr = self.tissue.positions - self.loads.anchor_points
+            G[:, : self.p] += self.k0[:, None] * dr[:, self.pos]
+        return G
+
+    def residual(self, G: np.ndarray) -> float:
+        """Max over particles of |F_i| and |M_i| after constraints."""
+        Gm = G * self.user_free
+        f = np.sqrt((Gm[:, : self.p] ** 2).sum(axis=1)).max(initial=0.0)
+        m = np.sqrt((Gm[:, self.p :] ** 2).sum(axis=1)).max(initial=0.0)
+        return float(max(f, m))
+
+    def potential(self, link_energy: float) -> float:
+        """Pi without the torque term (path dependent; handled per step)."""
+        r = self.tissue.positions
+        value = link_energy - float(np.sum(self.loads.forces * r))
+        if self.loads.has_anchors:
+            value += self.loads.anchor_energy(r)
+        return value
+
+    def move(self, P0: np.ndarray, R0: np.ndarray, step: np.ndarray, alpha: float) -> None:
+        """Set the working state to ``P0 + alpha dr``, ``exp(alpha [dtheta]x) R0``."""
+        dr = np.zeros_like(P0)
+        dr[:, self.pos] = alpha * step[:, : self.p]
+        dth = np.zeros_like(P0)
+        dth[:, self.rot] = alpha * step[:, self.p :]
+        self.tissue.positions = P0 + dr
+        self.tissue.orientations = expmap(dth) @ R0
+
+    def torque_work(self, step: np.ndarray) -> float:
+        """Work of the dead torques along the step direction (per unit alpha)."""
+        return float(np.sum(self.ext[:, self.p :] * step[:, self.p :]))
+
+
+def _direction(prob: _Problem, H: np.ndarray, g: np.ndarray, rtol: float, start: str,
+               clock: _Clock, stats: dict) -> tuple[np.ndarray, str]:
+    """Newton direction, with the descent fallbacks of the module docstring."""
+    ladder = ["exact", "projected", "damped"]
+    ladder = ladder[ladder.index(start):]
+    if prob.solver.name == "amg":
+        V = dofs.rigid_modes(prob.tissue.positions, prob.planar)
+        prob.solver.near_null_space = V.reshape(-1, V.shape[2])[prob.layout.free.ravel()]
+    Hp = None
+    for mode in ladder:
+        if mode != "exact" and Hp is None:
+            with clock("projection"):
+                Hp = project_psd(H)
+        with clock("assembly"):
+            K = prob.layout.matrix(H if mode == "exact" else Hp, prob.anchor_diag)
+        shifts = [0.0] if mode != "damped" else [s * float(np.abs(K.diagonal()).mean()) for s in
+                                                 (1e-10, 1e-8, 1e-6, 1e-4, 1e-2)]
+        for shift in shifts:
+            try:
+                with clock("factorization"):
+                    prob.solver.factor(K, shift, pattern=prob.layout)
+                stats["factorizations"] += 1
+                with clock("solve"):
+                    step = prob.solver.solve(-g, rtol)
+            except FactorizationError:
+                stats["failed_factorizations"] += 1
+                continue
+            if np.all(np.isfinite(step)) and float(g @ step) < 0:
+                if mode != "exact":
+                    stats[f"{mode}_steps"] += 1
+                return step, mode
+    raise FactorizationError("no descent direction: factorisation failed even with damping")
+
+
+def _line_search(prob: _Problem, P0, R0, step_blocks, slope: float, pi0: float, res0: float,
+                 clock: _Clock, stats: dict, c1: float = 1e-4, max_trials: int = 40):
+    """Backtracking (Armijo) on Pi; below Pi's rounding noise, accept a step
+    that lowers the residual. Returns (alpha, accepted)."""
+    torque_work = prob.torque_work(step_blocks)
+    noise = 1e3 * _EPS * max(abs(pi0), 1.0) + 1e3 * _EPS * np.abs(prob.tissue.rest_length).sum() * 0
+    alpha = 1.0
+    with clock("line_search"):
+        for _ in range(max_trials):
+            prob.move(P0, R0, step_blocks, alpha)
+            stats["line_search_trials"] += 1
+            e = link_terms(prob.tissue, planar=prob.planar, twist=prob.twist, order=0).energy.sum()
+            pi = prob.potential(float(e)) - alpha * torque_work
+            if np.isfinite(pi):
+                if alpha * abs(slope) > noise and pi <= pi0 + c1 * alpha * slope:
+                    return alpha, True
+                if alpha * abs(slope) <= noise and abs(pi - pi0) <= 10 * noise:
+                    # Pi cannot resolve this step: judge it by the residual.
+                    terms = link_terms(prob.tissue, planar=prob.planar, twist=prob.twist, order=1)
+                    if prob.residual(prob.gradient(terms.g)) < res0:
+                        return alpha, True
+            alpha *= 0.5
+    prob.move(P0, R0, step_blocks, 0.0)
+    return 0.0, False
+
+
+def newton(
+    tissue,
+    loads: Loads | None = None,
+    *,
+    tol: float = 1e-10,
+    linear_solver: str = "auto",
+    max_iter: int = 100,
+    planar: bool | None = None,
+    hessian: str = "exact",
+    max_rotation: float = 1.0,
+    max_time: float | None = None,
+    callback=None,
+) -> Equilibrium:
+    """Minimise ``Pi`` by Newton's method; see :func:`equitissue.equilibrate`."""
+    t_start = time.perf_counter()
+    clock = _Clock()
+    loads = Loads(tissue) if loads is None else loads
+    loads.check(tissue)
+    if hessian not in ("exact", "projected"):
+        raise ValueError(f"hessian must be 'exact' or 'projected', not {hessian!r}")
+    detected = dofs.is_planar(tissue, loads)
+    if planar and not detected:
+        raise EquitissueError("planar=True but the scene is not planar (z, t_z, n or loads out of plane)")
+    use_planar = detected if planar is None else bool(planar)
+    work = tissue.copy()
+    prob = _Problem(work, loads, use_planar, linear_solver, clock)
+    stats = dict(factorizations=0, failed_factorizations=0, projected_steps=0, damped_steps=0,
+                 line_search_trials=0)
+    history: list[float] = []
+    reason, message = Reason.DIVERGED_MAX_ITER, f"reached max_iter = {max_iter}"
+    res0 = None
+    it = 0
+    for it in range(max_iter + 1):
+        with clock("kernels"):
+            terms = link_terms(work, planar=use_planar, twist=prob.twist, order=2)
+            G = prob.gradient(terms.g)
+        res = prob.residual(G)
+        history.append(res)
+        res0 = res if res0 is None else res0
+        if not np.isfinite(res):
+            reason, message = Reason.DIVERGED_NAN, "residual is NaN or infinite"
+            break
+        if res <= tol:
+            reason, message = Reason.CONVERGED_RESIDUAL, f"residual {res:.3e} <= tol {tol:.1e}"
+            break
+        if it == max_iter:
+            break
+        if callback is not None and callback(it, res, work):
+            reason, message = Reason.DIVERGED_USER, "callback requested stop"
+            break
+        if max_time is not None and time.perf_counter() - t_start > max_time:
+            reason, message = Reason.DIVERGED_MAX_TIME, f"exceeded max_time = {max_time} s"
+            break
+        g = prob.layout.restrict(G)
+        rtol = float(np.clip(1e-2 * res / max(res0, 1e-300), 1e-12, 1e-4))
+        P0, R0 = work.positions.copy(), work.orientations.copy()
+        pi0 = prob.potential(float(terms.energy.sum()))
+        accepted = False
+        for start in ([hessian] if hessian == "projected" else ["exact", "projected"]):
+            try:
+                step, _ = _direction(prob, terms.H, g, rtol, start, clock, stats)
+            except FactorizationError as exc:
+                reason, message = Reason.DIVERGED_LINEAR_SOLVE, str(exc)
+                break
+            blocks = prob.layout.expand(step)
+            rot = np.sqrt((blocks[:, prob.p :] ** 2).sum(axis=1)).max(initial=0.0)
+            if rot > max_rotation:
+                blocks *= max_rotation / rot
+            alpha, accepted = _line_search(prob, P0, R0, blocks, float(g @ prob.layout.restrict(blocks)),
+                                           pi0, res, clock, stats)
+            if accepted:
+                break
+        if not accepted:
+            if reason is not Reason.DIVERGED_LINEAR_SOLVE:
+                floor = res < 1e6 * _EPS * max(1.0, float(np.abs(terms.g).max(initial=0.0)))
+                if floor:
+                    reason = Reason.DIVERGED_STAGNATION
+                    message = (f"residual {res:.3e} is at the floating-point floor; tol {tol:.1e} "
+                               "is not reachable")
+                else:
+                    reason = Reason.DIVERGED_LINE_SEARCH
+                    message = f"line search found no decrease of Pi at residual {res:.3e}"
+            break
+    return _result(tissue, work, loads, prob, reason, message, it, history, clock, stats, t_start, tol)
+
+
+def _result(tissue, work, loads, prob, reason, message, it, history, clock, stats, t_start, tol):
+    F_net, M_net = paper_forces(work, loads, constrained=False)
+    F_c = F_net * loads.free_translation
+    M_c = M_net * loads.free_rotation
+    residual = float(max(np.linalg.norm(F_c, axis=1).max(initial=0.0),
+                         np.linalg.norm(M_c, axis=1).max(initial=0.0)))
+    if reason.converged and not residual <= tol:
+        reason = Reason.DIVERGED_STAGNATION
+        message = (f"kernel residual {history[-1]:.3e} met tol but the paper-form residual is "
+                   f"{residual:.3e}")
+    reactions = loads.anchor_forces(work.positions) - F_net * ~loads.free_translation
+    reaction_torques = -M_net * ~loads.free_rotation
+    stats["symbolic_analyses"] = getattr(prob.solver, "analyses", 0)
+    stats["pinned_zero_modes"] = int(prob.pins.sum())
+    if prob.solver.name == "amg":
+        stats["cg_iterations"] = list(prob.solver.cg_iterations)
+    result_tissue = tissue.copy()
+    result_tissue.positions = work.positions.copy()
+    result_tissue.orientations = work.orientations.copy()
+    return Equilibrium(
+        tissue=result_tissue,
+        converged=reason.converged,
+        reason=reason,
+        message=message,
+        iterations=it,
+        residual=residual,
+        history=np.array(history),
+        dofs=prob.layout.n_free,
+        reactions=reactions,
+        reaction_torques=reaction_torques,
+        energy=total_energy(work, loads),
+        wall_time=time.perf_counter() - t_start,
+        timings=dict(clock.timings),
+        method="newton",
+        linear_solver=prob.solver.name,
+        planar=prob.planar,
+        stats=stats,
+    )

@@ -1,0 +1,73 @@
+"""Figures with matplotlib (optional dependency, extra ``plot``).
+
+Links are coloured as in the paper's figure insets: compression red,
+tension green, neutral (at rest length) blue.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["link_colors", "plot_tissue"]
+
+
+def link_colors(strain: np.ndarray, scale: float | None = None) -> np.ndarray:
+    """RGBA colours (L, 4): blue at zero strain, towards red for compression
+    and green for tension, saturating at ``|strain| = scale`` (default: the
+    95th percentile of ``|strain|``)."""
+    s = np.asarray(strain, float)
+    if scale is None:
+        scale = float(np.percentile(np.abs(s), 95)) if s.size else 1.0
+    x = np.clip(s / max(scale, 1e-12), -1.0, 1.0)
+    blue = np.array([0.15, 0.25, 0.85])
+    red = np.array([0.85, 0.1, 0.1])
+    green = np.array([0.1, 0.65, 0.15])
+    w = np.abs(x)[:, None]
+    rgb = np.where(x[:, None] < 0, (1 - w) * blue + w * red, (1 - w) * blue + w * green)
+    return np.concatenate([rgb, np.ones((len(s), 1))], axis=1)
+
+
+def plot_tissue(tissue, ax=None, loads=None, *, reference=None, arrows: bool = True,
+                strain_scale: float | None = None, linewidth: float = 0.8, title: str | None = None):
+    """Draw a tissue seen from above (x, y), links coloured by strain
+    ``(d - ell) / ell``.
+
+    Parameters
+    ----------
+    tissue : Tissue
+    ax : matplotlib Axes, optional
+    loads : Loads, optional
+        External forces drawn as black arrows; constrained or anchored
+        particles drawn as squares.
+    reference : Tissue, optional
+        Undeformed state drawn in light grey underneath.
+    """
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import LineCollection
+
+    if ax is None:
+        _, ax = plt.subplots(figsize=(6, 6))
+    if reference is not None:
+        seg = reference.positions[reference.links][:, :, :2]
+        ax.add_collection(LineCollection(seg, colors="0.85", linewidths=linewidth * 0.7))
+    seg = tissue.positions[tissue.links][:, :, :2]
+    strain = tissue.link_lengths() / tissue.rest_length - 1.0
+    ax.add_collection(LineCollection(seg, colors=link_colors(strain, strain_scale), linewidths=linewidth))
+    pos = tissue.positions
+    ax.plot(pos[:, 0], pos[:, 1], ".", ms=1.5, color="0.3")
+    if loads is not None:
+        held = ~loads.free_translation.all(axis=1) | (loads.anchor_stiffness > 0)
+        ax.plot(pos[held, 0], pos[held, 1], "s", ms=3, mfc="none", mec="k", mew=0.6)
+        f = loads.forces[:, :2]
+        on = np.abs(f).sum(axis=1) > 0
+        if arrows and on.any():
+            scale = np.abs(f[on]).max() / (0.04 * np.ptp(pos[:, 0]) + 1e-12)
+            ax.quiver(pos[on, 0], pos[on, 1], f[on, 0], f[on, 1], angles="xy", scale_units="xy",
+                      scale=scale, width=0.002, color="k")
+    ax.set_aspect("equal")
+    ax.autoscale_view()
+    ax.set_xlabel("x (cell sizes, ~10 um)")
+    ax.set_ylabel("y (cell sizes, ~10 um)")
+    if title:
+        ax.set_title(title)
+    return ax

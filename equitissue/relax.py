@@ -1,0 +1,141 @@
+"""The paper's reference relaxer: overdamped dynamics integrated by RK4.
+
+Eqs ``relaxF`` and ``relaxM``: ``dr_i/dt = P_i F_i``, ``dphi_i/dt = Q_i M_i``,
+with forces and torques from the hand-written :func:`equitissue.forces` (not
+the generated kernels), orientations ``R_i = R(phi_i) R_i(t_n)`` with the
+rotation vector ``phi`` re-based to zero after every step (so it never
+winds past pi). Fourth-order Runge-Kutta, stopped on the same criterion as
+Newton: max over particles of ``|P_i F_i|`` and ``|Q_i M_i|`` below ``tol``.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .forces import energy as total_energy
+from .forces import forces
+from .geometry import expmap
+from .loads import Loads
+from .result import Equilibrium, Reason
+
+__all__ = ["rk4", "stable_step"]
+
+
+def stable_step(tissue, loads: Loads | None = None, safety: float = 0.9) -> float:
+    """A time step for which RK4 is stable on the linearised relaxation.
+
+    Gershgorin bound on the largest eigenvalue of the stiffness matrix from
+    per-link stiffness bounds (stretch ``k3``, bending ``k1`` through the
+    ``1/d`` lever arms, twist ``k2``) and anchors ``k0``; RK4's real
+    stability interval is ``h lambda < 2.785``.
+    """
+    d = np.maximum(tissue.link_lengths(), 1e-12)
+    inv = 1.0 / d
+    trans = 2 * (tissue.k3 + 4 * tissue.k1 * inv * inv) + 2 * 2 * tissue.k1 * inv
+    rot = 2 * (tissue.k1 + 2 * tissue.k2) + 2 * 2 * tissue.k1 * inv + 2 * tissue.k1
+    n = tissue.n_particles
+    bound = np.maximum(np.bincount(tissue.links.ravel(), np.repeat(trans, 2), n),
+                       np.bincount(tissue.links.ravel(), np.repeat(rot, 2), n))
+    if loads is not None:
+        bound = bound + loads.anchor_stiffness
+    lam = float(bound.max(initial=0.0))
+    return safety * 2.785 / lam if lam > 0 else 1.0
+
+
+def _residual(F: np.ndarray, M: np.ndarray) -> float:
+    return float(max(np.linalg.norm(F, axis=1).max(initial=0.0), np.linalg.norm(M, axis=1).max(initial=0.0)))
+
+
+def rk4(
+    tissue,
+    loads: Loads | None = None,
+    *,
+    tol: float = 1e-10,
+    dt: float | None = None,
+    max_steps: int = 1_000_000,
+    max_time: float | None = None,
+    record_every: int = 100,
+    callback=None,
+) -> Equilibrium:
+    """Relax to equilibrium with the paper's RK4 scheme (see module docstring).
+
+    Parameters
+    ----------
+    dt : float, optional
+        Time step (model time units); default :func:`stable_step`.
+    max_steps, max_time : bound the run (steps, wall seconds).
+    record_every : int
+        Store the residual in ``history`` every this many steps.
+    """
+    t_start = time.perf_counter()
+    loads = Loads(tissue) if loads is None else loads
+    loads.check(tissue)
+    h = stable_step(tissue, loads) if dt is None else float(dt)
+    work = tissue.copy()
+    history: list[float] = []
+
+    def rates(P, R0, phi):
+        work.positions = P
+        work.orientations = expmap(phi) @ R0
+        return forces(work, loads)
+
+    reason, message = Reason.DIVERGED_MAX_STEPS, f"reached max_steps = {max_steps}"
+    step = 0
+    F, M = rates(work.positions.copy(), work.orientations.copy(), np.zeros((tissue.n_particles, 3)))
+    for step in range(max_steps + 1):
+        res = _residual(F, M)
+        if step % record_every == 0:
+            history.append(res)
+        if not np.isfinite(res):
+            reason, message = Reason.DIVERGED_NAN, f"residual became NaN/inf at step {step} (dt = {h:.3g})"
+            break
+        if res <= tol:
+            reason, message = Reason.CONVERGED_RESIDUAL, f"residual {res:.3e} <= tol {tol:.1e}"
+            break
+        if step == max_steps:
+            break
+        if max_time is not None and time.perf_counter() - t_start > max_time:
+            reason, message = Reason.DIVERGED_MAX_TIME, f"exceeded max_time = {max_time} s"
+            break
+        if callback is not None and callback(step, res, work):
+            reason, message = Reason.DIVERGED_USER, "callback requested stop"
+            break
+        P, R0 = work.positions.copy(), work.orientations.copy()
+        zero = np.zeros_like(P)
+        k1F, k1M = F, M
+        k2F, k2M = rates(P + 0.5 * h * k1F, R0, zero + 0.5 * h * k1M)
+        k3F, k3M = rates(P + 0.5 * h * k2F, R0, zero + 0.5 * h * k2M)
+        k4F, k4M = rates(P + h * k3F, R0, zero + h * k3M)
+        F, M = rates(P + h / 6 * (k1F + 2 * k2F + 2 * k3F + k4F), R0,
+                     h / 6 * (k1M + 2 * k2M + 2 * k3M + k4M))
+    if history and history[-1] != res:
+        history.append(res)
+    F_net, M_net = forces(work, loads, constrained=False)
+    return Equilibrium(
+        tissue=_final(tissue, work),
+        converged=reason.converged,
+        reason=reason,
+        message=message,
+        iterations=step,
+        residual=res,
+        history=np.array(history),
+        dofs=int(loads.free_translation.sum() + loads.free_rotation.sum()),
+        reactions=loads.anchor_forces(work.positions) - F_net * ~loads.free_translation,
+        reaction_torques=-M_net * ~loads.free_rotation,
+        energy=total_energy(work, loads),
+        wall_time=time.perf_counter() - t_start,
+        timings={"forces": time.perf_counter() - t_start},
+        method="rk4",
+        linear_solver=None,
+        planar=False,
+        stats={"dt": h, "steps": step},
+    )
+
+
+def _final(tissue, work):
+    out = tissue.copy()
+    out.positions = work.positions.copy()
+    out.orientations = work.orientations.copy()
+    return out

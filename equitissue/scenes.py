@@ -1,0 +1,82 @@
+"""The loading scenes of the paper's section "Results".
+
+Each returns :class:`~equitissue.Loads`. ``force`` is the total magnitude
+on each side (eq ``extforce``: ``sum_i |F_i^ext| = 2 F``), in model units;
+write ``force=3.2 * force_unit(tissue)`` for the paper's ``F/F0 = 3.2``.
+Stripes are the particles within ``fraction`` of the sample's extent from
+its low / high edge along an axis (the paper's ``x < 0.1 L``, ``x > 0.9 L``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .loads import Loads
+
+__all__ = ["clamp", "force_unit", "plate_bending", "shear", "stripes", "uniaxial"]
+
+_AXIS = {"x": 0, "y": 1, "z": 2}
+
+
+def force_unit(tissue) -> float:
+    """The paper's force unit ``F0 = k3 d0`` (mean k3 times mean rest length)."""
+    return float(np.mean(tissue.k3) * np.mean(tissue.rest_length))
+
+
+def stripes(tissue, axis: str = "x", fraction: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
+    """Indices of the particles in the low and high stripes along ``axis``."""
+    if not 0 < fraction < 0.5:
+        raise ValueError(f"fraction must be in (0, 0.5), got {fraction}")
+    c = tissue.positions[:, _AXIS[axis]]
+    lo, hi = c.min(), c.max()
+    extent = hi - lo
+    low = np.flatnonzero(c < lo + fraction * extent)
+    high = np.flatnonzero(c > hi - fraction * extent)
+    return low, high
+
+
+def _pull(tissue, low, high, force: float, direction: np.ndarray) -> Loads:
+    if len(low) == 0 or len(high) == 0:
+        raise ValueError("a loaded stripe is empty: sample too small for this fraction")
+    loads = Loads(tissue)
+    loads.add_force(low, -force / len(low) * direction)
+    loads.add_force(high, force / len(high) * direction)
+    return loads
+
+
+def uniaxial(tissue, force: float, fraction: float = 0.1) -> Loads:
+    """Uniaxial tension along x (eq ``uniax``): particles with ``x < 0.1 L``
+    pulled in -x, ``x > 0.9 L`` in +x, each side's forces summing to ``force``
+    (eq ``extforce``). The sample floats free (no constraint)."""
+    low, high = stripes(tissue, "x", fraction)
+    return _pull(tissue, low, high, force, np.array([1.0, 0.0, 0.0]))
+
+
+def shear(tissue, force: float, fraction: float = 0.1) -> Loads:
+    """In-plane shear (section "In-plane shear"): the stripe ``y < 0.1 L``
+    pulled in -x, ``y > 0.9 L`` in +x, total ``force`` per side; the loaded
+    particles are constrained to move along x ("to avoid rotation")."""
+    low, high = stripes(tissue, "y", fraction)
+    loads = _pull(tissue, low, high, force, np.array([1.0, 0.0, 0.0]))
+    return loads.slide(np.concatenate([low, high]), "x")
+
+
+def plate_bending(tissue, force: float, fraction: float = 0.1) -> Loads:
+    """Plate bending (section "Bending"): the particles of the left 10%
+    immobilised (translations fixed, rotations locked: a clamped edge), a
+    force ``force`` perpendicular to the sheet (+z) shared by the rightmost 10%."""
+    low, high = stripes(tissue, "x", fraction)
+    if len(high) == 0:
+        raise ValueError("the loaded stripe is empty")
+    loads = Loads(tissue).fix(low).lock_rotation(low)
+    return loads.add_force(high, np.array([0.0, 0.0, force / len(high)]))
+
+
+def clamp(tissue, fraction: float = 0.1, k0: float | None = None) -> Loads:
+    """Hold the left and right ``fraction`` stripes at their current
+    positions by stiff springs (eq ``fix1``), ``k0 = 10 k3`` by default.
+    Applied to a stretched equilibrium it holds the stretch; the reactions
+    of the result are the forces needed to do so (paper Fig. 5)."""
+    low, high = stripes(tissue, "x", fraction)
+    k0 = 10.0 * float(np.mean(tissue.k3)) if k0 is None else float(k0)
+    return Loads(tissue).anchor(np.concatenate([low, high]), k0)

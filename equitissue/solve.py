@@ -1,0 +1,89 @@
+"""``equilibrate``: the one entry point to mechanical equilibrium."""
+
+from __future__ import annotations
+
+from .errors import ConvergenceError
+from .loads import Loads
+from .newton import newton
+from .relax import rk4
+from .result import Equilibrium
+
+__all__ = ["equilibrate"]
+
+
+def equilibrate(
+    tissue,
+    loads: Loads | None = None,
+    *,
+    method: str = "newton",
+    tol: float = 1e-10,
+    linear_solver: str = "auto",
+    max_iter: int = 100,
+    callback=None,
+    raise_on_failure: bool = False,
+    **options,
+) -> Equilibrium:
+    """Find the mechanical equilibrium of ``tissue`` under ``loads``.
+
+    Equilibrium means ``F_i = 0`` and ``M_i = 0`` for every particle after
+    the constraints (paper section "Mechanical equilibrium", eqs ``relaxF``,
+    ``relaxM``); it is a stationary point of the energy ``Pi`` of
+    ``design.md``.
+
+    Parameters
+    ----------
+    tissue : Tissue
+        Not modified; the result holds a new tissue.
+    loads : Loads, optional
+        External forces, torques, anchors (eq ``fix1``) and constraints.
+        Default: none (a free tissue).
+    method : {"newton", "rk4"}
+        ``"newton"``: Newton's method on the exact sparse Hessian (default).
+        ``"rk4"``: the paper's overdamped RK4 relaxation (reference path).
+    tol : float
+        Stop when max over particles of ``|F_i|`` and ``|M_i|`` is <= tol
+        (model force unit ``F0 = k3 d0`` when ``k3 = d0 = 1``).
+    linear_solver : {"auto", "cholmod", "amg", "superlu"}
+        Newton only. ``"auto"``: CHOLMOD if scikit-sparse is installed and the
+        problem has at most ``linsolve.AUTO_DIRECT_LIMIT`` unknowns, AMG-CG
+        beyond; without CHOLMOD, SuperLU up to ``linsolve.AUTO_SUPERLU_LIMIT``.
+    max_iter : int
+        Newton iterations (RK4 uses ``max_steps``).
+    callback : callable, optional
+        ``callback(iteration, residual, tissue) -> bool``; return True to stop.
+    raise_on_failure : bool
+        Raise :class:`ConvergenceError` instead of returning an unconverged result.
+    **options
+        Newton: ``planar`` (None = detect, False = force the 6N solve),
+        ``hessian`` ("exact" or "projected"), ``max_rotation`` (rad per
+        step), ``max_time`` (s). RK4: ``dt``, ``max_steps``, ``max_time``,
+        ``record_every``.
+
+    Returns
+    -------
+    Equilibrium
+        With ``converged``, ``reason``, ``residual``, ``history``, ``dofs``,
+        ``reactions``, timings; see :class:`equitissue.Equilibrium`.
+
+    Raises
+    ------
+    InvalidTissueError, InvalidLoadsError
+        Malformed input (nothing is modified).
+    NoEquilibriumError
+        The loads admit no equilibrium (net force on a free body).
+    ConvergenceError
+        Only with ``raise_on_failure=True``.
+    """
+    tissue.validate()
+    if loads is not None:
+        loads.check(tissue)
+    if method == "newton":
+        result = newton(tissue, loads, tol=tol, linear_solver=linear_solver, max_iter=max_iter,
+                        callback=callback, **options)
+    elif method == "rk4":
+        result = rk4(tissue, loads, tol=tol, callback=callback, **options)
+    else:
+        raise ValueError(f"method must be 'newton' or 'rk4', not {method!r}")
+    if raise_on_failure and not result.converged:
+        raise ConvergenceError(f"{method} did not converge: {result.message}", result)
+    return result

@@ -1,0 +1,61 @@
+"""Paper-form forces: conservation laws and invariances."""
+
+from __future__ import annotations
+
+import numpy as np
+from conftest import random_state
+
+from equitissue import energy, forces, link_energies
+from equitissue.geometry import expmap
+
+
+def test_momentum_conservation(state3d):
+    """Internal forces sum to zero and carry no net torque (sum r x F + M = 0)."""
+    F, M = forces(state3d)
+    scale = np.abs(F).max() + np.abs(M).max()
+    assert scale > 1e-2  # the state really is stressed
+    np.testing.assert_allclose(F.sum(axis=0), 0, atol=1e-12 * scale)
+    np.testing.assert_allclose((np.cross(state3d.positions, F) + M).sum(axis=0), 0, atol=1e-12 * scale)
+
+
+def test_rigid_motion_invariance(state3d):
+    rng = np.random.default_rng(5)
+    Q = expmap(rng.normal(size=3))
+    shift = rng.normal(size=3)
+    moved = state3d.copy()
+    moved.positions = state3d.positions @ Q.T + shift
+    moved.orientations = Q @ state3d.orientations
+    np.testing.assert_allclose(energy(moved), energy(state3d), rtol=1e-12)
+    F, M = forces(state3d)
+    F2, M2 = forces(moved)
+    np.testing.assert_allclose(F2, F @ Q.T, atol=1e-12)
+    np.testing.assert_allclose(M2, M @ Q.T, atol=1e-12)
+
+
+def test_energy_gradient_matches_forces_by_finite_differences():
+    """-dE/dr = F and -dE/dtheta = M, checked numerically (the symbolic proof
+    lives in derivations/)."""
+    t = random_state(6, seed=3)
+    F, M = forces(t)
+    h = 1e-6
+    for i in range(t.n_particles):
+        for k in range(3):
+            tp, tm = t.copy(), t.copy()
+            tp.positions[i, k] += h
+            tm.positions[i, k] -= h
+            assert abs(-(energy(tp) - energy(tm)) / (2 * h) - F[i, k]) < 1e-7
+            w = np.zeros(3)
+            w[k] = h
+            tp, tm = t.copy(), t.copy()
+            tp.orientations[i] = expmap(w) @ t.orientations[i]
+            tm.orientations[i] = expmap(-w) @ t.orientations[i]
+            assert abs(-(energy(tp) - energy(tm)) / (2 * h) - M[i, k]) < 1e-7
+
+
+def test_link_energies_nonnegative_and_zero_at_rest(state3d):
+    assert (link_energies(state3d) >= -1e-15).all()
+    rest = random_state(8, seed=1)
+    from equitissue import Tissue
+
+    fresh = Tissue(rest.positions, rest.links)
+    assert np.abs(link_energies(fresh)).max() < 1e-14
