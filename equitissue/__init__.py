@@ -8,6 +8,7 @@ is kept as the reference path.
 
 from __future__ import annotations
 
+from . import scenes
 from .errors import (
     ConvergenceError,
     EquitissueError,
@@ -16,7 +17,6 @@ from .errors import (
     NoEquilibriumError,
 )
 from .forces import energy, forces, link_energies, link_forces
-from . import scenes
 from .loads import Loads
 from .result import Equilibrium, Reason
 from .scenes import force_unit

@@ -126,7 +126,7 @@ def zero_mode_pins(tissue, loads, planar: bool, free: np.ndarray) -> np.ndarray:
         members = order[bounds[comp]:bounds[comp + 1]]
         V = rigid_modes(tissue.positions[members], planar)  # (m, b, k)
         if comp_loaded[comp]:
-            V = V[:, :, :p]  # dead forces give rotations a geometric stiffness
+            V = _unloaded_rotations(V, forces[members], p)
         mask = free[members] & ~pins[members]  # (m, b)
         mask[:, :p] &= ~anchored[members, None]  # anchors hold translations
         Vm = V * mask[:, :, None]
@@ -148,6 +148,25 @@ def zero_mode_pins(tissue, loads, planar: bool, free: np.ndarray) -> np.ndarray:
         rows, cols = np.divmod(chosen, b)
         pins[members[rows], cols] = True
     return pins
+
+
+def _unloaded_rotations(V: np.ndarray, forces: np.ndarray, p: int) -> np.ndarray:
+    """Keep the translations and the rotations along which dead forces do no work.
+
+    A rigid rotation about an axis ``w`` moves every particle perpendicular to
+    ``w``; it does no work against the dead forces, to any order, exactly when
+    every force is parallel to ``w`` (``F_i x w = 0``). Those rotations stay
+    zero modes (e.g. rotation about the pull axis of a sheet under uniaxial
+    tension in 3D); any other rotation is stiffened (or destabilised) by the
+    loads and is left to the solver.
+    """
+    if p == 2:  # planar: the only rotation is about z, and forces are in-plane
+        return V[:, :, :p]
+    f2 = np.einsum("ni,ni->n", forces, forces)
+    gram = f2.sum() * np.eye(3) - forces.T @ forces
+    w, vecs = np.linalg.eigh(gram)
+    free_rot = vecs[:, w <= 1e-12 * max(f2.sum(), 1e-300)]
+    return np.concatenate([V[:, :, :p], V[:, :, p:] @ free_rot], axis=2)
 
 
 def _floppy_rotations(tissue, loads, free, p) -> np.ndarray:
