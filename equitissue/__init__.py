@@ -9,6 +9,7 @@ is kept as the reference path.
 from __future__ import annotations
 
 from . import scenes
+from .build import random_ball, random_sheet, random_slab, triangular_sheet
 from .errors import (
     ConvergenceError,
     EquitissueError,
@@ -42,5 +43,9 @@ __all__ = [
     "forces",
     "link_energies",
     "link_forces",
+    "random_ball",
+    "random_sheet",
+    "random_slab",
     "scenes",
+    "triangular_sheet",
 ]

@@ -46,7 +46,7 @@ __all__ = [
 ]
 
 #: Cost of refining one cell, in rejected darts, by dimension (measured).
-_REFINE_COST = {2: 3.0, 3: 3.0}
+_REFINE_COST = {2: 1.0, 3: 3.0}
 #: Deepest refinement level (cell side ``d_min / sqrt(dim) / 2**level``).
 _MAX_LEVEL = 24
 #: Upper bound on darts x neighbour slots handled at once (memory).
