@@ -21,7 +21,7 @@ from .forces import energy, forces, link_energies, link_forces
 from .loads import Loads
 from .result import Equilibrium, Reason
 from .scenes import force_unit
-from .solve import equilibrate
+from .solve import equilibrate, stiffness_matrix
 from .tissue import Tissue
 
 __version__ = "0.1.0"
@@ -47,5 +47,6 @@ __all__ = [
     "random_sheet",
     "random_slab",
     "scenes",
+    "stiffness_matrix",
     "triangular_sheet",
 ]

@@ -84,31 +84,50 @@ class DofLayout:
 
     # -------------------------------------------------------------- pattern
     def _build_pattern(self) -> None:
+        """CSC pattern and gather map, built block by block without sorting
+        scalar entries: blocks are sorted once (by block column, then row) and
+        each block's ``b x b`` entries are placed at their computed CSC
+        positions, then eliminated unknowns (and, for ``"lower"``, the upper
+        triangle) are dropped in order."""
         b, n, L = self.b, self.n_particles, len(self.links)
-        bb = np.arange(b * b)
-        r, c = np.divmod(bb, b)
-        # Values array layout: [diagonal blocks (N*b*b), AB blocks (L*b*b)];
-        # BA entries read the AB values transposed.
-        part = np.repeat(np.arange(n), b * b)
-        rows = [part * b + np.tile(r, n)]
-        cols = [part * b + np.tile(c, n)]
-        src = [np.arange(n * b * b)]
-        a, bp = self.links[:, 0], self.links[:, 1]
-        ab_src = n * b * b + np.arange(L * b * b)
-        ab_rows = (a[:, None] * b + r).ravel()
-        ab_cols = (bp[:, None] * b + c).ravel()
-        rows += [ab_rows, ab_cols]
-        cols += [ab_cols, ab_rows]
-        src += [ab_src, ab_src]
-        rows, cols, src = (np.concatenate(x) for x in (rows, cols, src))
-        ri, ci = self.index[rows], self.index[cols]
+        a, c = self.links[:, 0], self.links[:, 1]
+        # Blocks: diagonal (i, i) -> values [i*b*b ...]; (A, B) -> AB values;
+        # (B, A) -> AB values transposed.
+        brow = np.concatenate([np.arange(n), a, c])
+        bcol = np.concatenate([np.arange(n), c, a])
+        kind = np.concatenate([np.zeros(n, np.int8), np.ones(L, np.int8), np.full(L, 2, np.int8)])
+        base = np.concatenate([np.arange(n) * b * b, n * b * b + np.arange(L) * b * b,
+                               n * b * b + np.arange(L) * b * b])
+        order = np.lexsort((brow, bcol))
+        brow, bcol, kind, base = brow[order], bcol[order], kind[order], base[order]
+        bptr = np.concatenate([[0], np.cumsum(np.bincount(bcol, minlength=n))])
+        nb = np.diff(bptr)
+        k = np.arange(len(brow))
+        r = np.arange(b)
+        # position of entry (block k, column c, row r) in the unfiltered CSC order
+        pos = (bptr[bcol][:, None, None] * b * b + r[None, :, None] * nb[bcol][:, None, None] * b
+               + (k - bptr[bcol])[:, None, None] * b + r[None, None, :])
+        # source value index: block entry (row r, col c) stored row-major
+        rc = r[None, None, :] * b + r[None, :, None]  # [k, c, r] -> r*b + c
+        cr = r[None, :, None] * b + r[None, None, :]  # transposed
+        src = base[:, None, None] + np.where((kind == 2)[:, None, None], cr, rc)
+        rows = brow[:, None, None] * b + r[None, None, :] + 0 * r[None, :, None]
+        cols = bcol[:, None, None] * b + r[None, :, None] + 0 * r[None, None, :]
+        total = len(brow) * b * b
+        gather = np.empty(total, dtype=np.int64)
+        row_o = np.empty(total, dtype=np.int64)
+        col_o = np.empty(total, dtype=np.int64)
+        pos = pos.ravel()
+        gather[pos] = src.ravel()
+        row_o[pos] = rows.ravel()
+        col_o[pos] = cols.ravel()
+        ri, ci = self.index[row_o], self.index[col_o]
         keep = (ri >= 0) & (ci >= 0)
         if self.triangle == "lower":
             keep &= ri >= ci
-        ri, ci, src = ri[keep], ci[keep], src[keep]
-        order = np.lexsort((ri, ci))
-        self.gather = src[order]
-        self.indices = ri[order].astype(np.int32 if self.n_free < 2**31 else np.int64)
+        self.gather = gather[keep]
+        ri, ci = ri[keep], ci[keep]
+        self.indices = ri.astype(np.int32 if self.n_free < 2**31 else np.int64)
         counts = np.bincount(ci, minlength=self.n_free)
         self.indptr = np.concatenate([[0], np.cumsum(counts)]).astype(self.indices.dtype)
         self.nnz = len(self.gather)
@@ -125,7 +144,8 @@ class DofLayout:
             out[:, k] = np.bincount(a, gA[:, k], n) + np.bincount(bp, gB[:, k], n)
         return out
 
-    def matrix(self, H_local: np.ndarray, diagonal: np.ndarray | None = None) -> sp.csc_matrix:
+    def matrix(self, H_local: np.ndarray, diagonal: np.ndarray | None = None,
+               clamp: np.ndarray | None = None) -> sp.csc_matrix:
         """The stiffness matrix restricted to the free unknowns (CSC).
 
         Parameters
@@ -134,6 +154,10 @@ class DofLayout:
             Local link Hessians.
         diagonal : ndarray (N, b), optional
             Extra diagonal stiffness per unknown (anchor springs ``k0``, eq ``fix1``).
+        clamp : ndarray of int, optional
+            Free-unknown indices to hold fixed for this matrix only: their rows
+            and columns are zeroed and their diagonal set to the mean diagonal,
+            keeping the sparsity pattern (and so CHOLMOD's symbolic analysis).
         """
         n, b = self.n_particles, self.b
         Hf = H_local.reshape(len(H_local), -1)
@@ -144,6 +168,14 @@ class DofLayout:
             diag.reshape(n, b, b)[:, np.arange(b), np.arange(b)] += diagonal
         values = np.concatenate([diag, (Hf[:, self.hAB] * self.sAB).ravel()])
         data = values[self.gather]
+        if clamp is not None and len(clamp):
+            cols = np.repeat(np.arange(self.n_free), np.diff(self.indptr))
+            hit = np.zeros(self.n_free, bool)
+            hit[clamp] = True
+            on = hit[self.indices] | hit[cols]
+            diag_mean = float(np.abs(data[self.indices == cols]).mean())
+            data[on] = 0.0
+            data[on & (self.indices == cols)] = diag_mean
         return sp.csc_matrix((data, self.indices, self.indptr), shape=(self.n_free, self.n_free))
 
     def restrict(self, blocks: np.ndarray) -> np.ndarray:

@@ -3,8 +3,10 @@
 Implements the paper's section "Initial condition, connectivity": ``N``
 particles placed at random in a square of side ``L = sqrt(N)`` (one cell per
 unit area), no two closer than ``d_min = 0.8``; Voronoi neighbours closer
-than ``d_max = 2`` are linked, which gives a mean link length
-``d0 ~ 1.2``; all links start stress free.
+than ``d_max = 2`` are linked; all links start stress free. The paper
+quotes a mean link length ``d0 ~ 1.2``; the rule as stated (also as coded
+in the authors' reference implementation) gives 1.13 at N = 1000 and 1.11
+for large N (`studies/bench_build.py`).
 
 The geometry helpers (:func:`sheet_points`, :func:`delaunay_links`,
 :func:`triangular_points`, ...) are pure functions returning arrays; the
@@ -26,7 +28,7 @@ import itertools
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.spatial import Delaunay, cKDTree
+from scipy.spatial import Delaunay, QhullError, cKDTree
 
 from .tissue import Tissue
 
@@ -256,14 +258,20 @@ def _random_points(
     n: int, size: FloatArray, d_min: float, ball: bool, seed: int, rng: np.random.Generator | None
 ) -> FloatArray:
     """``n`` RSA points in the box ``[0, size)`` or its inscribed ball (see :class:`_DiskSampler`)."""
-    if n < 0:
-        raise ValueError(f"n must be >= 0, got {n}")
+    n = _check_count(n)
     rng = np.random.default_rng(seed) if rng is None else rng
     if n == 0:
         return np.zeros((0, len(size)))
     if d_min <= 0:
         return _uniform_points(n, np.asarray(size, dtype=float), ball, rng)
     return _DiskSampler(np.asarray(size, dtype=float), float(d_min), ball, n).fill(n, rng)
+
+
+def _check_count(n: int) -> int:
+    """``n`` as an int; ValueError unless it is a non-negative whole number."""
+    if int(n) != n or n < 0:
+        raise ValueError(f"n must be a non-negative integer, got {n}")
+    return int(n)
 
 
 def _uniform_points(n: int, size: FloatArray, ball: bool, rng: np.random.Generator) -> FloatArray:
@@ -284,9 +292,7 @@ def _with_z(xy: FloatArray) -> FloatArray:
 # --------------------------------------------------------------------------
 # Point sets
 # --------------------------------------------------------------------------
-def sheet_points(
-    n: int, seed: int = 0, d_min: float = 0.8, rng: np.random.Generator | None = None
-) -> FloatArray:
+def sheet_points(n: int, seed: int = 0, d_min: float = 0.8, rng: np.random.Generator | None = None) -> FloatArray:
     """Random particle positions of a flat sheet (paper, "Initial condition, connectivity").
 
     Parameters
@@ -320,7 +326,7 @@ def sheet_points(
     for ``d_min = 0.8``, close to jamming; see the module docstring for the
     sampler. Cost is about linear in ``n``.
     """
-    side = np.sqrt(n)
+    side = np.sqrt(_check_count(n))
     return _with_z(_random_points(n, np.array([side, side]), d_min, False, seed, rng))
 
 
@@ -355,7 +361,7 @@ def slab_points(
     (n, 3) float array
         Points in ``[0, a)^2 x [0, thickness)`` with ``a = sqrt(n / (density * thickness))``.
     """
-    a = np.sqrt(n / (density * thickness))
+    a = np.sqrt(_check_count(n) / (density * thickness))
     return _random_points(n, np.array([a, a, thickness]), d_min, False, seed, rng)
 
 
@@ -376,7 +382,7 @@ def ball_points(
     (n, 3) float array
         Points with ``|r| < R``, no two closer than ``d_min``.
     """
-    r = (3.0 * n / (4.0 * np.pi * density)) ** (1.0 / 3.0)
+    r = (3.0 * _check_count(n) / (4.0 * np.pi * density)) ** (1.0 / 3.0)
     return _random_points(n, np.full(3, 2.0 * r), d_min, True, seed, rng) - r
 
 
@@ -434,7 +440,7 @@ def mean_link_length(positions: ArrayLike, links: ArrayLike) -> float:
     return float(d.mean()) if len(d) else float("nan")
 
 
-def delaunay_links(points: ArrayLike, d_max: float = 2.0) -> IntArray:
+def delaunay_links(points: ArrayLike, d_max: float = 2.0, dims: int | None = None) -> IntArray:
     """Links between Voronoi (Delaunay) neighbours closer than ``d_max``.
 
     Paper, "Initial condition, connectivity": particles that are Voronoi
@@ -443,22 +449,33 @@ def delaunay_links(points: ArrayLike, d_max: float = 2.0) -> IntArray:
     Parameters
     ----------
     points : array_like (N, 2) or (N, 3)
-        Particle positions. A planar set (all ``z`` equal, or two columns) is
-        triangulated in ``x, y``; otherwise in 3D.
+        Particle positions.
     d_max : float
-        Only neighbours strictly closer than this are linked.
+        Only neighbours strictly closer than this (full 3D distance) are linked.
+    dims : {None, 2, 3}
+        Triangulate in ``x, y`` (2) or in 3D (3). Default: 2 for a planar set
+        (two columns, or all ``z`` equal), else 3. A sheet that has bent out
+        of its plane keeps its in-plane neighbours with ``dims=2`` (as the
+        authors' reference code does in 2D).
 
     Returns
     -------
     (L, 2) int64 array
         Pairs ``(i, j)`` with ``i < j``, each once, rows in lexicographic order.
+
+    Notes
+    -----
+    Input that Qhull finds degenerate (e.g. all points on a line) is
+    triangulated again with joggled coordinates (Qhull option ``QJ``).
     """
     pts = np.asarray(points, dtype=float)
     if pts.ndim != 2 or pts.shape[1] not in (2, 3):
         raise ValueError(f"points must have shape (N, 2) or (N, 3), got {pts.shape}")
-    if pts.shape[1] == 3 and len(pts) and np.ptp(pts[:, 2]) == 0.0:
-        pts = pts[:, :2]
-    pairs = _delaunay_pairs(pts)
+    if dims is None:
+        dims = 2 if pts.shape[1] == 2 or (len(pts) and np.ptp(pts[:, 2]) == 0.0) else 3
+    if dims not in (2, 3) or dims > pts.shape[1]:
+        raise ValueError(f"dims must be 2 or 3 (at most the number of columns), got {dims}")
+    pairs = _delaunay_pairs(pts[:, :dims])
     pairs = pairs[link_lengths(pts, pairs) < d_max]
     return _sorted_pairs(pairs, len(pts))
 
@@ -469,7 +486,11 @@ def _delaunay_pairs(pts: FloatArray) -> IntArray:
     if n <= dim + 1:
         i, j = np.triu_indices(n, k=1)
         return np.column_stack([i, j]).astype(np.int64)
-    indptr, indices = Delaunay(pts).vertex_neighbor_vertices
+    try:
+        tri = Delaunay(pts)
+    except QhullError:
+        tri = Delaunay(pts, qhull_options="QJ")
+    indptr, indices = tri.vertex_neighbor_vertices
     i = np.repeat(np.arange(n, dtype=np.int64), np.diff(indptr))
     j = indices.astype(np.int64)
     return np.column_stack([i, j])[i < j]

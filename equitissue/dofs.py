@@ -19,6 +19,8 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import scipy.linalg
 import scipy.sparse as sp
@@ -27,7 +29,7 @@ from scipy.sparse.csgraph import connected_components
 from .assembly import POSITION, ROTATION
 from .errors import NoEquilibriumError
 
-__all__ = ["free_unknowns", "is_planar", "rigid_modes", "zero_mode_pins"]
+__all__ = ["SoftRotation", "free_unknowns", "is_planar", "rigid_modes", "rotation_stiffness", "zero_mode_pins"]
 
 _PLANAR_TOL = 1e-12
 
@@ -95,16 +97,35 @@ def rigid_modes(positions: np.ndarray, planar: bool, center: np.ndarray | None =
     return V
 
 
-def zero_mode_pins(tissue, loads, planar: bool, free: np.ndarray) -> np.ndarray:
+@dataclass
+class SoftRotation:
+    """Rigid rotations of a loaded component that only the loads stiffen.
+
+    At a state without internal stress (e.g. the stress-free start) the
+    stiffness matrix is singular along them; the Newton solver then pins
+    ``dofs`` for that iteration (:func:`rotation_stiffness`).
+    """
+
+    members: np.ndarray
+    dofs: np.ndarray  # flat indices (particle * b + component) to pin
+    axes: np.ndarray  # (3, k) rotation axes (planar: e_z)
+
+
+def zero_mode_pins(tissue, loads, planar: bool, free: np.ndarray) -> tuple[np.ndarray, list[SoftRotation]]:
     """Unknowns to pin so that the stiffness matrix has no rigid-body zero modes.
 
-    Returns a boolean (N, b) mask of pinned unknowns (a subset of ``free``).
+    Returns
+    -------
+    pins : ndarray (N, b) of bool
+        Pinned unknowns (a subset of ``free``).
+    soft : list of SoftRotation
+        Rotations of loaded components that are stiffened only by the loads.
 
     Raises
     ------
     NoEquilibriumError
-        If a component free to translate carries a net external force, or an
-        isolated particle free to rotate carries an external torque.
+        If a component free to translate carries a net external force, or a
+        particle free to rotate, with nothing resisting it, carries a torque.
     """
     n = tissue.n_particles
     b = free.shape[1]
@@ -115,39 +136,67 @@ def zero_mode_pins(tissue, loads, planar: bool, free: np.ndarray) -> np.ndarray:
     forces = np.zeros((n, 3)) if loads is None else loads.forces
     torques = np.zeros((n, 3)) if loads is None else loads.torques
     anchored = np.zeros(n, bool) if loads is None else loads.anchor_stiffness > 0
-    ext_f = forces[:, POSITION[b]]
-    ext_m = torques[:, ROTATION[b]]
+    load = np.concatenate([forces[:, POSITION[b]], torques[:, ROTATION[b]]], axis=1)
     scale = max(np.abs(forces).sum(), np.abs(torques).sum(), 1e-300)
     order = np.argsort(label, kind="stable")
     bounds = np.searchsorted(label[order], np.arange(n_comp + 1))
     loaded = np.any(forces != 0, axis=1) | np.any(torques != 0, axis=1)
     comp_loaded = np.bincount(label, loaded, n_comp) > 0
+    soft = []
     for comp in range(n_comp):
         members = order[bounds[comp]:bounds[comp + 1]]
         V = rigid_modes(tissue.positions[members], planar)  # (m, b, k)
-        if comp_loaded[comp]:
-            V = _unloaded_rotations(V, forces[members], p)
         mask = free[members] & ~pins[members]  # (m, b)
         mask[:, :p] &= ~anchored[members, None]  # anchors hold translations
-        Vm = V * mask[:, :, None]
-        # Rigid modes compatible with the constraints: null space of the
-        # rows the constraints remove.
-        fixed_rows = V[~mask]  # (n_fixed, k)
-        if len(fixed_rows):
-            w, vecs = np.linalg.eigh(fixed_rows.T @ fixed_rows)
-            basis = vecs[:, w <= 1e-12 * max(w.max(), 1.0)]
-        else:
-            basis = np.eye(V.shape[2])
-        if basis.shape[1] == 0:
-            continue
-        modes = np.einsum("mbk,kj->mbj", Vm, basis).reshape(-1, basis.shape[1])
-        _check_balanced(modes, ext_f[members], ext_m[members], p, scale, comp, members)
-        # Pivoted QR picks a well-conditioned set of unknowns to pin.
-        _, _, piv = scipy.linalg.qr(modes.T, mode="economic", pivoting=True)
-        chosen = piv[: basis.shape[1]]
+        hard = _unloaded_rotations(V, forces[members], p) if comp_loaded[comp] else V
+        chosen, modes = _pin_modes(hard, mask)
+        if modes is not None:
+            where = f"connected component {comp} (particles {members[:5].tolist()}{'...' if len(members) > 5 else ''})"
+            _check_balanced(modes, load[members].reshape(-1), scale, where)
         rows, cols = np.divmod(chosen, b)
         pins[members[rows], cols] = True
-    return pins
+        if comp_loaded[comp]:
+            mask[rows, cols] = False
+            chosen, modes = _pin_modes(V, mask)
+            if len(chosen):
+                axes = np.array([[0.0], [0.0], [1.0]]) if planar else _rotation_axes(modes, V, mask, p)
+                soft.append(SoftRotation(members, members[chosen // b] * b + chosen % b, axes))
+    return pins, soft
+
+
+def _pin_modes(V: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+    """Rigid modes ``V`` (m, b, k) compatible with ``mask`` (free unknowns), and
+    a well-conditioned set of unknowns (flat indices into (m, b)) whose
+    pinning removes them (pivoted QR)."""
+    fixed_rows = V[~mask]  # (n_fixed, k)
+    if len(fixed_rows):
+        w, vecs = np.linalg.eigh(fixed_rows.T @ fixed_rows)
+        basis = vecs[:, w <= 1e-12 * max(w.max(), 1.0)]
+    else:
+        basis = np.eye(V.shape[2])
+    if basis.shape[1] == 0:
+        return np.zeros(0, dtype=np.int64), None
+    modes = np.einsum("mbk,kj->mbj", V * mask[:, :, None], basis).reshape(-1, basis.shape[1])
+    _, _, piv = scipy.linalg.qr(modes.T, mode="economic", pivoting=True)
+    return piv[: basis.shape[1]], modes
+
+
+def _rotation_axes(modes: np.ndarray, V: np.ndarray, mask: np.ndarray, p: int) -> np.ndarray:
+    """Orthonormal rotation axes spanned by the remaining modes (3, k)."""
+    coeff, *_ = np.linalg.lstsq((V * mask[:, :, None]).reshape(-1, V.shape[2]), modes, rcond=None)
+    q, _ = np.linalg.qr(coeff[p:])
+    return q
+
+
+def rotation_stiffness(positions: np.ndarray, generalized_forces: np.ndarray, axes: np.ndarray) -> float:
+    """Stiffness of rigid rotations about ``axes`` from forces ``F_i``: the
+    curvature of ``-sum F_i . r_i`` along ``exp(a [w]x)`` about the centroid,
+    ``w^T S w`` with ``S = sum (F.r) I - sym(r F^T)``; returns the largest
+    magnitude over the axes (Frobenius norm of the projected S)."""
+    r = positions - positions.mean(axis=0)
+    C = np.einsum("ni,nj->ij", r, generalized_forces)
+    S = np.trace(C) * np.eye(3) - 0.5 * (C + C.T)
+    return float(np.linalg.norm(axes.T @ S @ axes))
 
 
 def _unloaded_rotations(V: np.ndarray, forces: np.ndarray, p: int) -> np.ndarray:
@@ -193,13 +242,11 @@ def _floppy_rotations(tissue, loads, free, p) -> np.ndarray:
     return pins
 
 
-def _check_balanced(modes, ext_f, ext_m, p, scale, comp, members) -> None:
-    load = np.concatenate([ext_f, ext_m], axis=1).reshape(-1)
+def _check_balanced(modes: np.ndarray, load: np.ndarray, scale: float, where: str) -> None:
     work = modes.T @ load
     if np.abs(work).max() > 1e-10 * scale:
         raise NoEquilibriumError(
-            f"no equilibrium: connected component {comp} (particles {members[:5].tolist()}"
-            f"{'...' if len(members) > 5 else ''}) is free to move but carries a net external "
+            f"no equilibrium: {where} is free to move but carries a net external "
             f"force/torque {np.abs(work).max():.3g} along a free rigid-body mode; anchor or fix it, "
             "or balance the loads"
         )

@@ -27,7 +27,6 @@ import numpy as np
 from . import dofs
 from .assembly import POSITION, ROTATION, DofLayout
 from .errors import EquitissueError
-from .forces import energy as total_energy
 from .forces import forces as paper_forces
 from .geometry import expmap
 from .linsolve import FactorizationError, make_solver
@@ -67,7 +66,7 @@ class _Problem:
         self.twist = (not planar) and bool(np.any(tissue.k2 > 0))
         with clock("setup"):
             self.user_free = dofs.free_unknowns(loads, tissue.n_particles, planar)
-            pins = dofs.zero_mode_pins(tissue, loads, planar, self.user_free)
+            pins, self.soft = dofs.zero_mode_pins(tissue, loads, planar, self.user_free)
             self.pins = pins
             unknowns = self.user_free & ~pins
             self.solver = make_solver(linear_solver, int(unknowns.sum()))
@@ -90,6 +89,25 @@ class _Problem:
             dr = self.tissue.positions - self.loads.anchor_points
             G[:, : self.p] += self.k0[:, None] * dr[:, self.pos]
         return G
+
+    def soft_clamps(self, g_local: np.ndarray) -> np.ndarray:
+        """Free-unknown indices of soft rotations to hold for this iteration:
+        those whose internal-stress stiffness is still far below the loads'
+        (see :class:`equitissue.dofs.SoftRotation`)."""
+        if not self.soft:
+            return np.zeros(0, dtype=np.int64)
+        G = self.layout.gradient(g_local)
+        g3 = np.zeros((len(G), 3))
+        g3[:, self.pos] = G[:, : self.p]
+        out = []
+        for group in self.soft:
+            r = self.tissue.positions[group.members]
+            internal = dofs.rotation_stiffness(r, g3[group.members], group.axes)
+            load = dofs.rotation_stiffness(r, self.loads.forces[group.members], group.axes)
+            if internal < 0.1 * load:
+                idx = self.layout.index[group.dofs]
+                out.append(idx[idx >= 0])
+        return np.concatenate(out) if out else np.zeros(0, dtype=np.int64)
 
     def residual(self, G: np.ndarray) -> float:
         """Max over particles of |F_i| and |M_i| after constraints."""
@@ -121,7 +139,7 @@ class _Problem:
 
 
 def _direction(prob: _Problem, H: np.ndarray, g: np.ndarray, rtol: float, start: str,
-               clock: _Clock, stats: dict) -> tuple[np.ndarray, str]:
+               clock: _Clock, stats: dict, clamp: np.ndarray) -> tuple[np.ndarray, str]:
     """Newton direction, with the descent fallbacks of the module docstring."""
     ladder = ["exact", "projected", "damped"]
     ladder = ladder[ladder.index(start):]
@@ -134,7 +152,7 @@ def _direction(prob: _Problem, H: np.ndarray, g: np.ndarray, rtol: float, start:
             with clock("projection"):
                 Hp = project_psd(H)
         with clock("assembly"):
-            K = prob.layout.matrix(H if mode == "exact" else Hp, prob.anchor_diag)
+            K = prob.layout.matrix(H if mode == "exact" else Hp, prob.anchor_diag, clamp)
         shifts = [0.0] if mode != "damped" else [s * float(np.abs(K.diagonal()).mean()) for s in
                                                  (1e-10, 1e-8, 1e-6, 1e-4, 1e-2)]
         for shift in shifts:
@@ -156,28 +174,30 @@ def _direction(prob: _Problem, H: np.ndarray, g: np.ndarray, rtol: float, start:
 
 def _line_search(prob: _Problem, P0, R0, step_blocks, slope: float, pi0: float, res0: float,
                  clock: _Clock, stats: dict, c1: float = 1e-4, max_trials: int = 40):
-    """Backtracking (Armijo) on Pi; below Pi's rounding noise, accept a step
-    that lowers the residual. Returns (alpha, accepted)."""
+    """Backtracking (Armijo) on Pi; where Pi's rounding noise hides the
+    predicted decrease, accept a step that lowers the residual instead.
+
+    Returns ``(alpha, terms)``: the accepted step length and the link terms
+    (energy and gradient) there, or ``(0.0, None)`` with the state restored.
+    """
     torque_work = prob.torque_work(step_blocks)
-    noise = 1e3 * _EPS * max(abs(pi0), 1.0) + 1e3 * _EPS * np.abs(prob.tissue.rest_length).sum() * 0
+    noise = 1e3 * _EPS * max(abs(pi0), 1.0)
     alpha = 1.0
     with clock("line_search"):
         for _ in range(max_trials):
             prob.move(P0, R0, step_blocks, alpha)
             stats["line_search_trials"] += 1
-            e = link_terms(prob.tissue, planar=prob.planar, twist=prob.twist, order=0).energy.sum()
-            pi = prob.potential(float(e)) - alpha * torque_work
+            terms = link_terms(prob.tissue, planar=prob.planar, twist=prob.twist, order=1)
+            pi = prob.potential(float(terms.energy.sum())) - alpha * torque_work
             if np.isfinite(pi):
-                if alpha * abs(slope) > noise and pi <= pi0 + c1 * alpha * slope:
-                    return alpha, True
-                if alpha * abs(slope) <= noise and abs(pi - pi0) <= 10 * noise:
-                    # Pi cannot resolve this step: judge it by the residual.
-                    terms = link_terms(prob.tissue, planar=prob.planar, twist=prob.twist, order=1)
-                    if prob.residual(prob.gradient(terms.g)) < res0:
-                        return alpha, True
+                if alpha * abs(slope) > noise:
+                    if pi <= pi0 + c1 * alpha * slope:
+                        return alpha, terms
+                elif abs(pi - pi0) <= 10 * noise and prob.residual(prob.gradient(terms.g)) < res0:
+                    return alpha, terms  # Pi cannot resolve this step: the residual fell
             alpha *= 0.5
     prob.move(P0, R0, step_blocks, 0.0)
-    return 0.0, False
+    return 0.0, None
 
 
 def newton(
@@ -207,15 +227,15 @@ def newton(
     work = tissue.copy()
     prob = _Problem(work, loads, use_planar, linear_solver, clock)
     stats = dict(factorizations=0, failed_factorizations=0, projected_steps=0, damped_steps=0,
-                 line_search_trials=0)
+                 line_search_trials=0, soft_rotation_clamps=0)
     history: list[float] = []
     reason, message = Reason.DIVERGED_MAX_ITER, f"reached max_iter = {max_iter}"
     res0 = None
     it = 0
+    with clock("kernels"):
+        terms = link_terms(work, planar=use_planar, twist=prob.twist, order=1)
     for it in range(max_iter + 1):
-        with clock("kernels"):
-            terms = link_terms(work, planar=use_planar, twist=prob.twist, order=2)
-            G = prob.gradient(terms.g)
+        G = prob.gradient(terms.g)
         res = prob.residual(G)
         history.append(res)
         res0 = res if res0 is None else res0
@@ -233,14 +253,21 @@ def newton(
         if max_time is not None and time.perf_counter() - t_start > max_time:
             reason, message = Reason.DIVERGED_MAX_TIME, f"exceeded max_time = {max_time} s"
             break
+        with clock("kernels"):
+            terms = link_terms(work, planar=use_planar, twist=prob.twist, order=2)
         g = prob.layout.restrict(G)
+        clamp = prob.soft_clamps(terms.g)
+        if len(clamp):
+            g = g.copy()
+            g[clamp] = 0.0
+            stats["soft_rotation_clamps"] += 1
         rtol = float(np.clip(1e-2 * res / max(res0, 1e-300), 1e-12, 1e-4))
         P0, R0 = work.positions.copy(), work.orientations.copy()
         pi0 = prob.potential(float(terms.energy.sum()))
-        accepted = False
+        trial = None
         for start in ([hessian] if hessian == "projected" else ["exact", "projected"]):
             try:
-                step, _ = _direction(prob, terms.H, g, rtol, start, clock, stats)
+                step, _ = _direction(prob, terms.H, g, rtol, start, clock, stats, clamp)
             except FactorizationError as exc:
                 reason, message = Reason.DIVERGED_LINEAR_SOLVE, str(exc)
                 break
@@ -248,11 +275,11 @@ def newton(
             rot = np.sqrt((blocks[:, prob.p :] ** 2).sum(axis=1)).max(initial=0.0)
             if rot > max_rotation:
                 blocks *= max_rotation / rot
-            alpha, accepted = _line_search(prob, P0, R0, blocks, float(g @ prob.layout.restrict(blocks)),
-                                           pi0, res, clock, stats)
-            if accepted:
+            _, trial = _line_search(prob, P0, R0, blocks, float(g @ prob.layout.restrict(blocks)),
+                                    pi0, res, clock, stats)
+            if trial is not None:
                 break
-        if not accepted:
+        if trial is None:
             if reason is not Reason.DIVERGED_LINEAR_SOLVE:
                 floor = res < 1e6 * _EPS * max(1.0, float(np.abs(terms.g).max(initial=0.0)))
                 if floor:
@@ -263,10 +290,12 @@ def newton(
                     reason = Reason.DIVERGED_LINE_SEARCH
                     message = f"line search found no decrease of Pi at residual {res:.3e}"
             break
-    return _result(tissue, work, loads, prob, reason, message, it, history, clock, stats, t_start, tol)
+        terms = trial
+    pi = prob.potential(float(terms.energy.sum()))
+    return _result(tissue, work, loads, prob, reason, message, it, history, clock, stats, t_start, tol, pi)
 
 
-def _result(tissue, work, loads, prob, reason, message, it, history, clock, stats, t_start, tol):
+def _result(tissue, work, loads, prob, reason, message, it, history, clock, stats, t_start, tol, pi):
     F_net, M_net = paper_forces(work, loads, constrained=False)
     F_c = F_net * loads.free_translation
     M_c = M_net * loads.free_rotation
@@ -296,7 +325,7 @@ def _result(tissue, work, loads, prob, reason, message, it, history, clock, stat
         dofs=prob.layout.n_free,
         reactions=reactions,
         reaction_torques=reaction_torques,
-        energy=total_energy(work, loads),
+        energy=pi,
         wall_time=time.perf_counter() - t_start,
         timings=dict(clock.timings),
         method="newton",

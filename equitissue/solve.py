@@ -8,7 +8,7 @@ from .newton import newton
 from .relax import rk4
 from .result import Equilibrium
 
-__all__ = ["equilibrate"]
+__all__ = ["equilibrate", "stiffness_matrix"]
 
 
 def equilibrate(
@@ -87,3 +87,36 @@ def equilibrate(
     if raise_on_failure and not result.converged:
         raise ConvergenceError(f"{method} did not converge: {result.message}", result)
     return result
+
+
+def stiffness_matrix(tissue, loads: Loads | None = None, *, planar: bool | None = None,
+                     triangle: str = "full"):
+    """The Hessian of ``Pi`` at the current state, assembled (CSC).
+
+    Unknowns per particle: ``(x, y, theta_z)`` when planar (detected if
+    ``planar`` is None), else ``(x, y, z, theta_x, theta_y, theta_z)``, in
+    particle order, with the unknowns fixed by ``loads`` removed (no zero-mode
+    pinning). Useful for normal modes and for benchmarking the linear solvers.
+
+    Returns
+    -------
+    K : scipy.sparse.csc_matrix
+    free : ndarray (N, b) of bool
+        Which unknowns the rows and columns correspond to.
+    """
+    import numpy as np
+
+    from . import dofs
+    from .assembly import DofLayout
+    from .model import link_terms
+
+    loads = Loads(tissue) if loads is None else loads
+    use_planar = dofs.is_planar(tissue, loads) if planar is None else planar
+    free = dofs.free_unknowns(loads, tissue.n_particles, use_planar)
+    layout = DofLayout(tissue.n_particles, tissue.links, use_planar, free, triangle)
+    terms = link_terms(tissue, planar=use_planar, twist=bool(np.any(tissue.k2 > 0)), order=2)
+    diag = None
+    if loads.has_anchors:
+        diag = np.zeros(free.shape)
+        diag[:, : 2 if use_planar else 3] = loads.anchor_stiffness[:, None]
+    return layout.matrix(terms.H, diag), free
