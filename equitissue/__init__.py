@@ -19,6 +19,7 @@ from .errors import (
 )
 from .forces import energy, forces, link_energies, link_forces
 from .loads import Loads
+from .newton import Workspace
 from .result import Equilibrium, Reason
 from .scenes import force_unit
 from .solve import equilibrate, stiffness_matrix
@@ -36,6 +37,7 @@ __all__ = [
     "Reason",
     "NoEquilibriumError",
     "Tissue",
+    "Workspace",
     "__version__",
     "energy",
     "equilibrate",

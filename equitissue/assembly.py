@@ -52,13 +52,21 @@ class DofLayout:
     triangle : {"full", "lower"}
         Assemble the whole symmetric matrix or only its lower triangle
         (CHOLMOD reads only the lower triangle).
+    pattern_links : ndarray (P, 2), optional
+        A superset of ``links`` to build the sparsity pattern on (e.g. every
+        candidate pair of a plasticity run): absent links contribute zeros, so
+        the pattern, and with it CHOLMOD's symbolic analysis, survives link
+        insertions and removals (:meth:`bind`).
     """
 
     def __init__(self, n_particles: int, links: np.ndarray, planar: bool, free: np.ndarray,
-                 triangle: str = "full") -> None:
+                 triangle: str = "full", pattern_links: np.ndarray | None = None) -> None:
         b = 3 if planar else 6
         self.b, self.planar, self.triangle = b, planar, triangle
         self.n_particles = n_particles
+        self.pattern_links = np.asarray(links if pattern_links is None else pattern_links, dtype=np.int64)
+        self._pattern_keys = None
+        self.slot = None
         self.links = links
         self.free = np.asarray(free, bool).reshape(n_particles, b)
         flat = self.free.ravel()
@@ -77,10 +85,40 @@ class DofLayout:
         self.sAA = self.sA[r] * self.sA[c]
         self.sBB = self.sB[r] * self.sB[c]
         self.sAB = self.sA[r] * self.sB[c]
+        self._build_pattern()
+        self.bind(links)
+
+    def bind(self, links: np.ndarray) -> None:
+        """Use this layout for the links ``links`` (a subset of the pattern links).
+
+        Raises
+        ------
+        KeyError
+            If a link is not in the pattern (the caller must rebuild the layout).
+        """
+        links = np.asarray(links, dtype=np.int64)
+        b, n = self.b, self.n_particles
+        if links is self.pattern_links or (len(links) == len(self.pattern_links)
+                                           and np.array_equal(links, self.pattern_links)):
+            self.slot = None
+        else:
+            if self._pattern_keys is None:
+                pl = self.pattern_links
+                keys = np.minimum(pl[:, 0], pl[:, 1]) * n + np.maximum(pl[:, 0], pl[:, 1])
+                self._pattern_order = np.argsort(keys)
+                self._pattern_keys = keys[self._pattern_order]
+            keys = np.minimum(links[:, 0], links[:, 1]) * n + np.maximum(links[:, 0], links[:, 1])
+            at = np.searchsorted(self._pattern_keys, keys).clip(0, len(self._pattern_keys) - 1)
+            missing = self._pattern_keys[at] != keys if len(keys) else np.zeros(0, bool)
+            if missing.any():
+                raise KeyError(f"link {int(np.flatnonzero(missing)[0])} is not in the sparsity pattern")
+            self.slot = self._pattern_order[at]
+            # links stored the other way round in the pattern get transposed blocks
+            self.flipped = self.pattern_links[self.slot, 0] != links[:, 0]
+        self.links = links
         self._diag_keys = np.concatenate(
             [(links[:, 0:1] * b * b + np.arange(b * b)).ravel(), (links[:, 1:2] * b * b + np.arange(b * b)).ravel()]
         )
-        self._build_pattern()
 
     # -------------------------------------------------------------- pattern
     def _build_pattern(self) -> None:
@@ -89,8 +127,8 @@ class DofLayout:
         each block's ``b x b`` entries are placed at their computed CSC
         positions, then eliminated unknowns (and, for ``"lower"``, the upper
         triangle) are dropped in order."""
-        b, n, L = self.b, self.n_particles, len(self.links)
-        a, c = self.links[:, 0], self.links[:, 1]
+        b, n, L = self.b, self.n_particles, len(self.pattern_links)
+        a, c = self.pattern_links[:, 0], self.pattern_links[:, 1]
         # Blocks: diagonal (i, i) -> values [i*b*b ...]; (A, B) -> AB values;
         # (B, A) -> AB values transposed.
         brow = np.concatenate([np.arange(n), a, c])
@@ -166,7 +204,14 @@ class DofLayout:
         diag = np.bincount(self._diag_keys, np.concatenate([blockA.ravel(), blockB.ravel()]), n * b * b)
         if diagonal is not None:
             diag.reshape(n, b, b)[:, np.arange(b), np.arange(b)] += diagonal
-        values = np.concatenate([diag, (Hf[:, self.hAB] * self.sAB).ravel()])
+        ab = Hf[:, self.hAB] * self.sAB
+        if self.slot is not None:
+            if self.flipped.any():
+                ab[self.flipped] = ab[self.flipped].reshape(-1, b, b).transpose(0, 2, 1).reshape(-1, b * b)
+            full = np.zeros((len(self.pattern_links), b * b))
+            full[self.slot] = ab
+            ab = full
+        values = np.concatenate([diag, ab.ravel()])
         data = values[self.gather]
         if clamp is not None and len(clamp):
             cols = np.repeat(np.arange(self.n_free), np.diff(self.indptr))

@@ -29,12 +29,12 @@ from .assembly import POSITION, ROTATION, DofLayout
 from .errors import EquitissueError
 from .forces import forces as paper_forces
 from .geometry import expmap
-from .linsolve import FactorizationError, make_solver
+from .linsolve import FactorizationError, choose_solver, make_solver
 from .loads import Loads
 from .model import link_terms, project_psd
 from .result import Equilibrium, Reason
 
-__all__ = ["newton"]
+__all__ = ["Workspace", "newton"]
 
 _EPS = np.finfo(float).eps
 
@@ -52,10 +52,61 @@ class _Clock:
             self.timings[phase] = self.timings.get(phase, 0.0) + time.perf_counter() - t0
 
 
+class Workspace:
+    """Solver state reused across :func:`equitissue.equilibrate` calls.
+
+    Holds the sparsity pattern, scatter map and linear solver (with CHOLMOD's
+    symbolic analysis) of the last solve. A later solve with the same
+    particles, unknowns and solver reuses them; with ``pattern_links`` (a
+    superset of the links, e.g. every candidate pair of a plasticity run)
+    they also survive link insertions and removals, absent links
+    contributing zeros. Zero-mode pins are applied by clamping rows and
+    columns, so they do not change the pattern either.
+
+    Parameters
+    ----------
+    pattern_links : ndarray (P, 2), optional
+        Links to build the pattern on; default the tissue's own links.
+
+    Attributes
+    ----------
+    builds, reuses : int
+        How often a pattern was built / reused.
+    """
+
+    def __init__(self, pattern_links: np.ndarray | None = None) -> None:
+        self.pattern_links = None if pattern_links is None else np.asarray(pattern_links, dtype=np.int64)
+        self.layout: DofLayout | None = None
+        self.solver = None
+        self._key = None
+        self.builds = 0
+        self.reuses = 0
+
+    def prepare(self, tissue, planar: bool, free: np.ndarray, linear_solver: str):
+        """Layout and solver for this tissue and set of unknowns."""
+        name = linear_solver if linear_solver != "auto" else choose_solver(int(free.sum()))
+        own = None if self.pattern_links is not None else hash(tissue.links.tobytes())
+        key = (tissue.n_particles, planar, free.tobytes(), name, own)
+        if key == self._key:
+            try:
+                self.layout.bind(tissue.links)
+                self.reuses += 1
+                return self.layout, self.solver
+            except KeyError:
+                pass
+        self.solver = make_solver(name, int(free.sum()))
+        self.layout = DofLayout(tissue.n_particles, tissue.links, planar, free, self.solver.triangle,
+                                pattern_links=self.pattern_links)
+        self._key = key
+        self.builds += 1
+        return self.layout, self.solver
+
+
 class _Problem:
     """Everything fixed during one solve: scene, layout, solver, loads as blocks."""
 
-    def __init__(self, tissue, loads: Loads, planar: bool, linear_solver: str, clock: _Clock) -> None:
+    def __init__(self, tissue, loads: Loads, planar: bool, linear_solver: str, clock: _Clock,
+                 workspace: Workspace) -> None:
         self.tissue = tissue
         self.loads = loads
         self.planar = planar
@@ -66,11 +117,9 @@ class _Problem:
         self.twist = (not planar) and bool(np.any(tissue.k2 > 0))
         with clock("setup"):
             self.user_free = dofs.free_unknowns(loads, tissue.n_particles, planar)
-            pins, self.soft = dofs.zero_mode_pins(tissue, loads, planar, self.user_free)
-            self.pins = pins
-            unknowns = self.user_free & ~pins
-            self.solver = make_solver(linear_solver, int(unknowns.sum()))
-            self.layout = DofLayout(tissue.n_particles, tissue.links, planar, unknowns, self.solver.triangle)
+            self.pins, self.soft = dofs.zero_mode_pins(tissue, loads, planar, self.user_free)
+            self.layout, self.solver = workspace.prepare(tissue, planar, self.user_free, linear_solver)
+            self.pin_index = self.layout.index[np.flatnonzero(self.pins.ravel())]
         n = tissue.n_particles
         self.ext = np.zeros((n, self.b))
         self.ext[:, : self.p] = loads.forces[:, self.pos]
@@ -212,6 +261,7 @@ def newton(
     max_rotation: float = 1.0,
     max_time: float | None = None,
     callback=None,
+    workspace: Workspace | None = None,
 ) -> Equilibrium:
     """Minimise ``Pi`` by Newton's method; see :func:`equitissue.equilibrate`."""
     t_start = time.perf_counter()
@@ -225,7 +275,7 @@ def newton(
         raise EquitissueError("planar=True but the scene is not planar (z, t_z, n or loads out of plane)")
     use_planar = detected if planar is None else bool(planar)
     work = tissue.copy()
-    prob = _Problem(work, loads, use_planar, linear_solver, clock)
+    prob = _Problem(work, loads, use_planar, linear_solver, clock, Workspace() if workspace is None else workspace)
     stats = dict(factorizations=0, failed_factorizations=0, projected_steps=0, damped_steps=0,
                  line_search_trials=0, soft_rotation_clamps=0)
     history: list[float] = []
@@ -256,11 +306,10 @@ def newton(
         with clock("kernels"):
             terms = link_terms(work, planar=use_planar, twist=prob.twist, order=2)
         g = prob.layout.restrict(G)
-        clamp = prob.soft_clamps(terms.g)
-        if len(clamp):
-            g = g.copy()
-            g[clamp] = 0.0
-            stats["soft_rotation_clamps"] += 1
+        soft = prob.soft_clamps(terms.g)
+        stats["soft_rotation_clamps"] += bool(len(soft))
+        clamp = np.concatenate([prob.pin_index, soft])
+        g[clamp] = 0.0
         rtol = float(np.clip(1e-2 * res / max(res0, 1e-300), 1e-12, 1e-4))
         P0, R0 = work.positions.copy(), work.orientations.copy()
         pi0 = prob.potential(float(terms.energy.sum()))
@@ -322,7 +371,7 @@ def _result(tissue, work, loads, prob, reason, message, it, history, clock, stat
         iterations=it,
         residual=residual,
         history=np.array(history),
-        dofs=prob.layout.n_free,
+        dofs=prob.layout.n_free - len(prob.pin_index),
         reactions=reactions,
         reaction_torques=reaction_torques,
         energy=pi,

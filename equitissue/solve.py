@@ -56,7 +56,8 @@ def equilibrate(
     **options
         Newton: ``planar`` (None = detect, False = force the 6N solve),
         ``hessian`` ("exact" or "projected"), ``max_rotation`` (rad per
-        step), ``max_time`` (s). RK4: ``dt``, ``max_steps``, ``max_time``,
+        step), ``max_time`` (s), ``workspace`` (a :class:`Workspace` that keeps
+        the sparsity pattern and symbolic factorisation between calls). RK4: ``dt``, ``max_steps``, ``max_time``,
         ``record_every``.
 
     Returns

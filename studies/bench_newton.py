@@ -55,6 +55,14 @@ def refactor_time(K, repeat: int = 9) -> float:
     return best_of(lambda: factor.cholesky_inplace(lower, beta=beta), repeat)
 
 
+def shape_difference(P, Q) -> float:
+    """Max position difference after the best rigid alignment of Q onto P (Kabsch)."""
+    p, q = P - P.mean(0), Q - Q.mean(0)
+    U, _, Vt = np.linalg.svd(q.T @ p)
+    D = np.diag([1, 1, np.sign(np.linalg.det(U @ Vt))])
+    return float(np.abs(q @ (U @ D @ Vt) - p).max())
+
+
 def loaded_sheet(n: int, seed: int = 0):
     sheet = et.random_sheet(n, seed=seed, k1=0.01, k2=0.01, k3=1.0)
     return sheet, et.scenes.uniaxial(sheet, et.force_unit(sheet))
@@ -96,6 +104,8 @@ def bench_newton(n: int = 1100, rk4_budget: float = 1800.0) -> dict:
           f"{t_refactor * 1e3:.2f} ms; Newton = {ratio:.1f} refactorisations (goal <= 8)")
     print("         phases: " + ", ".join(f"{k} {v * 1e3:.1f} ms" for k, v in best.timings.items()))
     print(f"         residual history: {' '.join(f'{h:.1e}' for h in best.history)}")
+    if rk4_budget <= 0:
+        return dict(n=n, newton_s=best.wall_time, iterations=best.iterations, refactor_s=t_refactor, ratio=ratio)
     rk4 = et.equilibrate(sheet, loads, method="rk4", tol=1e-6, max_steps=10**9, max_time=rk4_budget,
                          record_every=1000)
     newton6 = min((et.equilibrate(sheet, loads, tol=1e-6) for _ in range(5)), key=lambda r: r.wall_time)
@@ -104,8 +114,8 @@ def bench_newton(n: int = 1100, rk4_budget: float = 1800.0) -> dict:
     print(f"[newton] RK4 (dt={rk4.stats['dt']:.3g}) to tol 1e-6: {rk4.iterations} steps, {rk4.wall_time:.1f} s, "
           f"residual {rk4.residual:.2e}; Newton to 1e-6: {newton6.wall_time * 1e3:.1f} ms; "
           f"speed-up {speedup:.0f}x (goal >= 1000x){verdict}")
-    dx = np.abs(rk4.tissue.positions - best.tissue.positions).max()
-    print(f"         max |r_rk4 - r_newton| = {dx:.2e}")
+    dx = shape_difference(best.tissue.positions, rk4.tissue.positions)
+    print(f"         max |r_rk4 - r_newton| after rigid alignment (free sample) = {dx:.2e}")
     return dict(n=n, newton_s=best.wall_time, iterations=best.iterations, refactor_s=t_refactor, ratio=ratio,
                 rk4_s=rk4.wall_time, rk4_steps=rk4.iterations, rk4_converged=rk4.converged,
                 newton_1e6_s=newton6.wall_time, speedup=speedup)
@@ -139,7 +149,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("what", nargs="?", default="all", choices=["kernels", "newton", "large", "all", "_large"])
     parser.add_argument("--n", type=int, default=None)
-    parser.add_argument("--rk4-budget", type=float, default=1800.0, help="wall seconds allowed for RK4")
+    parser.add_argument("--rk4-budget", type=float, default=1800.0, help="wall seconds allowed for RK4 (0: skip RK4)")
     args = parser.parse_args()
     if args.what == "_large":
         _large_child(args.n)

@@ -69,3 +69,19 @@ def test_clamp_keeps_pattern_and_decouples():
     D = K1.toarray()
     for i in (3, 7):
         assert np.count_nonzero(D[i]) == 1 and np.count_nonzero(D[:, i]) == 1 and D[i, i] > 0
+
+
+def test_pattern_superset_gives_same_matrix():
+    """A layout built on a superset of links (absent ones zero) assembles the
+    same matrix, also for links stored the other way round in the pattern."""
+    t = random_state(10, seed=6)
+    terms = link_terms(t, planar=False, twist=True, order=2)
+    free = np.ones((t.n_particles, 6), bool)
+    direct = DofLayout(t.n_particles, t.links, False, free).matrix(terms.H).toarray()
+    extra = np.array([[0, 9], [3, 8]])
+    extra = extra[[not any((e == l).all() or (e[::-1] == l).all() for l in t.links) for e in extra]]
+    pattern = np.concatenate([t.links[::-1, ::-1], extra])  # reversed order and orientation
+    layout = DofLayout(t.n_particles, t.links, False, free, pattern_links=pattern)
+    np.testing.assert_allclose(layout.matrix(terms.H).toarray(), direct, atol=1e-14)
+    with pytest.raises(KeyError):
+        layout.bind(np.array([[1, 1]]))

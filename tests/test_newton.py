@@ -209,3 +209,27 @@ def test_bad_loads_raise_clear_errors():
     other = sheet(31)
     with pytest.raises(et.InvalidLoadsError, match="built for"):
         et.equilibrate(other, et.Loads(t))
+
+
+def test_workspace_reuses_pattern_across_link_edits():
+    """With a pattern over a superset of links, the symbolic factorisation
+    survives link removal and insertion, and the answers equal fresh solves."""
+    t = sheet(80, seed=8, k1=0.05, k2=0.05)
+    loads = scenes.clamp(t)
+    t.rest_length = t.rest_length * 1.02
+    ws = et.Workspace(pattern_links=t.links.copy())
+    first = et.equilibrate(t, loads, workspace=ws)
+    edited = first.tissue.copy()
+    removed = edited.links[5].copy()
+    edited.remove_links([5])
+    again = et.equilibrate(edited, loads, workspace=ws)
+    fresh = et.equilibrate(edited, loads)
+    assert again.converged and fresh.converged
+    np.testing.assert_allclose(again.tissue.positions, fresh.tissue.positions, atol=1e-10)
+    edited = again.tissue.copy()
+    edited.add_links([removed])
+    third = et.equilibrate(edited, loads, workspace=ws)
+    assert third.converged and ws.builds == 1 and ws.reuses == 2
+    if HAVE_CHOLMOD:
+        assert ws.solver.analyses == 1
+    assert third.iterations <= 3  # warm start after a single-link change
