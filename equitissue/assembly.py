@@ -133,38 +133,36 @@ class DofLayout:
         # (B, A) -> AB values transposed.
         brow = np.concatenate([np.arange(n), a, c])
         bcol = np.concatenate([np.arange(n), c, a])
-        kind = np.concatenate([np.zeros(n, np.int8), np.ones(L, np.int8), np.full(L, 2, np.int8)])
+        transposed = np.concatenate([np.zeros(n + L, bool), np.ones(L, bool)])
         base = np.concatenate([np.arange(n) * b * b, n * b * b + np.arange(L) * b * b,
                                n * b * b + np.arange(L) * b * b])
-        order = np.lexsort((brow, bcol))
-        brow, bcol, kind, base = brow[order], bcol[order], kind[order], base[order]
-        bptr = np.concatenate([[0], np.cumsum(np.bincount(bcol, minlength=n))])
-        nb = np.diff(bptr)
-        k = np.arange(len(brow))
-        r = np.arange(b)
-        # position of entry (block k, column c, row r) in the unfiltered CSC order
-        pos = (bptr[bcol][:, None, None] * b * b + r[None, :, None] * nb[bcol][:, None, None] * b
-               + (k - bptr[bcol])[:, None, None] * b + r[None, None, :])
-        # source value index: block entry (row r, col c) stored row-major
-        rc = r[None, None, :] * b + r[None, :, None]  # [k, c, r] -> r*b + c
-        cr = r[None, :, None] * b + r[None, None, :]  # transposed
-        src = base[:, None, None] + np.where((kind == 2)[:, None, None], cr, rc)
-        rows = brow[:, None, None] * b + r[None, None, :] + 0 * r[None, :, None]
-        cols = bcol[:, None, None] * b + r[None, :, None] + 0 * r[None, None, :]
-        total = len(brow) * b * b
-        gather = np.empty(total, dtype=np.int64)
-        row_o = np.empty(total, dtype=np.int64)
-        col_o = np.empty(total, dtype=np.int64)
-        pos = pos.ravel()
-        gather[pos] = src.ravel()
-        row_o[pos] = rows.ravel()
-        col_o[pos] = cols.ravel()
-        ri, ci = self.index[row_o], self.index[col_o]
-        keep = (ri >= 0) & (ci >= 0)
         if self.triangle == "lower":
-            keep &= ri >= ci
-        self.gather = gather[keep]
-        ri, ci = ri[keep], ci[keep]
+            upper = brow < bcol
+            brow, bcol, transposed, base = brow[~upper], bcol[~upper], transposed[~upper], base[~upper]
+        order = np.argsort(bcol * n + brow)
+        brow, bcol, transposed, base = brow[order], bcol[order], transposed[order], base[order]
+        bptr = np.concatenate([[0], np.cumsum(np.bincount(bcol, minlength=n))])
+        first = bptr[bcol]
+        nb = (bptr[1:] - bptr[:-1])[bcol]
+        r = np.arange(b)
+        # CSC position of entry (block k, column c, row r) before elimination
+        pos = ((first * b * b + (np.arange(len(brow)) - first) * b)[:, None, None]
+               + r[None, :, None] * (nb * b)[:, None, None] + r[None, None, :])
+        rc = r[None, :] * b + r[:, None]  # [c, r] -> r*b + c (row-major block storage)
+        src = base[:, None, None] + np.where(transposed[:, None, None], rc.T[None], rc[None])
+        idx = self.index.reshape(n, b)
+        rows = np.broadcast_to(idx[brow][:, None, :], pos.shape)
+        cols = np.broadcast_to(idx[bcol][:, :, None], pos.shape)
+        keep = (rows >= 0) & (cols >= 0)
+        if self.triangle == "lower":
+            keep &= rows >= cols
+        total = pos.size
+        ordered = np.empty(total, dtype=np.int64)
+        ordered[pos.ravel()] = np.arange(total)
+        sel = ordered[keep.ravel()[ordered]]
+        self.gather = src.ravel()[sel]
+        ri = rows.ravel()[sel]
+        ci = cols.ravel()[sel]
         self.indices = ri.astype(np.int32 if self.n_free < 2**31 else np.int64)
         counts = np.bincount(ci, minlength=self.n_free)
         self.indptr = np.concatenate([[0], np.cumsum(counts)]).astype(self.indices.dtype)
@@ -214,14 +212,24 @@ class DofLayout:
         values = np.concatenate([diag, ab.ravel()])
         data = values[self.gather]
         if clamp is not None and len(clamp):
+            off, diag_at, all_diag = self._clamp_positions(clamp)
+            data[off] = 0.0
+            data[diag_at] = float(np.abs(data[all_diag]).mean())
+        return sp.csc_matrix((data, self.indices, self.indptr), shape=(self.n_free, self.n_free))
+
+    def _clamp_positions(self, clamp: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Data positions of clamped rows/columns, of their diagonal entries and
+        of all diagonal entries (cached for the last clamp set)."""
+        key = np.asarray(clamp).tobytes()
+        if getattr(self, "_clamp_key", None) != key:
             cols = np.repeat(np.arange(self.n_free), np.diff(self.indptr))
             hit = np.zeros(self.n_free, bool)
             hit[clamp] = True
             on = hit[self.indices] | hit[cols]
-            diag_mean = float(np.abs(data[self.indices == cols]).mean())
-            data[on] = 0.0
-            data[on & (self.indices == cols)] = diag_mean
-        return sp.csc_matrix((data, self.indices, self.indptr), shape=(self.n_free, self.n_free))
+            is_diag = self.indices == cols
+            self._clamp_cache = (np.flatnonzero(on), np.flatnonzero(on & is_diag), np.flatnonzero(is_diag))
+            self._clamp_key = key
+        return self._clamp_cache
 
     def restrict(self, blocks: np.ndarray) -> np.ndarray:
         """Free part of a per-particle array (N, b) as a vector (n_free,)."""

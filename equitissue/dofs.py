@@ -188,15 +188,18 @@ def _rotation_axes(modes: np.ndarray, V: np.ndarray, mask: np.ndarray, p: int) -
     return q
 
 
-def rotation_stiffness(positions: np.ndarray, generalized_forces: np.ndarray, axes: np.ndarray) -> float:
-    """Stiffness of rigid rotations about ``axes`` from forces ``F_i``: the
-    curvature of ``-sum F_i . r_i`` along ``exp(a [w]x)`` about the centroid,
-    ``w^T S w`` with ``S = sum (F.r) I - sym(r F^T)``; returns the largest
-    magnitude over the axes (Frobenius norm of the projected S)."""
+def rotation_stiffness(positions: np.ndarray, forces: np.ndarray, axes: np.ndarray) -> np.ndarray:
+    """Stiffness (k, k) of rigid rotations about ``axes`` (3, k) due to forces ``F_i``.
+
+    The curvature of ``-sum F_i . r_i`` along ``exp(a [w]x)`` about the
+    centroid is ``w^T S w`` with ``S = sum (F.r) I - sym(r F^T)``; returns
+    ``axes^T S axes``. With the internal gradient in place of ``F`` it is the
+    stiffness the internal stresses give the same rotations.
+    """
     r = positions - positions.mean(axis=0)
-    C = np.einsum("ni,nj->ij", r, generalized_forces)
+    C = np.einsum("ni,nj->ij", r, forces)
     S = np.trace(C) * np.eye(3) - 0.5 * (C + C.T)
-    return float(np.linalg.norm(axes.T @ S @ axes))
+    return axes.T @ S @ axes
 
 
 def _unloaded_rotations(V: np.ndarray, forces: np.ndarray, p: int) -> np.ndarray:

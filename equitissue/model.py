@@ -34,8 +34,20 @@ class LinkTerms:
 
 
 def _planar_vectors(tissue) -> tuple[np.ndarray, ...]:
-    d, tA, tB, _, _ = tissue.link_vectors()
-    return d[:, :2], tA[:, :2], tB[:, :2]
+    """In-plane ``d``, ``t_A``, ``t_B`` of a planar tissue, rotating the body
+    vectors by each particle's angle about z (cheaper than 3x3 products)."""
+    a, b = tissue.links[:, 0], tissue.links[:, 1]
+    pos = tissue.positions
+    d = pos[b, :2] - pos[a, :2]
+    R = tissue.orientations
+    c, s = R[:, 0, 0], R[:, 1, 0]
+    t0 = tissue.t0
+
+    def rotate(i, v):
+        ci, si = c[i], s[i]
+        return np.stack([ci * v[:, 0] - si * v[:, 1], si * v[:, 0] + ci * v[:, 1]], axis=1)
+
+    return d, rotate(a, t0[:, 0]), rotate(b, t0[:, 1])
 
 
 def link_terms(tissue, *, planar: bool, twist: bool = True, order: int = 2) -> LinkTerms:

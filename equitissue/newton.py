@@ -139,24 +139,36 @@ class _Problem:
             G[:, : self.p] += self.k0[:, None] * dr[:, self.pos]
         return G
 
-    def soft_clamps(self, g_local: np.ndarray) -> np.ndarray:
-        """Free-unknown indices of soft rotations to hold for this iteration:
-        those whose internal-stress stiffness is still far below the loads'
-        (see :class:`equitissue.dofs.SoftRotation`)."""
+    def soft_clamps(self, G: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+        """Soft rotations to treat specially in this iteration: those whose
+        internal-stress stiffness is still far below the loads' (at the
+        stress-free start the Hessian is singular along them; see
+        :class:`equitissue.dofs.SoftRotation`).
+
+        Returns a list of ``(clamp, rows, V, S)``: free-unknown indices to pin,
+        the free unknowns of the component, its rigid rotation modes there
+        (rows x k) and the load stiffness S (k x k) of those rotations.
+        """
         if not self.soft:
-            return np.zeros(0, dtype=np.int64)
-        G = self.layout.gradient(g_local)
-        g3 = np.zeros((len(G), 3))
-        g3[:, self.pos] = G[:, : self.p]
+            return []
+        g3 = np.zeros((len(G), 3))  # internal part of the gradient G of Pi
+        g3[:, self.pos] = G[:, : self.p] + self.ext[:, : self.p]
+        if self.loads.has_anchors:
+            g3 -= self.k0[:, None] * (self.tissue.positions - self.loads.anchor_points)
         out = []
         for group in self.soft:
             r = self.tissue.positions[group.members]
             internal = dofs.rotation_stiffness(r, g3[group.members], group.axes)
             load = dofs.rotation_stiffness(r, self.loads.forces[group.members], group.axes)
-            if internal < 0.1 * load:
-                idx = self.layout.index[group.dofs]
-                out.append(idx[idx >= 0])
-        return np.concatenate(out) if out else np.zeros(0, dtype=np.int64)
+            if np.linalg.norm(internal) < 0.1 * np.linalg.norm(load):
+                clamp = self.layout.index[group.dofs]
+                V = dofs.rigid_modes(r, self.planar)[:, :, self.p:]  # (m, b, 3), planar (m, b, 1)
+                V = V if self.planar else V @ group.axes
+                rows = self.layout.index[(group.members[:, None] * self.b + np.arange(self.b)).ravel()]
+                V = V.reshape(len(rows), -1)
+                on = rows >= 0
+                out.append((clamp[clamp >= 0], rows[on], V[on], load))
+        return out
 
     def residual(self, G: np.ndarray) -> float:
         """Max over particles of |F_i| and |M_i| after constraints."""
@@ -219,6 +231,27 @@ def _direction(prob: _Problem, H: np.ndarray, g: np.ndarray, rtol: float, start:
                     stats[f"{mode}_steps"] += 1
                 return step, mode
     raise FactorizationError("no descent direction: factorisation failed even with damping")
+
+
+def _soft_rotation_step(step: np.ndarray, g: np.ndarray, soft) -> np.ndarray:
+    """Add to a pinned step the rigid rotation the loads will stiffen.
+
+    Where the Hessian is singular along rigid rotations ``V`` (no internal
+    stress yet) the step is split as ``y + V beta``: ``y`` from the pinned
+    solve with the torque imbalance projected out, and the rotation amount
+    ``theta = -S^-1 V^T g`` from the load stiffness ``S``: the exact Newton
+    step of ``Pi`` plus ``1/2 theta^T S theta`` (the stiffness the rotation
+    has at equilibrium). Skipped when ``S`` is not positive definite
+    (compressive loads: then the pinned step alone is taken).
+    """
+    for _, rows, V, S in soft:
+        if np.linalg.eigvalsh(S).min() <= 0:
+            continue
+        M = np.linalg.inv(V.T @ V)
+        theta = -np.linalg.solve(S, V.T @ g[rows])
+        step = step.copy()
+        step[rows] += V @ (theta - M @ (V.T @ step[rows]))
+    return step
 
 
 def _line_search(prob: _Problem, P0, R0, step_blocks, slope: float, pi0: float, res0: float,
@@ -305,10 +338,13 @@ def newton(
             break
         with clock("kernels"):
             terms = link_terms(work, planar=use_planar, twist=prob.twist, order=2)
-        g = prob.layout.restrict(G)
-        soft = prob.soft_clamps(terms.g)
-        stats["soft_rotation_clamps"] += bool(len(soft))
-        clamp = np.concatenate([prob.pin_index, soft])
+        g_true = prob.layout.restrict(G)
+        g = g_true.copy()
+        soft = prob.soft_clamps(G)
+        stats["soft_rotation_clamps"] += bool(soft)
+        for _, rows, V, _ in soft:  # take the torque imbalance out of the pinned solve
+            g[rows] -= V @ np.linalg.solve(V.T @ V, V.T @ g_true[rows])
+        clamp = np.concatenate([prob.pin_index, *[c for c, *_ in soft]])
         g[clamp] = 0.0
         rtol = float(np.clip(1e-2 * res / max(res0, 1e-300), 1e-12, 1e-4))
         P0, R0 = work.positions.copy(), work.orientations.copy()
@@ -320,11 +356,12 @@ def newton(
             except FactorizationError as exc:
                 reason, message = Reason.DIVERGED_LINEAR_SOLVE, str(exc)
                 break
+            step = _soft_rotation_step(step, g_true, soft)
             blocks = prob.layout.expand(step)
             rot = np.sqrt((blocks[:, prob.p :] ** 2).sum(axis=1)).max(initial=0.0)
             if rot > max_rotation:
                 blocks *= max_rotation / rot
-            _, trial = _line_search(prob, P0, R0, blocks, float(g @ prob.layout.restrict(blocks)),
+            _, trial = _line_search(prob, P0, R0, blocks, float(g_true @ prob.layout.restrict(blocks)),
                                     pi0, res, clock, stats)
             if trial is not None:
                 break
