@@ -157,6 +157,9 @@ class _Problem:
             g3 -= self.k0[:, None] * (self.tissue.positions - self.loads.anchor_points)
         out = []
         for group in self.soft:
+            f_ext = self.loads.forces[group.members]
+            if np.linalg.norm(g3[group.members]) > 0.1 * np.linalg.norm(f_ext):
+                continue  # internal stresses are already carrying the loads
             r = self.tissue.positions[group.members]
             internal = dofs.rotation_stiffness(r, g3[group.members], group.axes)
             load = dofs.rotation_stiffness(r, self.loads.forces[group.members], group.axes)
@@ -193,6 +196,15 @@ class _Problem:
         dth[:, self.rot] = alpha * step[:, self.p :]
         self.tissue.positions = P0 + dr
         self.tissue.orientations = expmap(dth) @ R0
+
+    def max_link_change(self, step: np.ndarray) -> float:
+        """Largest relative change of a link vector, ``|dr_B - dr_A| / d``, a step causes."""
+        if not len(self.tissue.links):
+            return 0.0
+        a, b = self.tissue.links[:, 0], self.tissue.links[:, 1]
+        dr = step[:, : self.p]
+        change = np.linalg.norm(dr[b] - dr[a], axis=1) / self.tissue.link_lengths()
+        return float(change.max())
 
     def torque_work(self, step: np.ndarray) -> float:
         """Work of the dead torques along the step direction (per unit alpha)."""
@@ -292,6 +304,7 @@ def newton(
     planar: bool | None = None,
     hessian: str = "exact",
     max_rotation: float = 1.0,
+    max_link_change: float = 0.5,
     max_time: float | None = None,
     callback=None,
     workspace: Workspace | None = None,
@@ -310,7 +323,7 @@ def newton(
     work = tissue.copy()
     prob = _Problem(work, loads, use_planar, linear_solver, clock, Workspace() if workspace is None else workspace)
     stats = dict(factorizations=0, failed_factorizations=0, projected_steps=0, damped_steps=0,
-                 line_search_trials=0, soft_rotation_clamps=0)
+                 line_search_trials=0, soft_rotation_clamps=0, limited_steps=0)
     history: list[float] = []
     reason, message = Reason.DIVERGED_MAX_ITER, f"reached max_iter = {max_iter}"
     res0 = None
@@ -361,6 +374,10 @@ def newton(
             rot = np.sqrt((blocks[:, prob.p :] ** 2).sum(axis=1)).max(initial=0.0)
             if rot > max_rotation:
                 blocks *= max_rotation / rot
+            change = prob.max_link_change(blocks)
+            if change > max_link_change:
+                blocks *= max_link_change / change
+                stats["limited_steps"] += 1
             _, trial = _line_search(prob, P0, R0, blocks, float(g_true @ prob.layout.restrict(blocks)),
                                     pi0, res, clock, stats)
             if trial is not None:

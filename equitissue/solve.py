@@ -21,6 +21,7 @@ def equilibrate(
     max_iter: int = 100,
     callback=None,
     raise_on_failure: bool = False,
+    continuation: bool | str = "auto",
     **options,
 ) -> Equilibrium:
     """Find the mechanical equilibrium of ``tissue`` under ``loads``.
@@ -53,10 +54,19 @@ def equilibrate(
         ``callback(iteration, residual, tissue) -> bool``; return True to stop.
     raise_on_failure : bool
         Raise :class:`ConvergenceError` instead of returning an unconverged result.
+    continuation : {"auto", True, False}
+        Newton only. Load stepping: the dead forces and torques are applied in
+        increments (1/8 of the load, doubled after each converged increment,
+        halved after a failed one, down to 1/256), each solve warm-started
+        from the last. ``"auto"`` (default): only if the direct solve fails;
+        ``True``: always; ``False``: never. ``result.stats["load_steps"]``
+        counts the increments.
     **options
         Newton: ``planar`` (None = detect, False = force the 6N solve),
         ``hessian`` ("exact" or "projected"), ``max_rotation`` (rad per
-        step), ``max_time`` (s), ``workspace`` (a :class:`Workspace` that keeps
+        step), ``max_link_change`` (largest relative change of any link
+        vector per step, default 0.5, so no link collapses in one step),
+        ``max_time`` (s), ``workspace`` (a :class:`Workspace` that keeps
         the sparsity pattern and symbolic factorisation between calls). RK4: ``dt``, ``max_steps``, ``max_time``,
         ``record_every``.
 
@@ -79,8 +89,12 @@ def equilibrate(
     if loads is not None:
         loads.check(tissue)
     if method == "newton":
-        result = newton(tissue, loads, tol=tol, linear_solver=linear_solver, max_iter=max_iter,
-                        callback=callback, **options)
+        kwargs = dict(tol=tol, linear_solver=linear_solver, max_iter=max_iter, callback=callback, **options)
+        result = None
+        if continuation != True:  # noqa: E712 - "auto" or False
+            result = newton(tissue, loads, **kwargs)
+        if continuation and (result is None or _worth_stepping(result)):
+            result = _load_stepping(tissue, loads, result, kwargs)
     elif method == "rk4":
         result = rk4(tissue, loads, tol=tol, callback=callback, **options)
     else:
@@ -88,6 +102,45 @@ def equilibrate(
     if raise_on_failure and not result.converged:
         raise ConvergenceError(f"{method} did not converge: {result.message}", result)
     return result
+
+
+def _worth_stepping(result: Equilibrium) -> bool:
+    from .result import Reason
+
+    return result.reason in (Reason.DIVERGED_MAX_ITER, Reason.DIVERGED_LINE_SEARCH,
+                             Reason.DIVERGED_LINEAR_SOLVE, Reason.DIVERGED_NAN)
+
+
+def _scaled(loads: Loads, s: float) -> Loads:
+    out = loads.copy()
+    out.forces = loads.forces * s
+    out.torques = loads.torques * s
+    return out
+
+
+def _load_stepping(tissue, loads: Loads | None, direct: Equilibrium | None, kwargs: dict) -> Equilibrium:
+    """Apply the dead loads in adaptive increments (see ``continuation``)."""
+    if loads is None or not (loads.forces.any() or loads.torques.any()):
+        return direct if direct is not None else newton(tissue, loads, **kwargs)
+    done, step, current, steps, iterations = 0.0, 1 / 8, tissue, 0, 0
+    last = direct
+    while done < 1.0:
+        target = min(1.0, done + step)
+        last = newton(current, _scaled(loads, target), **kwargs)
+        steps += 1
+        iterations += last.iterations
+        if last.converged:
+            done, current, step = target, last.tissue, min(2 * step, 0.5)
+        else:
+            step /= 2
+            if step < 1 / 256:
+                last.message = f"load stepping stalled at {done:.4f} of the load: {last.message}"
+                break
+    last.stats["load_steps"] = steps
+    last.stats["load_step_iterations"] = iterations
+    if last.converged:
+        last.message += f" (after load stepping in {steps} increments)"
+    return last
 
 
 def stiffness_matrix(tissue, loads: Loads | None = None, *, planar: bool | None = None,

@@ -1,0 +1,147 @@
+"""Numerical stress tests: a parameter grid of scenes and difficult geometries.
+
+The default run takes a fast subset; ``pytest -m stress`` runs the full grid
+(k1/k3 and k2/k3 in {1e-6, 1e-4, 1e-2, 1, 1e2}, loads 0.1 to 10 F0, three
+scenes, 20 seeds: 4500 cases). Every case must either converge to tol or
+return ``converged=False`` with a reason; never NaN/Inf; never a result
+marked converged whose residual, recomputed independently with the
+hand-written ``forces()``, exceeds tol.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+import equitissue as et
+from equitissue import scenes
+
+STIFFNESS = [1e-6, 1e-4, 1e-2, 1.0, 1e2]
+LOADS = [0.1, 1.0, 10.0]
+SCENES = ["uniaxial", "shear", "bending"]
+TOL = 1e-9
+
+_SHEETS: dict = {}
+
+
+def sheet(seed: int, k1: float, k2: float) -> et.Tissue:
+    key = seed
+    if key not in _SHEETS:
+        _SHEETS[key] = et.random_sheet(100, seed=seed)
+    base = _SHEETS[key]
+    return et.Tissue(base.positions, base.links, k1=k1, k2=k2, k3=1.0)
+
+
+def scene_loads(t: et.Tissue, scene: str, load: float) -> et.Loads:
+    F = load * et.force_unit(t)
+    if scene == "uniaxial":
+        return scenes.uniaxial(t, F)
+    if scene == "shear":
+        return scenes.shear(t, F)
+    return scenes.plate_bending(t, 0.1 * F)  # out-of-plane loads are 10x more effective
+
+
+def independent_residual(result: et.Equilibrium, loads: et.Loads) -> float:
+    F, M = et.forces(result.tissue, loads)
+    return float(max(np.linalg.norm(F, axis=1).max(), np.linalg.norm(M, axis=1).max()))
+
+
+def check_case(k1, k2, load, scene, seed) -> str:
+    t = sheet(seed, k1, k2)
+    loads = scene_loads(t, scene, load)
+    r = et.equilibrate(t, loads, tol=TOL, max_iter=200)
+    assert np.all(np.isfinite(r.tissue.positions)) and np.all(np.isfinite(r.tissue.orientations))
+    assert np.isfinite(r.residual) and np.all(np.isfinite(r.history))
+    res = independent_residual(r, loads)
+    assert abs(res - r.residual) <= 1e-12 + 1e-9 * res
+    if r.converged:
+        assert res <= TOL, (k1, k2, load, scene, seed, res)
+    else:
+        assert r.reason is not et.Reason.CONVERGED_RESIDUAL and r.message
+    return r.reason.name
+
+
+GRID = list(itertools.product(STIFFNESS, STIFFNESS, LOADS, SCENES))
+
+
+@pytest.mark.parametrize("k1, k2, load, scene", GRID[::7])
+def test_grid_subset(k1, k2, load, scene):
+    assert check_case(k1, k2, load, scene, seed=0) == "CONVERGED_RESIDUAL"
+
+
+@pytest.mark.stress
+def test_full_grid():
+    from collections import Counter
+
+    counts: Counter = Counter()
+    for case in itertools.product(STIFFNESS, STIFFNESS, LOADS, SCENES, range(20)):
+        counts[check_case(*case)] += 1
+    print("stress grid outcome:", dict(counts))
+    assert sum(counts.values()) == 4500
+
+
+# ---------------------------------------------------------------- geometries
+def test_nearly_coincident_particles_rejected():
+    pos = np.array([[0.0, 0, 0], [1, 0, 0], [1 + 1e-9, 0, 0]])
+    with pytest.raises(et.InvalidTissueError, match="nearly coincident"):
+        et.Tissue(pos, [[0, 1], [1, 2]])
+
+
+def test_particles_without_links_and_disconnected_components():
+    a = et.triangular_sheet(4, 4, k1=0.1, k2=0.1)
+    pos = np.concatenate([a.positions, a.positions + [10.0, 0, 0], [[30.0, 0, 0], [31, 5, 0]]])
+    links = np.concatenate([a.links, a.links + a.n_particles])
+    t = et.Tissue(pos, links, k1=0.1, k2=0.1)
+    t.rest_length = t.rest_length * 0.9  # prestress both components
+    loads = et.Loads(t).anchor(np.arange(4), 10.0)  # the first component is anchored
+    r = et.equilibrate(t, loads)
+    assert r.converged, r.message
+    assert independent_residual(r, loads) <= 1e-10
+
+
+def test_chain_with_floppy_modes():
+    """A straight chain with k1 = k2 = 0 has floppy rotations and bending
+    mechanisms; stretching it still has a unique answer along the chain."""
+    n = 12
+    pos = np.stack([np.arange(n, dtype=float), np.zeros(n), np.zeros(n)], axis=1)
+    links = np.stack([np.arange(n - 1), np.arange(1, n)], axis=1)
+    t = et.Tissue(pos, links, k1=0.0, k2=0.0)
+    loads = et.Loads(t).add_force([0], [-0.3, 0, 0]).add_force([n - 1], [0.3, 0, 0])
+    r = et.equilibrate(t, loads)
+    assert r.converged, r.message
+    np.testing.assert_allclose(r.tissue.link_lengths(), 1.3, rtol=1e-9)
+
+
+def test_rotations_beyond_pi():
+    t = et.random_sheet(60, seed=3, k1=0.1, k2=0.1)
+    from equitissue.geometry import expmap
+
+    spin = expmap(np.tile([0.0, 0.0, 2.5 * np.pi], (t.n_particles, 1)))
+    rotated = et.Tissue(t.positions, t.links, orientations=spin, k1=0.1, k2=0.1)
+    bent = rotated.copy()
+    bent.orientations = expmap(np.random.default_rng(0).normal(scale=0.3, size=(t.n_particles, 3))) @ spin
+    r = et.equilibrate(bent, et.scenes.clamp(bent))
+    assert r.converged and independent_residual(r, et.scenes.clamp(bent)) <= 1e-10
+
+
+@pytest.mark.parametrize("scale", [1e-3, 1e3])
+def test_very_short_and_very_long_links(scale):
+    t = et.random_sheet(60, seed=4, k1=0.05, k2=0.05)
+    big = et.Tissue(t.positions * scale, t.links, k1=0.05, k2=0.05)
+    loads = et.scenes.uniaxial(big, et.force_unit(big))
+    r = et.equilibrate(big, loads)
+    assert r.converged, r.message
+    assert independent_residual(r, loads) <= 1e-10
+
+
+def test_large_displacement_many_newton_steps():
+    """10 F0 on a soft sheet: strains of order one; Newton with line search
+    gets there without load stepping."""
+    t = et.random_sheet(100, seed=5, k1=1e-4, k2=1e-4)
+    loads = et.scenes.uniaxial(t, 10 * et.force_unit(t))
+    r = et.equilibrate(t, loads, max_iter=200)
+    assert r.converged, r.message
+    strain = r.tissue.link_lengths() / r.tissue.rest_length - 1
+    assert strain.max() > 0.3
