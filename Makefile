@@ -24,7 +24,7 @@ $(STAMP): pyproject.toml
 	fi; \
 	[ -x $(PY) ] || python3 -m venv $(VENV); \
 	$(PY) -m pip install -q --upgrade pip; \
-	$(PY) -m pip install -q -e ".[plot,sweep,test]"; \
+	$(PY) -m pip install -q -e ".[plot,sweep,io,test]"; \
 	if [ -e /usr/include/suitesparse/cholmod.h ]; then \
 	  $(PY) -m pip install -q -e ".[cholmod]" || echo "equitissue: scikit-sparse failed to build: CHOLMOD unavailable, using pyamg/SuperLU"; \
 	else \

@@ -1,0 +1,109 @@
+"""Saving and loading tissues, loads and equilibria (NumPy ``.npz``).
+
+Format (``FORMAT_VERSION = 1``): one uncompressed ``.npz`` archive holding
+
+* ``tissue/<field>`` for every public Tissue field (``positions``,
+  ``orientations``, ``links``, ``t0``, ``n0``, ``rest_length``, ``k1``, ``k2``,
+  ``k3``, ``f_star``), float64/int64 exactly as in memory;
+* ``loads/<field>`` (``forces``, ``torques``, ``anchor_stiffness``,
+  ``anchor_points``, ``free_translation``, ``free_rotation``) if loads were given;
+* ``meta``: a JSON string with ``format``, ``equitissue`` (library version),
+  ``normal_rule``, ``link_defaults``, and the caller's ``params``, ``seed`` and
+  an equilibrium summary (converged, reason, residual, iterations) if given.
+
+Why npz: it needs nothing beyond numpy, stores the arrays bit for bit (so a
+loaded tissue is exactly the saved one), and is read by any numpy. Writes
+are atomic (temporary file, then rename).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from .errors import EquitissueError
+from .loads import Loads
+from .tissue import Tissue
+
+__all__ = ["FORMAT_VERSION", "load", "save"]
+
+FORMAT_VERSION = 1
+_TISSUE = ("positions", "orientations", "links", "t0", "n0", "rest_length", "k1", "k2", "k3", "f_star")
+_LOADS = ("forces", "torques", "anchor_stiffness", "anchor_points", "free_translation", "free_rotation")
+
+
+def save(path, tissue: Tissue, *, loads: Loads | None = None, result=None, params: dict | None = None,
+         seed: int | None = None) -> Path:
+    """Write ``tissue`` (and optionally ``loads``, a result summary, run
+    parameters and the seed) to ``path`` (``.npz``), atomically."""
+    from . import __version__
+
+    path = Path(path)
+    arrays = {f"tissue/{k}": getattr(tissue, k) for k in _TISSUE}
+    if loads is not None:
+        arrays.update({f"loads/{k}": getattr(loads, k) for k in _LOADS})
+    meta = {"format": FORMAT_VERSION, "equitissue": __version__, "normal_rule": tissue.normal_rule,
+            "link_defaults": tissue.link_defaults, "params": params or {}, "seed": seed}
+    if result is not None:
+        meta["result"] = {"converged": bool(result.converged), "reason": result.reason.name,
+                          "residual": float(result.residual), "iterations": int(result.iterations),
+                          "method": result.method}
+    arrays["meta"] = np.array(json.dumps(meta))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            np.savez(fh, **arrays)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def load(path) -> dict:
+    """Read a file written by :func:`save`.
+
+    Returns
+    -------
+    dict
+        ``tissue`` (a :class:`Tissue`, exactly as saved), ``loads`` (a
+        :class:`Loads` or None) and ``meta`` (the JSON metadata).
+
+    Raises
+    ------
+    EquitissueError
+        If the file is missing, truncated, corrupt or not an equitissue file.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise EquitissueError(f"{path}: no such file")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            files = set(data.files)
+            if "meta" not in files or not all(f"tissue/{k}" in files for k in _TISSUE):
+                raise EquitissueError(f"{path}: not an equitissue file (missing fields)")
+            meta = json.loads(str(data["meta"]))
+            fields = {k: data[f"tissue/{k}"] for k in _TISSUE}
+            load_fields = {k: data[f"loads/{k}"] for k in _LOADS} if f"loads/{_LOADS[0]}" in files else None
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError, KeyError) as exc:
+        raise EquitissueError(f"{path}: corrupt or truncated file ({exc})") from None
+    if meta.get("format") != FORMAT_VERSION:
+        raise EquitissueError(f"{path}: format {meta.get('format')!r}, this library reads {FORMAT_VERSION}")
+    tissue = Tissue(fields["positions"], fields["links"], orientations=fields["orientations"], t0=fields["t0"],
+                    n0=fields["n0"], rest_length=fields["rest_length"], k1=fields["k1"], k2=fields["k2"],
+                    k3=fields["k3"], f_star=fields["f_star"], normal_rule=meta.get("normal_rule", "sheet"))
+    tissue.link_defaults = dict(meta.get("link_defaults", tissue.link_defaults))
+    loads = None
+    if load_fields is not None:
+        loads = Loads(tissue, forces=load_fields["forces"], torques=load_fields["torques"],
+                      anchor_stiffness=load_fields["anchor_stiffness"], anchor_points=load_fields["anchor_points"],
+                      free_translation=load_fields["free_translation"], free_rotation=load_fields["free_rotation"])
+    return {"tissue": tissue, "loads": loads, "meta": meta}

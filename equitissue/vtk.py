@@ -1,0 +1,70 @@
+"""Export to VTK for ParaView, through meshio (optional dependency, extra ``io``).
+
+Particles are points carrying their orientation frame (``frame_x``,
+``frame_y``, ``frame_z``: the body axes in the lab frame, columns of the
+orientation matrix) and, if loads are given, the external force. Links are
+line cells carrying ``tension`` (axial force ``k3 (d - ell)``, eq ``Fpara``;
+positive = stretched), ``force`` (magnitude of the link's whole force on its
+ends, eqs ``Fperp1``-``Fpara``), ``strain`` (``d/ell - 1``), ``k1``, ``k2``,
+``k3``. A time series is a ParaView ``.pvd`` collection of ``.vtu`` files.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from xml.sax.saxutils import quoteattr
+
+import numpy as np
+
+from .forces import link_forces
+
+__all__ = ["tissue_mesh", "write_series", "write_vtu"]
+
+
+def tissue_mesh(tissue, loads=None):
+    """A ``meshio.Mesh`` of the tissue (points = particles, lines = links)."""
+    import meshio
+
+    d = tissue.link_lengths()
+    F_A, _, _ = link_forces(tissue)
+    R = tissue.orientations
+    point_data = {"frame_x": R[:, :, 0], "frame_y": R[:, :, 1], "frame_z": R[:, :, 2],
+                  "degree": tissue.degree().astype(float)}
+    if loads is not None:
+        point_data["external_force"] = loads.forces
+    cell_data = {
+        "tension": [tissue.k3 * (d - tissue.rest_length)],
+        "force": [np.linalg.norm(F_A, axis=1)],
+        "strain": [d / tissue.rest_length - 1.0],
+        "k1": [tissue.k1], "k2": [tissue.k2], "k3": [tissue.k3],
+    }
+    return meshio.Mesh(tissue.positions, [("line", tissue.links)], point_data=point_data, cell_data=cell_data)
+
+
+def write_vtu(path, tissue, loads=None) -> Path:
+    """Write one ``.vtu`` file (open it in ParaView)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tissue_mesh(tissue, loads).write(path)
+    return path
+
+
+def write_series(path, frames) -> Path:
+    """Write a time series as ``path`` (``.pvd``) plus one ``.vtu`` per frame.
+
+    Parameters
+    ----------
+    frames : iterable of (time, tissue) or (time, tissue, loads)
+        Time in model units (seconds for plasticity runs).
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    entries = []
+    for k, frame in enumerate(frames):
+        time, tissue, *rest = frame
+        vtu = path.with_name(f"{path.stem}_{k:05d}.vtu")
+        write_vtu(vtu, tissue, rest[0] if rest else None)
+        entries.append(f'    <DataSet timestep="{float(time)!r}" group="" part="0" file={quoteattr(vtu.name)}/>')
+    path.write_text('<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1">\n  <Collection>\n'
+                    + "\n".join(entries) + "\n  </Collection>\n</VTKFile>\n")
+    return path
