@@ -126,49 +126,74 @@ class AMG:
     """Conjugate gradients preconditioned by smoothed-aggregation AMG (pyamg),
     with the rigid-body modes of the particle blocks as near-null space.
 
+    The AMG hierarchy is set up on the first matrix of a pattern and reused as
+    the preconditioner for later matrices of the same pattern (Newton's
+    Hessians change little between iterations); it is rebuilt when CG needs
+    more than ``rebuild_iterations`` iterations or fails.
+
     Parameters
     ----------
     max_iter : int
-        CG iteration cap per Newton step.
+        CG iteration cap per solve.
+    rebuild_iterations : int
+        Rebuild the hierarchy after a solve that needed more CG iterations.
     """
 
     name = "amg"
     triangle = "full"
     direct = False
 
-    def __init__(self, max_iter: int = 500) -> None:
+    def __init__(self, max_iter: int = 1000, rebuild_iterations: int = 60) -> None:
         self.max_iter = max_iter
+        self.rebuild_iterations = rebuild_iterations
         self.near_null_space: np.ndarray | None = None
         self.analyses = 0
         self.cg_iterations: list[int] = []
         self._ml = None
+        self._pattern = None
+        self._stale = False
 
-    def factor(self, K: sp.csc_matrix, shift: float = 0.0, pattern: object = None) -> None:
+    def _setup(self, A) -> None:
         import pyamg
 
+        self._ml = pyamg.smoothed_aggregation_solver(
+            A, B=self.near_null_space, symmetry="hermitian", strength=("symmetric", {"theta": 0.0}),
+            smooth=("jacobi", {"omega": 4.0 / 3.0, "degree": 1}), max_coarse=500,
+        )
+        self._M = self._ml.aspreconditioner(cycle="V")
+        self.analyses += 1
+        self._stale = False
+
+    def factor(self, K: sp.csc_matrix, shift: float = 0.0, pattern: object = None) -> None:
         A = _shifted(K, shift).tocsr()
         if A.diagonal().min() <= 0:
             raise FactorizationError("AMG: non-positive diagonal (matrix not positive definite)")
-        B = self.near_null_space
         self._A = A
-        self._ml = pyamg.smoothed_aggregation_solver(
-            A, B=B, symmetry="hermitian", strength=("symmetric", {"theta": 0.0}),
-            smooth=("jacobi", {"omega": 4.0 / 3.0, "degree": 1}), max_coarse=500,
-        )
-        self.analyses += 1
+        if self._ml is None or pattern is None or pattern is not self._pattern or self._stale or shift:
+            self._setup(A)
+            self._pattern = pattern
 
     def solve(self, rhs: np.ndarray, rtol: float = 1e-10) -> np.ndarray:
-        residuals: list[float] = []
-        x = self._ml.solve(rhs, tol=max(rtol, 1e-14), accel="cg", maxiter=self.max_iter,
-                           residuals=residuals)
-        self.cg_iterations.append(len(residuals))
-        achieved = np.linalg.norm(rhs - self._A @ x) / max(np.linalg.norm(rhs), 1e-300)
-        if not np.all(np.isfinite(x)) or achieved > max(10 * rtol, 1e-8):
-            raise FactorizationError(
-                f"AMG-CG: relative residual {achieved:.2e} after {len(residuals)} iterations "
-                f"(asked {rtol:.1e}); matrix may be indefinite"
-            )
-        return x
+        for attempt in range(2):
+            count = [0]
+
+            def tick(_x, count=count):
+                count[0] += 1
+
+            x, info = spla.cg(self._A, rhs, rtol=max(rtol, 1e-14), atol=0.0, maxiter=self.max_iter,
+                              M=self._M, callback=tick)
+            self.cg_iterations.append(count[0])
+            achieved = np.linalg.norm(rhs - self._A @ x) / max(np.linalg.norm(rhs), 1e-300)
+            ok = np.all(np.isfinite(x)) and achieved <= max(10 * rtol, 1e-8)
+            if ok:
+                self._stale = count[0] > self.rebuild_iterations
+                return x
+            if attempt == 0:
+                self._setup(self._A)  # the reused hierarchy may be too stale: rebuild once
+        raise FactorizationError(
+            f"AMG-CG: relative residual {achieved:.2e} after {count[0]} iterations "
+            f"(asked {rtol:.1e}); matrix may be indefinite"
+        )
 
 
 _BACKENDS = {"cholmod": Cholmod, "amg": AMG, "superlu": SuperLU}
