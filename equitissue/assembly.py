@@ -97,7 +97,7 @@ class DofLayout:
             If a link is not in the pattern (the caller must rebuild the layout).
         """
         links = np.asarray(links, dtype=np.int64)
-        b, n = self.b, self.n_particles
+        n = self.n_particles
         if links is self.pattern_links or (len(links) == len(self.pattern_links)
                                            and np.array_equal(links, self.pattern_links)):
             self.slot = None
@@ -116,9 +116,12 @@ class DofLayout:
             # links stored the other way round in the pattern get transposed blocks
             self.flipped = self.pattern_links[self.slot, 0] != links[:, 0]
         self.links = links
-        self._diag_keys = np.concatenate(
-            [(links[:, 0:1] * b * b + np.arange(b * b)).ravel(), (links[:, 1:2] * b * b + np.arange(b * b)).ravel()]
-        )
+        # Incidence matrices (N x L) of the A and B ends: sums over a
+        # particle's links become one sparse-dense product.
+        L = len(links)
+        ones, arange = np.ones(L), np.arange(L)
+        self._SA = sp.csr_matrix((ones, (links[:, 0], arange)), shape=(n, L))
+        self._SB = sp.csr_matrix((ones, (links[:, 1], arange)), shape=(n, L))
 
     # -------------------------------------------------------------- pattern
     def _build_pattern(self) -> None:
@@ -171,14 +174,9 @@ class DofLayout:
     # ------------------------------------------------------------ assembly
     def gradient(self, g_local: np.ndarray) -> np.ndarray:
         """Particle gradient blocks (N, b) from local link gradients (L, m)."""
-        n, b = self.n_particles, self.b
         gA = g_local[:, self.iA] * self.sA
         gB = g_local[:, self.iB] * self.sB
-        out = np.empty((n, b))
-        a, bp = self.links[:, 0], self.links[:, 1]
-        for k in range(b):
-            out[:, k] = np.bincount(a, gA[:, k], n) + np.bincount(bp, gB[:, k], n)
-        return out
+        return np.asarray(self._SA @ gA + self._SB @ gB)
 
     def matrix(self, H_local: np.ndarray, diagonal: np.ndarray | None = None,
                clamp: np.ndarray | None = None) -> sp.csc_matrix:
@@ -199,7 +197,7 @@ class DofLayout:
         Hf = H_local.reshape(len(H_local), -1)
         blockA = Hf[:, self.hAA] * self.sAA
         blockB = Hf[:, self.hBB] * self.sBB
-        diag = np.bincount(self._diag_keys, np.concatenate([blockA.ravel(), blockB.ravel()]), n * b * b)
+        diag = np.asarray(self._SA @ blockA + self._SB @ blockB).ravel()
         if diagonal is not None:
             diag.reshape(n, b, b)[:, np.arange(b), np.arange(b)] += diagonal
         ab = Hf[:, self.hAB] * self.sAB
