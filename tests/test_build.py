@@ -277,3 +277,16 @@ def test_random_slab_and_ball_tissues():
         assert isinstance(t, Tissue) and t.n_particles == 800
         np.testing.assert_allclose(t.rest_length, link_lengths(t.positions, t.links), rtol=1e-12)
         assert 1.1 < t.rest_length.mean() < 1.45
+
+
+@pytest.mark.parametrize("builder", ["sheet", "slab", "ball", "lattice"])
+def test_builders_are_stress_free(builder):
+    """The paper's initial condition is stress free: every force and torque
+    (hand-written paper-form forces) vanishes to 1e-12."""
+    import equitissue as et
+
+    t = {"sheet": lambda: et.random_sheet(300, seed=3), "slab": lambda: et.random_slab(200, seed=3),
+         "ball": lambda: et.random_ball(200, seed=3), "lattice": lambda: et.triangular_sheet(8, 6)}[builder]()
+    F, M = et.forces(t)
+    assert t.n_links > 0
+    assert np.abs(F).max() < 1e-12 and np.abs(M).max() < 1e-12
