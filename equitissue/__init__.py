@@ -8,8 +8,9 @@ is kept as the reference path.
 
 from __future__ import annotations
 
-from . import scenes
+from . import analysis, scenes, sweep
 from .build import random_ball, random_sheet, random_slab, triangular_sheet
+from .calibrate import Calibration, CalibrationError, calibrate
 from .errors import (
     ConvergenceError,
     EquitissueError,
@@ -28,6 +29,8 @@ from .tissue import Tissue
 __version__ = "0.1.0"
 
 __all__ = [
+    "Calibration",
+    "CalibrationError",
     "ConvergenceError",
     "EquitissueError",
     "InvalidLoadsError",
@@ -39,6 +42,8 @@ __all__ = [
     "Tissue",
     "Workspace",
     "__version__",
+    "analysis",
+    "calibrate",
     "energy",
     "equilibrate",
     "force_unit",
@@ -50,5 +55,6 @@ __all__ = [
     "random_slab",
     "scenes",
     "stiffness_matrix",
+    "sweep",
     "triangular_sheet",
 ]
