@@ -1,0 +1,130 @@
+"""Fig. 7: convergent extension driven by active intercalation.
+
+Scene (paper, "Active intercalation"): a stress-free random sheet, no
+loads, orientation-dependent rates with ``alpha = 1`` (eqs ``link_insert2``,
+``link_removal2``): links along ``p`` form (``(u.p)^2``), links across ``p``
+break (``1 - (u.p)^2``); the removals are the random detachments that drive
+the movement. ``p = e_x``. Runs of 300 events (as in the paper) and a longer
+run, several seeds.
+
+Deformation: the displacement field is fitted by an affine map
+``u = (F - I) r + c`` (least squares over all particles); ``F_pp - 1`` is the
+strain along ``p``, ``F_qq - 1`` across it. Also the change of the standard
+deviation of the positions along and across ``p``.
+
+    .venv/bin/python studies/fig7_convergent_extension.py [--quick] [--workers 2]
+
+Writes results/fig7_convergent_extension/{runs.jsonl, summary.csv, fig7.png}.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+import equitissue as et
+from equitissue.observers import Observers
+from equitissue.plasticity import Plasticity, PlasticityParams
+from equitissue.sweep import run_sweep, to_csv
+
+OUT = Path(__file__).resolve().parent.parent / "results" / "fig7_convergent_extension"
+
+
+def affine(r0: np.ndarray, r1: np.ndarray) -> np.ndarray:
+    """Deformation gradient F (2 x 2) of the least-squares affine map r0 -> r1 (in-plane)."""
+    X = np.column_stack([r0[:, :2], np.ones(len(r0))])
+    coef, *_ = np.linalg.lstsq(X, r1[:, :2], rcond=None)
+    return coef[:2].T
+
+
+def task(n: int, seed: int, events: int) -> dict:
+    """One active-intercalation run (sweep task); p = e_x."""
+    sheet = et.random_sheet(n, seed=seed)
+    t0 = time.perf_counter()
+    run = Plasticity(PlasticityParams(alpha=1.0, polarity=(1.0, 0.0, 0.0))).run(
+        sheet, events=events, seed=seed, observe=Observers(interval=5.0, positions=False))
+    r0, r1 = sheet.positions, run.tissue.positions
+    F = affine(r0, r1)
+    spread = r1[:, :2].std(0) / r0[:, :2].std(0)
+    s = run.samples
+    return dict(strain_along_p=F[0, 0] - 1, strain_across_p=F[1, 1] - 1, shear=0.5 * (F[0, 1] + F[1, 0]),
+                spread_along_p=spread[0] - 1, spread_across_p=spread[1] - 1, time=run.time,
+                links_start=sheet.n_links, links_end=run.tissue.n_links,
+                links_along_fraction_end=float(s["n_links_par"][-1] / s["n_links"][-1]),
+                links_along_fraction_start=float(s["n_links_par"][0] / s["n_links"][0]),
+                r0=r0[:, :2], r1=r1[:, :2], links=run.tissue.links, wall=time.perf_counter() - t0)
+
+
+def analyse(records: list[dict]) -> list[dict]:
+    keys = ("strain_along_p", "strain_across_p", "shear", "spread_along_p", "spread_across_p", "time",
+            "links_along_fraction_start", "links_along_fraction_end", "wall")
+    rows = []
+    for events in sorted({r["params"]["events"] for r in records}):
+        runs = [r["result"] for r in records if r["params"]["events"] == events]
+        row = dict(events=events, runs=len(runs), n=records[0]["params"]["n"])
+        for k in keys:
+            x = np.array([r[k] for r in runs], float)
+            row[f"{k}_mean"], row[f"{k}_std"] = float(x.mean()), float(x.std(ddof=1)) if len(x) > 1 else 0.0
+        rows.append(row)
+    to_csv(rows, OUT / "summary.csv")
+    return rows
+
+
+def plot(records: list[dict]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import LineCollection
+
+    groups = sorted({r["params"]["events"] for r in records})
+    first = {g: next(r["result"] for r in records if r["params"]["events"] == g and r["params"]["seed"] == 1)
+             for g in groups}
+    fig, axes = plt.subplots(1, 1 + 2 * len(groups), figsize=(5 * (1 + 2 * len(groups)), 4.8))
+    r0 = np.asarray(first[groups[0]]["r0"])
+    axes[0].plot(r0[:, 0], r0[:, 1], ".", ms=3)
+    axes[0].set_title("a: initial configuration")
+    for j, g in enumerate(groups):
+        res = first[g]
+        r1, links = np.asarray(res["r1"]), np.asarray(res["links"], int)
+        ax = axes[1 + 2 * j]
+        ax.add_collection(LineCollection(r1[links], lw=0.5, color="k"))
+        ax.plot(r1[:, 0], r1[:, 1], ".", ms=2)
+        ax.set_title(f"b: after {g} events (t = {res['time']:.0f} s)")
+        ax = axes[2 + 2 * j]
+        d = r1 - r0
+        ax.quiver(r0[:, 0], r0[:, 1], d[:, 0], d[:, 1], angles="xy", scale_units="xy", scale=1, width=0.003)
+        ax.set_title(f"c: displacements, {g} events (p = x)")
+    for ax in axes:
+        ax.set_aspect("equal")
+        ax.autoscale()
+    fig.tight_layout()
+    fig.savefig(OUT / "fig7.png", dpi=120)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description="Fig. 7: convergent extension")
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--n", type=int, default=400)
+    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--long", type=int, default=6000, help="events of the longer run")
+    args = ap.parse_args()
+    n, seeds, long = (100, 2, 600) if args.quick else (args.n, args.seeds, args.long)
+    params = [dict(n=n, seed=s, events=e) for e in (300, long) for s in range(1, seeds + 1)]
+    OUT.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    records = run_sweep(task, params, OUT / ("runs_quick.jsonl" if args.quick else "runs.jsonl"),
+                        workers=args.workers)
+    rows = analyse(records)
+    plot(records)
+    for r in rows:
+        print({k: (round(v, 4) if isinstance(v, float) else v) for k, v in r.items()})
+    print(f"wall {time.perf_counter() - t0:.0f} s")
+
+
+if __name__ == "__main__":
+    main()

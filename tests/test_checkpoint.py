@@ -1,0 +1,115 @@
+"""Checkpoints: atomic writes, verification, and bit-identical resume after a real SIGKILL."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from equitissue.checkpoint import CheckpointError, load_checkpoint, previous_path, save_checkpoint
+from equitissue.plasticity import Plasticity
+
+HERE = Path(__file__).parent
+sys.path.insert(0, str(HERE))
+import plasticity_worker as worker  # noqa: E402
+
+TISSUE = ("positions", "orientations", "links", "t0", "n0", "rest_length", "k1", "k2", "k3", "f_star")
+
+
+def assert_same_run(a, b) -> None:
+    """Every array of two runs equal bit for bit (except wall-clock times)."""
+    assert a.time == b.time and a.n_events == b.n_events and a.n_steps == b.n_steps
+    assert a.samples.keys() == b.samples.keys()
+    for k in a.samples:
+        assert np.array_equal(a.samples[k], b.samples[k], equal_nan=True), k
+    for k in a.events:
+        if k != "wall":
+            assert np.array_equal(a.events[k], b.events[k], equal_nan=True), k
+    for k in TISSUE:
+        assert np.array_equal(getattr(a.tissue, k), getattr(b.tissue, k)), k
+
+
+# --------------------------------------------------------------------- files
+def test_roundtrip_and_previous_generation(tmp_path):
+    path = tmp_path / "ck.npz"
+    save_checkpoint(path, {"x": np.arange(5.0)}, {"step": 1, "big": 2**100})
+    save_checkpoint(path, {"x": np.arange(6.0)}, {"step": 2, "big": 2**100})
+    arrays, meta = load_checkpoint(path)
+    assert meta == {"step": 2, "big": 2**100} and np.array_equal(arrays["x"], np.arange(6.0))
+    prev, meta_prev = load_checkpoint(previous_path(path))
+    assert meta_prev["step"] == 1 and len(prev["x"]) == 5
+    assert not list(tmp_path.glob("*.tmp"))
+
+
+@pytest.mark.parametrize("damage", ["truncate", "flip"])
+def test_corrupt_checkpoint_is_a_clear_error_and_previous_is_kept(tmp_path, damage):
+    path = tmp_path / "ck.npz"
+    save_checkpoint(path, {"x": np.arange(1000.0)}, {"step": 1})
+    save_checkpoint(path, {"x": np.arange(1000.0) + 1}, {"step": 2})
+    data = bytearray(path.read_bytes())
+    if damage == "truncate":
+        data = data[: len(data) // 2]
+    else:
+        data[len(data) // 3] ^= 0xFF
+    path.write_bytes(bytes(data))
+    with pytest.raises(CheckpointError) as info:
+        load_checkpoint(path)
+    assert str(path) in str(info.value) and info.value.previous == previous_path(path)
+    assert "resume from it" in str(info.value)
+    assert load_checkpoint(previous_path(path))[1]["step"] == 1
+
+
+def test_missing_checkpoint(tmp_path):
+    with pytest.raises(CheckpointError, match="does not exist"):
+        load_checkpoint(tmp_path / "none.npz")
+
+
+def test_failed_write_keeps_the_old_checkpoint(tmp_path, monkeypatch):
+    path = tmp_path / "ck.npz"
+    save_checkpoint(path, {"x": np.ones(3)}, {"step": 1})
+
+    def broken(fh, **arrays):
+        fh.write(b"PK\x03\x04 half a zip")
+        raise OSError("disk full")
+
+    monkeypatch.setattr(np, "savez", broken)
+    with pytest.raises(OSError, match="disk full"):
+        save_checkpoint(path, {"x": np.zeros(3)}, {"step": 2})
+    assert load_checkpoint(path)[1]["step"] == 1
+
+
+# -------------------------------------------------------------------- resume
+def test_resume_in_process_is_bit_identical(tmp_path):
+    full = worker.run(events=60)
+    worker.run(checkpoint=tmp_path / "ck.npz", events=30)
+    resumed = Plasticity.resume(tmp_path / "ck.npz", events=60)
+    assert_same_run(full, resumed)
+
+
+def test_sigkill_then_resume_is_bit_identical(tmp_path):
+    ck, out = tmp_path / "ck.npz", tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, str(HERE / "plasticity_worker.py"), str(ck), str(out)],
+                            env={**os.environ, "OPENBLAS_NUM_THREADS": "2"}, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 60
+    while not ck.exists():
+        assert proc.poll() is None, proc.stderr.read().decode()
+        assert time.monotonic() < deadline, "no checkpoint within 60 s"
+        time.sleep(0.005)
+    alive = proc.poll() is None
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert alive and proc.returncode == -signal.SIGKILL
+    assert not out.exists(), "the run finished before it was killed"
+    steps = load_checkpoint(ck)[1]["n_steps"]
+    assert 0 < steps < worker.EVENTS
+    resumed = Plasticity.resume(ck)
+    assert_same_run(worker.run(), resumed)
+    assert (out / "samples.npz").exists()
+    with np.load(out / "samples.npz") as saved:
+        assert np.array_equal(saved["positions"], resumed.samples["positions"])
