@@ -82,7 +82,9 @@ def build_parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="run a benchmark from studies/ (e.g. newton -> bench_newton.py)")
     bench.add_argument("name")
     bench.add_argument("args", nargs=argparse.REMAINDER)
-    sub.add_parser("derive", help="regenerate equitissue/kernels/ and derivations/README.md (python -m derivations)")
+    derive = sub.add_parser("derive", help="regenerate equitissue/kernels/ and derivations/README.md "
+                                           "(python -m derivations)")
+    derive.add_argument("--check", action="store_true", help="run the proofs and report stale files, write nothing")
     resume = sub.add_parser("resume", help="resume a plasticity run from its checkpoint")
     resume.add_argument("checkpoint", type=Path)
     resume.add_argument("--json", action="store_true")
@@ -169,11 +171,35 @@ def _report(args, result, loads, sheet) -> int:
 
 
 def _run_plastic(args) -> int:
-    try:
-        from equitissue import plasticity  # noqa: F401
-    except ImportError:
-        raise BadInput(f"scene {args.scene!r} needs equitissue.plasticity, which is not available") from None
-    raise BadInput(f"scene {args.scene!r}: the plasticity command line is not wired yet")
+    """creep: constant uniaxial load, loaded edges hardened (rotations locked,
+    stronger links; paper Fig. 6). intercalation: active intercalation along
+    x (alpha = 1) in a free sheet (paper Fig. 7)."""
+    import equitissue as et
+    from equitissue.plasticity import Plasticity, PlasticityParams
+
+    sheet = et.random_sheet(args.n, seed=args.seed, k1=args.k1, k2=args.k2, k3=args.k3)
+    if args.scene == "creep":
+        loads = _scene_loads("uniaxial", sheet, args.load)
+        edges = np.flatnonzero(np.any(loads.forces != 0, axis=1))
+        loads.lock_rotation(edges)
+        params, hardened = PlasticityParams(), edges
+    else:
+        loads, params, hardened = None, PlasticityParams(alpha=1.0), None
+    args.out.mkdir(parents=True, exist_ok=True)
+    run = Plasticity(params).run(sheet, loads, events=args.events, seed=args.seed, hardened=hardened,
+                                 checkpoint=args.out / "checkpoint.npz", out=args.out)
+    return _report_plastic(args, run)
+
+
+def _report_plastic(args, run) -> int:
+    summary = {"scene": getattr(args, "scene", "resume"), "n": run.tissue.n_particles, "links": run.tissue.n_links,
+               "events": run.n_events, "time_s": run.time, "reason": run.reason, "out": str(getattr(args, "out", ""))}
+    if args.json:
+        print(json.dumps(summary, default=float))
+    elif not getattr(args, "quiet", False):
+        print(f"{summary['scene']}: {run.n_events} events, simulated {run.time:.1f} s ({run.reason}); "
+              f"{run.tissue.n_links} links now; results in {summary['out']}")
+    return EXIT_OK
 
 
 def cmd_script(folder: str, prefix: str, args) -> int:
@@ -192,8 +218,11 @@ def cmd_script(folder: str, prefix: str, args) -> int:
 def cmd_derive(args) -> int:
     root = _source_tree()
     sys.path.insert(0, str(root))
-    sys.argv = ["derivations"]
-    runpy.run_module("derivations", run_name="__main__")
+    sys.argv = ["derivations", *(["--check"] if args.check else [])]
+    try:
+        runpy.run_module("derivations", run_name="__main__")
+    except SystemExit as exc:
+        return int(exc.code or 0)
     return EXIT_OK
 
 
@@ -228,11 +257,16 @@ def cmd_info(args) -> int:
 def cmd_resume(args) -> int:
     if not args.checkpoint.exists():
         raise BadInput(f"{args.checkpoint}: no such file")
+    from equitissue.plasticity import Plasticity
+
     try:
-        from equitissue import plasticity  # noqa: F401
-    except ImportError:
-        raise BadInput("resume needs equitissue.plasticity, which is not available") from None
-    raise BadInput("resume: the plasticity command line is not wired yet")
+        run = Plasticity.resume(args.checkpoint)
+    except Exception as exc:  # a corrupt or foreign checkpoint is bad input
+        if type(exc).__name__ in ("CheckpointError",):
+            raise BadInput(str(exc)) from None
+        raise
+    args.out = args.checkpoint.parent
+    return _report_plastic(args, run)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -61,3 +61,31 @@ def test_help_explains_options_with_units():
     for option in ("--n", "--k1", "--load", "--tol", "--solver", "--out", "--json"):
         assert option in text
     assert "F0 = k3 d0" in text
+
+
+@pytest.mark.parametrize("scene", ["creep", "intercalation"])
+def test_plastic_scenes_and_resume(tmp_path, scene):
+    out = tmp_path / scene
+    summary = json.loads(run("run", scene, "--n", 80, "--events", 6, "--json", "--out", out, check_rc=0).stdout)
+    assert summary["events"] == 6 and (out / "checkpoint.npz").exists() and (out / "samples.npz").exists()
+    resumed = json.loads(run("resume", out / "checkpoint.npz", "--json", check_rc=0).stdout)
+    assert resumed["events"] == 6 and resumed["time_s"] == pytest.approx(summary["time_s"])
+
+
+def test_resume_corrupt_checkpoint(tmp_path):
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(b"not a checkpoint")
+    proc = run("resume", bad, check_rc=2)
+    assert "corrupt" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_derive_check_and_bench_and_study():
+    proc = run("derive", "--check", check_rc=0)
+    assert "Traceback" not in proc.stderr
+    proc = run("bench", "newton", "newton", "--n", "150", "--rk4-budget", "0", check_rc=0)
+    assert "refactorisations" in proc.stdout
+
+
+def test_study_subcommand(tmp_path):
+    run("study", "fig2_uniaxial", "--", "--quick", "--out", tmp_path, check_rc=0)
+    assert any(tmp_path.glob("fig2_uniaxial*.png"))
