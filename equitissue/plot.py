@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["link_colors", "plot_tissue"]
+__all__ = ["link_colors", "plot_displacements", "plot_tissue"]
 
 
 def link_colors(strain: np.ndarray, scale: float | None = None) -> np.ndarray:
@@ -66,6 +66,27 @@ def plot_tissue(tissue, ax=None, loads=None, *, reference=None, arrows: bool = T
                       scale=scale, width=0.002, color="k")
     ax.set_aspect("equal")
     ax.autoscale_view()
+    ax.set_xlabel("x (cell sizes, ~10 um)")
+    ax.set_ylabel("y (cell sizes, ~10 um)")
+    if title:
+        ax.set_title(title)
+    return ax
+
+
+def plot_displacements(reference, tissue, ax=None, *, every: int = 1, title: str | None = None):
+    """Arrows from each particle's position in ``reference`` to its position in
+    ``tissue`` (x, y): the displacement field (paper Fig. 7c)."""
+    import matplotlib.pyplot as plt
+
+    if ax is None:
+        _, ax = plt.subplots(figsize=(6, 6))
+    p0 = reference.positions[::every, :2]
+    dp = tissue.positions[::every, :2] - p0
+    mag = np.linalg.norm(dp, axis=1)
+    q = ax.quiver(p0[:, 0], p0[:, 1], dp[:, 0], dp[:, 1], mag, angles="xy", scale_units="xy", scale=1.0,
+                  cmap="viridis", width=0.003)
+    plt.colorbar(q, ax=ax, label="displacement (cell sizes)")
+    ax.set_aspect("equal")
     ax.set_xlabel("x (cell sizes, ~10 um)")
     ax.set_ylabel("y (cell sizes, ~10 um)")
     if title:
