@@ -134,7 +134,11 @@ def _load_stepping(tissue, loads: Loads | None, direct: Equilibrium | None, kwar
         else:
             step /= 2
             if step < 1 / 256:
-                last.message = f"load stepping stalled at {done:.4f} of the load: {last.message}"
+                # report the last state reached against the full loads, not the partial ones
+                reason, message = last.reason, last.message
+                last = newton(current, loads, **{**kwargs, "max_iter": 0})
+                last.reason, last.converged = reason, False
+                last.message = f"load stepping stalled at {done:.4f} of the load: {message}"
                 break
     last.stats["load_steps"] = steps
     last.stats["load_step_iterations"] = iterations
