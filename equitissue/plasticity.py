@@ -64,6 +64,15 @@ the paper, chosen here:
 * ``hardening = 10``: ``F*`` multiplier of links touching ``hardened``
   particles (creep study: "more stable links").
 * ``tol = 1e-9`` (force units) and ``max_iter = 50`` for Newton.
+* ``remove_rigid_motion = True``: the equilibrium of a part free to move is
+  defined only up to a rigid motion (Newton pins its zero modes somewhere),
+  so each step's rigid translation of every connected component without
+  anchors or fixed translations is removed, and also its rigid rotation if
+  it carries no external force or torque: the gauge of the paper's
+  overdamped relaxation, under which internal forces move neither the
+  centroid nor, to first order, the orientation (``sum dr = 0``,
+  ``sum (r - rbar) x dr + sum dtheta = 0``). Without it a free sheet drifts
+  by a random walk that dominates sampled velocities (Fig. 8).
 
 Reproducibility
 ---------------
@@ -92,6 +101,8 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 from scipy.sparse.linalg import ArpackError, eigsh
 from scipy.spatial import cKDTree
 
@@ -119,6 +130,7 @@ __all__ = [
     "insertion_candidates",
     "insertion_rates",
     "removal_rates",
+    "remove_rigid_motion",
 ]
 
 FORCE_RULES = ("axial", "magnitude", "reference")
@@ -194,6 +206,8 @@ class PlasticityParams:
         The Workspace pattern holds Delaunay pairs closer than ``d_max (1 + margin)``.
     linear_solver : str
         Passed to :func:`equitissue.equilibrate`.
+    remove_rigid_motion : bool
+        Fix the rigid-body gauge of free parts (:func:`remove_rigid_motion`).
     """
 
     removal_rate: float = 1.0 / 60.0
@@ -214,6 +228,7 @@ class PlasticityParams:
     max_iter: int = 50
     pattern_margin: float = 0.25
     linear_solver: str = "auto"
+    remove_rigid_motion: bool = True
 
     def __post_init__(self) -> None:
         if self.force_rule not in FORCE_RULES:
@@ -632,6 +647,54 @@ def negative_curvature_step(tissue: Tissue, loads: Loads | None, size: float = 0
     return None
 
 
+def remove_rigid_motion(before: Tissue, after: Tissue, loads: Loads) -> Tissue:
+    """``after`` with the rigid part of its displacement from ``before`` removed
+    on every connected component free to move (module docstring, defaults).
+
+    A component with an anchor or a fixed translation is left alone; one
+    carrying external forces or torques loses its mean translation only
+    (its rotations are stiffened by the loads); an unloaded one also loses
+    the rotation ``omega`` solving ``sum (r - rbar) x dr + sum dtheta =
+    (sum |rho|^2 I - rho rho^T + n I) omega`` (``rho = r - rbar``), applied as
+    an exact rigid rotation about the centroid. Rigid motions keep a free
+    component in equilibrium, so the result is the same equilibrium.
+    """
+    n = after.n_particles
+    graph = coo_matrix((np.ones(after.n_links), (after.links[:, 0], after.links[:, 1])), shape=(n, n))
+    n_comp, label = connected_components(graph, directed=False)
+    held = (loads.anchor_stiffness > 0) | ~loads.free_translation.all(axis=1)
+    loaded = np.any(loads.forces != 0, axis=1) | np.any(loads.torques != 0, axis=1)
+    locked = ~loads.free_rotation.all(axis=1)
+    comp_held = np.bincount(label, held, n_comp) > 0
+    comp_loaded = np.bincount(label, loaded | locked, n_comp) > 0
+    out = after.copy()
+    planar = np.ptp(after.positions[:, 2]) == 0.0 and np.ptp(before.positions[:, 2]) == 0.0
+    for c in np.flatnonzero(~comp_held):
+        idx = np.flatnonzero(label == c)
+        dr = after.positions[idx] - before.positions[idx]
+        shift = dr.mean(axis=0)
+        pos = after.positions[idx] - shift
+        if not comp_loaded[c] and len(idx) > 1:
+            centre = pos.mean(axis=0)
+            rho = pos - centre
+            dtheta = _rotation_vectors(after.orientations[idx] @ np.swapaxes(before.orientations[idx], 1, 2))
+            moment = np.cross(rho, dr - shift).sum(axis=0) + dtheta.sum(axis=0)
+            inertia = (np.einsum("ij,ij->", rho, rho) + len(idx)) * np.eye(3) - rho.T @ rho
+            omega = np.linalg.solve(inertia, moment)
+            if planar:
+                omega[:2] = 0.0
+            undo = expmap(-omega)
+            pos = centre + rho @ undo.T
+            out.orientations[idx] = undo @ after.orientations[idx]
+        out.positions[idx] = pos
+    return out
+
+
+def _rotation_vectors(R: np.ndarray) -> np.ndarray:
+    """Rotation vectors of (near-identity) rotation matrices (K, 3, 3), first order."""
+    return 0.5 * np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], axis=1)
+
+
 class _Engine:
     """Mutable state of one run and the event loop."""
 
@@ -658,7 +721,7 @@ class _Engine:
         self.rng = np.random.Generator(np.random.PCG64(self.seed))
         self.time, self.n_events, self.n_steps = 0.0, 0, 0
         self.counters = dict(newton_iterations=0, factorizations=0, pattern_rebuilds=0, symbolic_analyses=0,
-                             equilibrate_wall=0.0, rates_wall=0.0, events_at_start=0, wall_before=0.0)
+                             equilibrate_wall=0.0, rates_wall=0.0, wall_before=0.0)
         self.pattern = self._new_pattern(tissue)
         self.ws = Workspace(pattern_links=self.pattern)
         self._iterations = self._factorizations = 0
@@ -696,7 +759,6 @@ class _Engine:
         self.rng.bit_generator.state = meta["rng"]
         self.time, self.n_events, self.n_steps = meta["time"], meta["n_events"], meta["n_steps"]
         self.counters = meta["counters"]
-        self.counters["events_at_start"] = self.n_steps
         self.pattern = arrays["pattern"]
         self.pattern_keys = _keys(self.pattern, t.n_particles)
         self.ws = Workspace(pattern_links=self.pattern)
@@ -848,6 +910,8 @@ class _Engine:
                     return eq, substeps
 
     def _commit(self, eq) -> None:
+        if self.params.remove_rigid_motion and hasattr(self, "tissue"):
+            eq.tissue = remove_rigid_motion(self.tissue, eq.tissue, self.loads)
         self.tissue = eq.tissue
         self.reactions = eq.reactions
         self.potential = float(eq.energy)

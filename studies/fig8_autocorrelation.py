@@ -14,7 +14,8 @@ fluctuations ``V_i(t) = v_i(t) - <v_i>_t``. With ``phi`` a velocity
   i != j, bins of width 0.5, every 5th sample.
 
 The correlation time is where ``C_t`` first falls below 1/e (linear
-interpolation). The run is checkpointed and resumed if interrupted.
+interpolation). ``centroid_speed`` (mean |<v_i>_i|) checks that the sheet
+does not drift rigidly (``PlasticityParams.remove_rigid_motion``). The run is checkpointed and resumed if interrupted.
 
     .venv/bin/python studies/fig8_autocorrelation.py [--until 600] [--spread 0.05] [--quick]
 
@@ -110,6 +111,7 @@ def analyse(res: Path, dest: Path) -> list[dict]:
         V = v - v.mean(axis=0)
         max_lag = min(len(v) // 2, 400)
         row = dict(delta_t=lag_s, samples=len(v), duration=float(times[-1]),
+                   centroid_speed=float(np.linalg.norm(v.mean(axis=1), axis=1).mean()),
                    speed_rms=float(np.sqrt((v**2).sum(-1).mean())),
                    drift_rms=float(np.sqrt((v.mean(0) ** 2).sum(-1).mean())))
         for name, phi in (("v", v), ("V", V)):

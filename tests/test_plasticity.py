@@ -212,3 +212,16 @@ def test_active_intercalation_is_convergent_extension(axis):
     spread = lambda x: (x[:, :2] - x[:, :2].mean(0)).std(0)  # noqa: E731
     change = spread(pos[-1]) / spread(pos[0])
     assert change[axis] < 0.97 and change[1 - axis] > 1.03
+
+
+def test_free_sheet_does_not_drift():
+    """Gauge of free samples: no net translation or rotation (overdamped relaxation)."""
+    sheet = et.random_sheet(64, seed=2)
+    run = Plasticity().run(sheet, events=150, seed=1, observe=Observers(interval=1.0))
+    x0, x1 = sheet.positions, run.tissue.positions
+    assert np.allclose(x1.mean(0), x0.mean(0), atol=1e-10)
+    rho = x0 - x0.mean(0)
+    spin = np.cross(rho, x1 - x0).sum(0)[2] / (rho**2).sum()  # mean rigid rotation (rad)
+    assert abs(spin) < 5e-3  # only particle rotations (bending) carry the balancing "spin"
+    free = Plasticity(PlasticityParams(remove_rigid_motion=False)).run(sheet, events=150, seed=1)
+    assert np.linalg.norm(free.tissue.positions.mean(0) - x0.mean(0)) > 1e-6
