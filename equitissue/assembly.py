@@ -122,6 +122,12 @@ class DofLayout:
         ones, arange = np.ones(L), np.arange(L)
         self._SA = sp.csr_matrix((ones, (links[:, 0], arange)), shape=(n, L))
         self._SB = sp.csr_matrix((ones, (links[:, 1], arange)), shape=(n, L))
+        self._difference = sp.csr_matrix((np.tile([-1.0, 1.0], L), links.ravel(), 2 * np.arange(L + 1)),
+                                         shape=(L, n))
+
+    def link_differences(self, x: np.ndarray) -> np.ndarray:
+        """``x_B - x_A`` for every bound link (L, k), from per-particle ``x`` (N, k)."""
+        return np.asarray(self._difference @ x)
 
     # -------------------------------------------------------------- pattern
     def _build_pattern(self) -> None:

@@ -40,16 +40,16 @@ def is_planar(tissue, loads) -> bool:
         return False
     if np.abs(tissue.positions[:, 2]).max() > _PLANAR_TOL:
         return False
-    if tissue.n_links:
-        _, tA, tB, nA, nB = tissue.link_vectors()
-        if max(np.abs(tA[:, 2]).max(), np.abs(tB[:, 2]).max()) > _PLANAR_TOL:
-            return False
-        if min(np.abs(nA[:, 2]).min(), np.abs(nB[:, 2]).min()) < 1.0 - _PLANAR_TOL:
-            return False
     R = tissue.orientations
     # Orientations must be rotations about z (so body-frame vectors stay in plane).
     if np.abs(R[:, 2, :2]).max() > _PLANAR_TOL or np.abs(R[:, :2, 2]).max() > _PLANAR_TOL:
         return False
+    if tissue.n_links:
+        # a rotation about z keeps in-plane vectors in plane and e_z on e_z:
+        # the body-frame t0 and n0 decide
+        t0, n0 = tissue.t0, tissue.n0
+        if np.abs(t0[:, :, 2]).max() > _PLANAR_TOL or np.abs(n0[:, :, 2]).min() < 1.0 - _PLANAR_TOL:
+            return False
     if loads is not None:
         if np.abs(loads.forces[:, 2]).max() > 0 or np.abs(loads.torques[:, :2]).max() > 0:
             return False

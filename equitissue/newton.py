@@ -33,10 +33,12 @@ from .linsolve import FactorizationError, choose_solver, make_solver
 from .loads import Loads
 from .model import link_terms, project_psd
 from .result import Equilibrium, Reason
+from .reuse import FactorMemory
 
 __all__ = ["Workspace", "newton"]
 
 _EPS = np.finfo(float).eps
+_MAX_SECANT = 30  # most Broyden updates on one factorisation
 
 
 @dataclass
@@ -63,19 +65,35 @@ class Workspace:
     contributing zeros. Zero-mode pins are applied by clamping rows and
     columns, so they do not change the pattern either.
 
+    With ``reuse_factor`` the direct solver's last factorisation is kept
+    too and tried first as a chord step (:mod:`equitissue.reuse`: the old
+    factor corrected exactly for changed links by the Woodbury identity),
+    within a solve and across solves; Newton refactorises as soon as a
+    chord step fails to cut the residual by ``chord_contraction``.
+
     Parameters
     ----------
     pattern_links : ndarray (P, 2), optional
         Links to build the pattern on; default the tissue's own links.
+    reuse_factor : bool
+        Keep and reuse factorisations (direct solvers only).
+    chord_contraction : float
+        A chord step is accepted if it multiplies the residual by at most this.
 
     Attributes
     ----------
     builds, reuses : int
         How often a pattern was built / reused.
+    memory : FactorMemory
+        The kept factorisation (used with ``reuse_factor``).
     """
 
-    def __init__(self, pattern_links: np.ndarray | None = None) -> None:
+    def __init__(self, pattern_links: np.ndarray | None = None, reuse_factor: bool = False,
+                 chord_contraction: float = 0.1) -> None:
         self.pattern_links = None if pattern_links is None else np.asarray(pattern_links, dtype=np.int64)
+        self.reuse_factor = bool(reuse_factor)
+        self.chord_contraction = float(chord_contraction)
+        self.memory = FactorMemory()
         self.layout: DofLayout | None = None
         self.solver = None
         self._key = None
@@ -99,6 +117,8 @@ class Workspace:
                                 pattern_links=self.pattern_links)
         self._key = key
         self.builds += 1
+        self.memory.forget()
+        self.memory.apply_pending(self.layout, self.solver)
         return self.layout, self.solver
 
 
@@ -115,11 +135,13 @@ class _Problem:
         self.rot = ROTATION[self.b]
         self.p = len(self.pos)
         self.twist = (not planar) and bool(np.any(tissue.k2 > 0))
+        self.workspace = workspace
         with clock("setup"):
             self.user_free = dofs.free_unknowns(loads, tissue.n_particles, planar)
             self.pins, self.soft = dofs.zero_mode_pins(tissue, loads, planar, self.user_free)
             self.layout, self.solver = workspace.prepare(tissue, planar, self.user_free, linear_solver)
             self.pin_index = self.layout.index[np.flatnonzero(self.pins.ravel())]
+        self.reuse = workspace.reuse_factor and self.solver.direct
         n = tissue.n_particles
         self.ext = np.zeros((n, self.b))
         self.ext[:, : self.p] = loads.forces[:, self.pos]
@@ -192,19 +214,25 @@ class _Problem:
         """Set the working state to ``P0 + alpha dr``, ``exp(alpha [dtheta]x) R0``."""
         dr = np.zeros_like(P0)
         dr[:, self.pos] = alpha * step[:, : self.p]
+        self.tissue.positions = P0 + dr
+        if self.planar:  # exp([phi e_z]x) R0: rotate the first two rows
+            phi = alpha * step[:, 2]
+            c, s = np.cos(phi)[:, None], np.sin(phi)[:, None]
+            R = R0.copy()
+            R[:, 0], R[:, 1] = c * R0[:, 0] - s * R0[:, 1], s * R0[:, 0] + c * R0[:, 1]
+            self.tissue.orientations = R
+            return
         dth = np.zeros_like(P0)
         dth[:, self.rot] = alpha * step[:, self.p :]
-        self.tissue.positions = P0 + dr
         self.tissue.orientations = expmap(dth) @ R0
 
     def max_link_change(self, step: np.ndarray) -> float:
         """Largest relative change of a link vector, ``|dr_B - dr_A| / d``, a step causes."""
         if not len(self.tissue.links):
             return 0.0
-        a, b = self.tissue.links[:, 0], self.tissue.links[:, 1]
-        dr = step[:, : self.p]
-        change = np.linalg.norm(dr[b] - dr[a], axis=1) / self.tissue.link_lengths()
-        return float(change.max())
+        diff = self.layout.link_differences(np.hstack([step[:, : self.p], self.tissue.positions[:, self.pos]]))
+        change2 = (diff[:, : self.p] ** 2).sum(axis=1) / (diff[:, self.p :] ** 2).sum(axis=1)
+        return float(np.sqrt(change2.max()))
 
     def torque_work(self, step: np.ndarray) -> float:
         """Work of the dead torques along the step direction (per unit alpha)."""
@@ -233,10 +261,13 @@ def _direction(prob: _Problem, H: np.ndarray, g: np.ndarray, rtol: float, start:
                 with clock("factorization"):
                     prob.solver.factor(K, shift, pattern=prob.layout)
                 stats["factorizations"] += 1
+                if prob.reuse:
+                    prob.workspace.memory.record(prob.layout, clamp, prob.tissue, K, shift)
                 with clock("solve"):
                     step = prob.solver.solve(-g, rtol)
             except FactorizationError:
                 stats["failed_factorizations"] += 1
+                prob.workspace.memory.forget()
                 continue
             if np.all(np.isfinite(step)) and float(g @ step) < 0:
                 if mode != "exact":
@@ -264,6 +295,56 @@ def _soft_rotation_step(step: np.ndarray, g: np.ndarray, soft) -> np.ndarray:
         step = step.copy()
         step[rows] += V @ (theta - M @ (V.T @ step[rows]))
     return step
+
+
+def _secant(z: np.ndarray, steps: list[np.ndarray]) -> np.ndarray:
+    """Broyden's ("good") update of the chord direction ``z = -K_f^-1 g``.
+
+    ``steps`` are the full steps taken since ``K_f`` (or its last Newton
+    step) was factorised, each ``s_n = -B_n^-1 g_n``. With the Sherman-Morrison
+    recursion of Kelley (1995, Algorithm brsol) the new step is
+    ``z + sum_j s_{j+1} (s_j.z)/|s_j|^2`` scaled by ``1/(1 - s_n.z/|s_n|^2)``:
+    superlinear instead of linear convergence of the chord iteration.
+    """
+    for j in range(len(steps) - 1):
+        z = z + steps[j + 1] * (float(steps[j] @ z) / float(steps[j] @ steps[j]))
+    if steps:
+        z = z / (1.0 - float(steps[-1] @ z) / float(steps[-1] @ steps[-1]))
+    return z
+
+
+def _chord_step(prob: _Problem, chord, steps: list[np.ndarray], g: np.ndarray, g_true: np.ndarray, P0, R0,
+                pi0: float, res: float, max_rotation: float, max_link_change: float, clock: _Clock,
+                c1: float = 1e-4):
+    """One full chord step ``-K_f^-1 g`` (:mod:`equitissue.reuse`) with
+    Broyden's update over the earlier ``steps`` (:func:`_secant`), kept only
+    if it descends, respects the step limits, satisfies Armijo (or, where
+    ``Pi``'s rounding hides the decrease, lowers the residual) and cuts the
+    residual by ``chord_contraction``. Returns ``(link terms there, step)``
+    or None (state restored)."""
+    with clock("solve"):
+        try:
+            step = _secant(chord.solve(-g), steps)
+        except np.linalg.LinAlgError:
+            return None
+    if not np.all(np.isfinite(step)) or float(g @ step) >= 0:
+        return None
+    blocks = prob.layout.expand(step)
+    rot = np.sqrt((blocks[:, prob.p :] ** 2).sum(axis=1)).max(initial=0.0)
+    if rot > max_rotation or prob.max_link_change(blocks) > max_link_change:
+        return None
+    slope = float(g_true @ prob.layout.restrict(blocks))
+    with clock("line_search"):
+        prob.move(P0, R0, blocks, 1.0)
+        terms = link_terms(prob.tissue, planar=prob.planar, twist=prob.twist, order=1)
+        pi = prob.potential(float(terms.energy.sum())) - prob.torque_work(blocks)
+        res1 = prob.residual(prob.gradient(terms.g))
+    noise = 1e3 * _EPS * max(abs(pi0), 1.0)
+    decrease = pi <= pi0 + c1 * slope if abs(slope) > noise else abs(pi - pi0) <= 10 * noise
+    if np.isfinite(pi) and decrease and res1 <= prob.workspace.chord_contraction * res:
+        return terms, step
+    prob.move(P0, R0, blocks, 0.0)
+    return None
 
 
 def _line_search(prob: _Problem, P0, R0, step_blocks, slope: float, pi0: float, res0: float,
@@ -323,7 +404,8 @@ def newton(
     work = tissue.copy()
     prob = _Problem(work, loads, use_planar, linear_solver, clock, Workspace() if workspace is None else workspace)
     stats = dict(factorizations=0, failed_factorizations=0, projected_steps=0, damped_steps=0,
-                 line_search_trials=0, soft_rotation_clamps=0, limited_steps=0)
+                 line_search_trials=0, soft_rotation_clamps=0, limited_steps=0, chord_steps=0, chord_rejections=0)
+    chord, chord_ok, newton_res, steps = None, True, None, []
     history: list[float] = []
     reason, message = Reason.DIVERGED_MAX_ITER, f"reached max_iter = {max_iter}"
     res0 = None
@@ -349,8 +431,6 @@ def newton(
         if max_time is not None and time.perf_counter() - t_start > max_time:
             reason, message = Reason.DIVERGED_MAX_TIME, f"exceeded max_time = {max_time} s"
             break
-        with clock("kernels"):
-            terms = link_terms(work, planar=use_planar, twist=prob.twist, order=2)
         g_true = prob.layout.restrict(G)
         g = g_true.copy()
         soft = prob.soft_clamps(G)
@@ -359,9 +439,27 @@ def newton(
             g[rows] -= V @ np.linalg.solve(V.T @ V, V.T @ g_true[rows])
         clamp = np.concatenate([prob.pin_index, *[c for c, *_ in soft]])
         g[clamp] = 0.0
-        rtol = float(np.clip(1e-2 * res / max(res0, 1e-300), 1e-12, 1e-4))
         P0, R0 = work.positions.copy(), work.orientations.copy()
+        if newton_res is not None:  # the last Newton step contracted well: its factor may serve again
+            chord_ok, newton_res = res <= prob.workspace.chord_contraction * newton_res, None
+        if prob.reuse and chord_ok and not soft:
+            if chord is None:
+                chord = prob.workspace.memory.chord(prob.layout, clamp, work, prob.solver, use_planar, prob.twist)
+            trial = None if chord is None or len(steps) >= _MAX_SECANT else _chord_step(
+                prob, chord, steps, g, g_true, P0, R0, prob.potential(float(terms.energy.sum())), res,
+                max_rotation, max_link_change, clock)
+            if trial is not None:
+                stats["chord_steps"] += 1
+                terms, taken = trial
+                steps.append(taken)
+                continue
+            stats["chord_rejections"] += chord is not None
+            chord_ok = False
+        with clock("kernels"):
+            terms = link_terms(work, planar=use_planar, twist=prob.twist, order=2)
+        rtol = float(np.clip(1e-2 * res / max(res0, 1e-300), 1e-12, 1e-4))
         pi0 = prob.potential(float(terms.energy.sum()))
+        chord, newton_res, steps = None, res, []
         trial = None
         for start in ([hessian] if hessian == "projected" else ["exact", "projected"]):
             try:
@@ -371,16 +469,21 @@ def newton(
                 break
             step = _soft_rotation_step(step, g_true, soft)
             blocks = prob.layout.expand(step)
+            full = True
             rot = np.sqrt((blocks[:, prob.p :] ** 2).sum(axis=1)).max(initial=0.0)
             if rot > max_rotation:
                 blocks *= max_rotation / rot
+                full = False
             change = prob.max_link_change(blocks)
             if change > max_link_change:
                 blocks *= max_link_change / change
                 stats["limited_steps"] += 1
-            _, trial = _line_search(prob, P0, R0, blocks, float(g_true @ prob.layout.restrict(blocks)),
-                                    pi0, res, clock, stats)
+                full = False
+            alpha, trial = _line_search(prob, P0, R0, blocks, float(g_true @ prob.layout.restrict(blocks)),
+                                        pi0, res, clock, stats)
             if trial is not None:
+                if full and alpha == 1.0 and prob.reuse and not soft:
+                    steps = [step]  # a full Newton step starts the secant sequence
                 break
         if trial is None:
             if reason is not Reason.DIVERGED_LINEAR_SOLVE:

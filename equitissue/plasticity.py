@@ -208,6 +208,10 @@ class PlasticityParams:
         Passed to :func:`equitissue.equilibrate`.
     remove_rigid_motion : bool
         Fix the rigid-body gauge of free parts (:func:`remove_rigid_motion`).
+    reuse_factor : bool
+        Re-equilibrate with chord steps from the last factorisation, corrected
+        for the changed link (:mod:`equitissue.reuse`), refactorising only when
+        they stop contracting; kept in checkpoints.
     """
 
     removal_rate: float = 1.0 / 60.0
@@ -229,6 +233,7 @@ class PlasticityParams:
     pattern_margin: float = 0.25
     linear_solver: str = "auto"
     remove_rigid_motion: bool = True
+    reuse_factor: bool = True
 
     def __post_init__(self) -> None:
         if self.force_rule not in FORCE_RULES:
@@ -723,7 +728,7 @@ class _Engine:
         self.counters = dict(newton_iterations=0, factorizations=0, pattern_rebuilds=0, symbolic_analyses=0,
                              equilibrate_wall=0.0, rates_wall=0.0, wall_before=0.0)
         self.pattern = self._new_pattern(tissue)
-        self.ws = Workspace(pattern_links=self.pattern)
+        self.ws = self._workspace()
         self._iterations = self._factorizations = 0
         self._wall = 0.0
         eq = self._solve(tissue)
@@ -761,7 +766,8 @@ class _Engine:
         self.counters = meta["counters"]
         self.pattern = arrays["pattern"]
         self.pattern_keys = _keys(self.pattern, t.n_particles)
-        self.ws = Workspace(pattern_links=self.pattern)
+        self.ws = self._workspace()
+        self.ws.memory.restore({k[3:]: v for k, v in arrays.items() if k.startswith("ws_")})
         self.reactions = arrays["reactions"]
         self.potential = meta["potential"]
         self.blas_threads = meta["blas_threads"]
@@ -769,11 +775,15 @@ class _Engine:
         return self, meta
 
     # ------------------------------------------------------------ state I/O
+    def _workspace(self) -> Workspace:
+        return Workspace(pattern_links=self.pattern, reuse_factor=self.params.reuse_factor)
+
     def _checkpoint(self, path, targets: dict) -> Path:
         arrays = {f"tissue_{k}": getattr(self.tissue, k) for k in _TISSUE_FIELDS}
         arrays.update({f"loads_{k}": getattr(self.loads, k) for k in _LOADS_FIELDS})
         arrays.update(self.recorder.state_arrays())
         arrays.update(pattern=self.pattern, hardened=self.hardened, reactions=self.reactions)
+        arrays.update({f"ws_{k}": v for k, v in self.ws.memory.state().items()})
         meta = dict(format=_FORMAT, params=self.params.to_json(), observers=self.recorder.config.to_json(),
                     rng=self.rng.bit_generator.state, time=self.time, n_events=self.n_events,
                     n_steps=self.n_steps, potential=self.potential, seed=self.seed, base_f_star=self.base_f_star,
@@ -821,7 +831,7 @@ class _Engine:
             return
         self.counters["symbolic_analyses"] += getattr(self.ws.solver, "analyses", 0)
         self.pattern = self._new_pattern(tissue)
-        self.ws = Workspace(pattern_links=self.pattern)
+        self.ws = self._workspace()
         self.counters["pattern_rebuilds"] += 1
 
     def _solve(self, tissue: Tissue):
@@ -830,7 +840,7 @@ class _Engine:
         t0 = time.perf_counter()
         try:
             eq = equilibrate(tissue, self.loads, tol=p.tol, max_iter=p.max_iter, linear_solver=p.linear_solver,
-                             workspace=self.ws)
+                             workspace=self.ws, validate=False)
         except NoEquilibriumError as exc:
             self._no_eq = str(exc)
             return None

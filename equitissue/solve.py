@@ -22,6 +22,7 @@ def equilibrate(
     callback=None,
     raise_on_failure: bool = False,
     continuation: bool | str = "auto",
+    validate: bool = True,
     **options,
 ) -> Equilibrium:
     """Find the mechanical equilibrium of ``tissue`` under ``loads``.
@@ -61,14 +62,19 @@ def equilibrate(
         from the last. ``"auto"`` (default): only if the direct solve fails;
         ``True``: always; ``False``: never. ``result.stats["load_steps"]``
         counts the increments.
+    validate : bool
+        Check ``tissue`` (:meth:`Tissue.validate`) first. Callers that
+        built and edited the tissue through its own methods (the plasticity
+        layer) may skip it; the loads are always checked.
     **options
         Newton: ``planar`` (None = detect, False = force the 6N solve),
         ``hessian`` ("exact" or "projected"), ``max_rotation`` (rad per
         step), ``max_link_change`` (largest relative change of any link
         vector per step, default 0.5, so no link collapses in one step),
         ``max_time`` (s), ``workspace`` (a :class:`Workspace` that keeps
-        the sparsity pattern and symbolic factorisation between calls). RK4: ``dt``, ``max_steps``, ``max_time``,
-        ``record_every``.
+        the sparsity pattern and symbolic factorisation between calls, and
+        with ``reuse_factor=True`` the factorisation itself for chord steps).
+        RK4: ``dt``, ``max_steps``, ``max_time``, ``record_every``.
 
     Returns
     -------
@@ -85,7 +91,8 @@ def equilibrate(
     ConvergenceError
         Only with ``raise_on_failure=True``.
     """
-    tissue.validate()
+    if validate:
+        tissue.validate()
     if loads is not None:
         loads.check(tissue)
     if method == "newton":

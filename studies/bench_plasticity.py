@@ -134,7 +134,7 @@ def main() -> None:
     for n, events, tol in cases:
         row = bench(n, events, tol)
         rows.append(row)
-        print(json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items()}), flush=True)
+        print(json.dumps({k: (float(f"{v:.4g}") if isinstance(v, float) else v) for k, v in row.items()}), flush=True)
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "bench_plasticity.json").write_text(json.dumps(rows, indent=1))
     keys = list(rows[0])

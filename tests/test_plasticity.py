@@ -169,12 +169,14 @@ def test_rupture_of_a_loaded_sample_is_reported():
 # ---------------------------------------------------------------- fast physics
 def test_relaxation_held_force_decays_and_single_events_are_cheap():
     """Fig. 5 in small: the clamps' force decays; re-equilibration after one
-    event takes few Newton iterations (warm start, kept pattern)."""
+    event takes few iterations and mostly no new factorisation (warm start,
+    kept pattern, chord steps from the kept factor)."""
     t = stretched(100, 3.2)
     run = Plasticity().run(t, et.scenes.clamp(t), until=30.0, seed=1, observe=Observers(interval=1.0))
     held = run.samples["group_force"][:, 1, 0]
     assert held[0] > 0 and held[-5:].mean() < 0.6 * held[0]
-    assert run.stats["newton_iterations_per_step"] < 4.5
+    assert run.stats["newton_iterations_per_step"] < 8
+    assert run.stats["factorizations_per_step"] < 1.0
     assert run.stats["pattern_rebuilds"] < 0.05 * run.n_steps
     ratio = run.samples["link_length_par"] / run.samples["link_length_perp"]
     assert ratio[0] > 1.05 and abs(ratio[-5:].mean() - 1) < 0.5 * (ratio[0] - 1)

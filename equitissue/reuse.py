@@ -1,0 +1,239 @@
+"""Reusing a stiffness factorisation across nearby solves (chord steps).
+
+Between two events of a plasticity run the stiffness matrix ``K`` changes
+by a few links (removed or inserted) and, slightly, everywhere (rest
+lengths drift, eq ``linklength``; particles move). A Newton direction from
+the last factorisation ``K_f``, corrected exactly for the changed links by
+the Woodbury identity,
+
+    (K_f + E D E^T)^-1 r = y - W (I + D E^T W)^-1 D E^T y,
+    y = K_f^-1 r,   W = K_f^-1 E,
+
+(``E``: unit columns of the unknowns the changed links touch; ``D``: the
+change of their link Hessians, design.md eq. (H)), costs one multi-column
+triangular solve instead of a numeric factorisation. It is a chord
+(modified Newton) step: :func:`equitissue.newton.newton` takes it only
+while it contracts the residual quickly and refactorises otherwise, so the
+answer (and its residual check) is the same as plain Newton's.
+
+:class:`FactorMemory` remembers what was factorised (the layout, the
+clamped unknowns, the link set and the matrix values), so that the state
+can be written to and restored from a checkpoint and a resumed run repeats
+the same floating-point operations.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from .assembly import DofLayout
+from .model import link_terms
+
+__all__ = ["Chord", "FactorMemory"]
+
+#: Link fields a factorisation depends on (with the particle state).
+_LINK_FIELDS = ("links", "t0", "n0", "rest_length", "k1", "k2", "k3")
+
+
+def _fields(tissue) -> dict[str, np.ndarray]:
+    return {name: getattr(tissue, name) for name in _LINK_FIELDS}
+
+
+class _Links:
+    """Some links (from a dict of link arrays) at a given particle state:
+    what :func:`equitissue.model.link_terms` reads of a tissue."""
+
+    def __init__(self, fields: dict, select: np.ndarray, positions: np.ndarray, orientations: np.ndarray) -> None:
+        for name in _LINK_FIELDS:
+            setattr(self, name, fields[name][select])
+        self.positions, self.orientations = positions, orientations
+
+    def link_vectors(self):
+        from .tissue import Tissue
+
+        return Tissue.link_vectors(self)
+
+
+def _slots(layout: DofLayout) -> np.ndarray:
+    """Pattern index of each link the layout is bound to."""
+    return np.arange(len(layout.pattern_links)) if layout.slot is None else layout.slot
+
+
+def _particle_blocks(H: np.ndarray, layout: DofLayout) -> np.ndarray:
+    """Link Hessians in local variables (k, m, m) -> particle-block form (k, 2b, 2b)."""
+    b, m = layout.b, layout.m
+    P = np.zeros((m, 2 * b))
+    P[layout.iA, np.arange(b)] = layout.sA
+    P[layout.iB, b + np.arange(b)] = layout.sB
+    return np.einsum("ri,kij,jc->krc", P.T, H, P)
+
+
+class Chord:
+    """Solves with a kept factorisation, optionally corrected for changed links.
+
+    Parameters
+    ----------
+    solver :
+        A direct linear solver holding the factorisation of ``K_f``.
+    index : ndarray of int, optional
+        Free unknowns touched by the changed links (the columns of ``E``).
+    D : ndarray (m, m), optional
+        Their Hessian change ``K_now - K_f`` on those unknowns.
+    W : ndarray (n, m), optional
+        ``K_f^-1 E``.
+    """
+
+    def __init__(self, solver, index: np.ndarray | None = None, D: np.ndarray | None = None,
+                 W: np.ndarray | None = None) -> None:
+        self.solver = solver
+        self.index, self.D, self.W = index, D, W
+        self.S = None if W is None else np.eye(len(index)) + D @ W[index]
+
+    def solve(self, rhs: np.ndarray) -> np.ndarray:
+        """``(K_f + E D E^T)^-1 rhs``; raises ``numpy.linalg.LinAlgError`` if singular."""
+        y = np.asarray(self.solver.solve(rhs)).ravel()
+        if self.W is None:
+            return y
+        return y - self.W @ np.linalg.solve(self.S, self.D @ y[self.index])
+
+
+class FactorMemory:
+    """What the workspace's linear solver last factorised.
+
+    Parameters
+    ----------
+    max_links : int
+        Most changed links a Woodbury correction handles; beyond it the
+        kept factorisation is not used.
+    """
+
+    def __init__(self, max_links: int = 16) -> None:
+        self.max_links = max_links
+        self.clear()
+
+    def clear(self) -> None:
+        """Forget the kept factorisation and any restored state."""
+        self.forget()
+        self._pending = None
+
+    def forget(self) -> None:
+        """Forget the kept factorisation (it was replaced or failed)."""
+        self.layout = None
+        self.clamp = None
+        self.links = None
+        self.slot = None
+        self.data = None
+        self.shift = 0.0
+        self._columns: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+    @property
+    def valid(self) -> bool:
+        return self.layout is not None
+
+    def record(self, layout: DofLayout, clamp: np.ndarray, tissue, K: sp.csc_matrix, shift: float) -> None:
+        """Note a factorisation of ``K`` (+ ``shift`` I) for ``tissue``'s links."""
+        self.layout = layout
+        self.clamp = np.asarray(clamp, dtype=np.int64).copy()
+        self.links = _fields(tissue)
+        self.slot = _slots(layout).copy()
+        self.data = K.data.copy()
+        self.shift = float(shift)
+        self._columns = {}
+
+    def chord(self, layout: DofLayout, clamp: np.ndarray, tissue, solver, planar: bool, twist: bool) -> Chord | None:
+        """A :class:`Chord` for ``tissue`` (current state), or None if the
+        kept factorisation does not apply (other layout or clamps, or more
+        than ``max_links`` links changed)."""
+        if layout is not self.layout or not np.array_equal(np.asarray(clamp, np.int64), self.clamp):
+            return None
+        gone, came = self._changed_links(layout, tissue)
+        if len(gone) + len(came) > self.max_links:
+            return None
+        if not len(gone) and not len(came):
+            return Chord(solver)
+        blocks, dofs = [], []
+        for fields, select, sign in ((self.links, gone, -1.0), (_fields(tissue), came, 1.0)):
+            if not len(select):
+                continue
+            sub = _Links(fields, select, tissue.positions, tissue.orientations)
+            H = link_terms(sub, planar=planar, twist=twist, order=2).H
+            blocks.append(sign * _particle_blocks(H, layout))
+            b = layout.b
+            dofs.append(np.concatenate([sub.links[:, :1] * b + np.arange(b), sub.links[:, 1:] * b + np.arange(b)],
+                                       axis=1))
+        M, dof = np.concatenate(blocks), np.concatenate(dofs)
+        free = layout.index[dof]
+        keep = (free >= 0) & ~np.isin(free, self.clamp)
+        if not keep.any():
+            return Chord(solver)
+        index, W = self._inverse_columns(layout, solver, np.unique(dof[keep] // layout.b))
+        pos = np.searchsorted(index, np.where(keep, free, index[0]))
+        D = np.zeros((len(index), len(index)))
+        for k in range(len(M)):
+            on = np.flatnonzero(keep[k])
+            D[np.ix_(pos[k, on], pos[k, on])] += M[k][np.ix_(on, on)]
+        return Chord(solver, index, D, W)
+
+    def _inverse_columns(self, layout: DofLayout, solver, particles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Free unknowns of ``particles`` (not clamped) and the matching
+        columns of ``K_f^-1``, solved one particle block at a time and cached
+        while the factorisation is kept (so the numbers do not depend on
+        which particles were asked for together)."""
+        b = layout.b
+        for i in particles.tolist():
+            if i not in self._columns:
+                dof = layout.index[i * b + np.arange(b)]
+                dof = dof[(dof >= 0) & ~np.isin(dof, self.clamp)]
+                E = np.zeros((layout.n_free, len(dof)))
+                E[dof, np.arange(len(dof))] = 1.0
+                self._columns[i] = (dof, np.asarray(solver.solve(E)).reshape(E.shape))
+        index = np.concatenate([self._columns[i][0] for i in particles.tolist()])
+        return index, np.concatenate([self._columns[i][1] for i in particles.tolist()], axis=1)
+
+    def _changed_links(self, layout: DofLayout, tissue) -> tuple[np.ndarray, np.ndarray]:
+        """Indices of the kept links that are gone (or changed stiffness) and
+        of the tissue's links that are new (or changed), matched through
+        their slots in the layout's pattern."""
+        slot = _slots(layout)
+        at_old = np.full(len(layout.pattern_links), -1)
+        at_old[self.slot] = np.arange(len(self.slot))
+        j = at_old[slot]
+        both = np.flatnonzero(j >= 0)
+        same = np.ones(len(both), bool)
+        for name in ("k1", "k2", "k3"):
+            same &= self.links[name][j[both]] == getattr(tissue, name)[both]
+        came = np.ones(len(slot), bool)
+        came[both[same]] = False
+        gone = np.ones(len(self.slot), bool)
+        gone[j[both[same]]] = False
+        return np.flatnonzero(gone), np.flatnonzero(came)
+
+    # ----------------------------------------------------------- checkpoints
+    def state(self) -> dict[str, np.ndarray]:
+        """Arrays that restore this memory (empty if nothing is kept)."""
+        if not self.valid:
+            return {}
+        out = {f"factor_{k}": np.asarray(v) for k, v in self.links.items()}
+        out.update(factor_clamp=self.clamp, factor_slot=self.slot, factor_data=self.data,
+                   factor_shift=np.array(self.shift))
+        return out
+
+    def restore(self, arrays: dict[str, np.ndarray]) -> None:
+        """Remember a :meth:`state` to refactorise once the layout exists (:meth:`apply_pending`)."""
+        self.clear()
+        if "factor_data" in arrays:
+            self._pending = {k: np.asarray(arrays[k]) for k in arrays if k.startswith("factor_")}
+
+    def apply_pending(self, layout: DofLayout, solver) -> None:
+        """Refactorise a restored matrix on ``layout`` (a resumed run then
+        repeats the uninterrupted run's operations bit for bit)."""
+        state, self._pending = self._pending, None
+        if state is None or len(state["factor_data"]) != layout.nnz or not getattr(solver, "direct", False):
+            return
+        K = sp.csc_matrix((state["factor_data"], layout.indices, layout.indptr), shape=(layout.n_free,) * 2)
+        shift = float(state["factor_shift"])
+        solver.factor(K, shift, pattern=layout)
+        self.layout, self.clamp, self.data, self.shift = layout, state["factor_clamp"], K.data.copy(), shift
+        self.links = {name: state[f"factor_{name}"] for name in _LINK_FIELDS}
+        self.slot = state["factor_slot"]

@@ -1,0 +1,100 @@
+"""Kept factorisations: the Woodbury-corrected chord solve equals a solve
+with the changed matrix; chord steps give the same equilibria as Newton."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.sparse.linalg as spla
+from conftest import random_state
+
+import equitissue as et
+from equitissue.assembly import DofLayout
+from equitissue.linsolve import make_solver
+from equitissue.model import link_terms
+from equitissue.newton import Workspace
+from equitissue.reuse import FactorMemory
+
+
+def _matrix(tissue, layout, planar, anchor):
+    H = link_terms(tissue, planar=planar, twist=True, order=2).H
+    return layout.matrix(H, anchor)
+
+
+@pytest.mark.parametrize("planar", [False, True])
+@pytest.mark.parametrize("solver_name", ["cholmod", "superlu"])
+def test_chord_solve_equals_solve_with_the_changed_matrix(planar, solver_name):
+    pytest.importorskip("sksparse") if solver_name == "cholmod" else None
+    t = random_state(14, seed=3)
+    if planar:
+        t.positions[:, 2] = 0.0
+        t = et.Tissue(t.positions, t.links, k1=0.05, k3=1.0)
+        t.positions[:, :2] += np.random.default_rng(1).normal(scale=0.05, size=(t.n_particles, 2))
+    b = 3 if planar else 6
+    n = t.n_particles
+    free = np.ones((n, b), bool)
+    anchor = np.full((n, b), 5.0)  # keeps every matrix positive definite
+    solver = make_solver(solver_name, n * b)
+    layout = DofLayout(n, t.links, planar, free, solver.triangle, pattern_links=t.links)
+    K = _matrix(t, layout, planar, anchor)
+    solver.factor(K, 0.0, pattern=layout)
+    memory = FactorMemory()
+    memory.record(layout, np.zeros(0, np.int64), t, K, 0.0)
+
+    changed = t.copy()
+    changed.remove_links([2, 7])
+    changed.k3 = changed.k3.copy()
+    changed.k3[4] *= 3.0  # a changed stiffness counts as a changed link
+    layout.bind(changed.links)
+    chord = memory.chord(layout, np.zeros(0, np.int64), changed, solver, planar, twist=True)
+    full = DofLayout(n, changed.links, planar, free, "full")
+    K_new = _matrix(changed, full, planar, anchor)
+    rhs = np.random.default_rng(2).normal(size=n * b)
+    expected = spla.spsolve(K_new.tocsc(), rhs)
+    assert np.allclose(chord.solve(rhs), expected, rtol=1e-10, atol=1e-10)
+    assert len(chord.index) > 0
+
+    # a different clamp set or too many changes: the kept factor is not used
+    assert memory.chord(layout, np.array([0]), changed, solver, planar, twist=True) is None
+    memory.max_links = 2
+    assert memory.chord(layout, np.zeros(0, np.int64), changed, solver, planar, twist=True) is None
+
+
+def test_reused_factor_gives_the_same_equilibria_with_fewer_factorisations():
+    sheet = et.random_sheet(300, seed=4)
+    loads = et.scenes.uniaxial(sheet, force=2.0 * et.force_unit(sheet))
+    first = et.equilibrate(sheet, loads, tol=1e-10, raise_on_failure=True)
+    plain, kept = Workspace(), Workspace(reuse_factor=True)
+    for ws in (plain, kept):
+        et.equilibrate(first.tissue, loads, tol=1e-10, workspace=ws)
+    state = first.tissue
+    counts = {"plain": 0, "kept": 0}
+    for link in (5, 40, 100):
+        state = state.copy()
+        state.remove_links([link])
+        a = et.equilibrate(state, loads, tol=1e-10, workspace=plain)
+        c = et.equilibrate(state, loads, tol=1e-10, workspace=kept)
+        assert a.converged and c.converged and c.residual <= 1e-10
+        assert np.abs(a.tissue.positions - c.tissue.positions).max() < 1e-8
+        counts["plain"] += a.stats["factorizations"]
+        counts["kept"] += c.stats["factorizations"]
+        assert c.stats["chord_steps"] > 0
+        state = c.tissue
+    assert counts["kept"] < counts["plain"]
+
+
+def test_memory_state_round_trip_refactorises_the_same_matrix():
+    t = et.random_sheet(60, seed=1)
+    loads = et.scenes.uniaxial(t, force=et.force_unit(t))
+    ws = Workspace(reuse_factor=True)
+    eq = et.equilibrate(t, loads, workspace=ws)
+    state = ws.memory.state()
+    assert state and np.array_equal(state["factor_links"], eq.tissue.links)
+    fresh = Workspace(reuse_factor=True)
+    fresh.memory.restore(state)
+    again = eq.tissue.copy()
+    again.remove_links([0])
+    x = et.equilibrate(again, loads, workspace=ws)
+    y = et.equilibrate(again, loads, workspace=fresh)
+    assert x.stats["factorizations"] == y.stats["factorizations"]
+    assert np.array_equal(x.tissue.positions, y.tissue.positions)
