@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import runpy
 import sys
 from pathlib import Path
@@ -55,7 +56,8 @@ def _non_negative(text: str) -> float:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="equitissue", description="Cell-resolved tissue mechanics (Czirok & Isai model).")
-    parser.add_argument("--quiet", action="store_true", help="no progress output")
+    parser.add_argument("--quiet", action="store_true",
+                        help="no progress bars (there are none either when stderr is not a terminal)")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     run = sub.add_parser("run", help="build a sheet, load it, equilibrate, write results",
@@ -275,6 +277,8 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     try:
         args = build_parser().parse_args(argv)
+        if args.quiet:  # silences every progress bar, also in studies and benchmarks run from here
+            os.environ["EQUITISSUE_QUIET"] = "1"
         handler = {"run": cmd_run, "info": cmd_info, "derive": cmd_derive, "resume": cmd_resume,
                    "study": lambda a: cmd_script("studies", "fig", a),
                    "bench": lambda a: cmd_script("studies", "bench_", a)}[args.command]

@@ -36,7 +36,13 @@ The model
   previous one, with a :class:`~equitissue.Workspace` whose sparsity
   pattern holds the links and all Delaunay pairs closer than
   ``d_max (1 + pattern_margin)``; it is rebuilt only when an inserted pair is
-  not in it. A step whose re-equilibration fails stops the run with
+  not in it. The workspace also keeps the last CHOLMOD factorisation
+  (``reuse_factor``): Newton's first steps after an event are chord steps
+  with it, corrected exactly for the changed link by the Woodbury identity
+  (:mod:`equitissue.reuse`), and it refactorises only when a step fails to
+  cut the residual tenfold (about one event in six at N = 1100). The
+  convergence test (``tol``, checked again with the paper-form forces) is
+  the same either way. A step whose re-equilibration fails stops the run with
   :class:`PlasticityError` after writing a checkpoint of the last good state.
 
 Defaults (:class:`PlasticityParams`; time unit ``1/B = 1 s``)
@@ -45,6 +51,11 @@ From the paper: ``B = 1``, ``A = B/60`` (``B/A = 60 s``), ``C = B/60``
 (``B/C = 60 s``), ``d_max = 2``, ``F* = F0/3`` (the tissue's default
 ``f_star``), ``d0`` = mean rest length at the start of the run. Not fixed by
 the paper, chosen here:
+
+* ``k1``, ``k2``, ``k3`` of new links: the tissue's ``link_defaults``, i.e.
+  those it was built with (``random_sheet``: ``k1 = k2 = 0.01 k3``, the
+  paper's example of a columnar epithelium, aspect ratio 1:3; the paper
+  does not state them for its plasticity runs; ``k3 = 1``).
 
 * ``sigma = 2 C (0.05 d0)^2``: stationary rest-length spread 5% of ``d0``
   (the reference code's noise gives 4.6%).
@@ -80,10 +91,12 @@ One ``numpy.random.Generator`` (PCG64, ``seed``) drives everything, in a fixed
 order per step: wait, event choice, rest-length noise. Same seed, same
 trajectory bit for bit. A checkpoint holds the whole state (tissue, loads,
 generator state, time, counters, recorded samples and events, and the
-Workspace's ``pattern_links``, so a resumed run builds the same sparsity
-pattern, the same CHOLMOD ordering and so the same rounding). Dense BLAS
+Workspace's ``pattern_links`` and its kept factorisation's matrix and link
+set (:meth:`FactorMemory.state <equitissue.reuse.FactorMemory.state>`), so a
+resumed run builds the same sparsity pattern, the same CHOLMOD ordering, the
+same factor and so the same rounding). Dense BLAS
 inside CHOLMOD (and numpy) is threaded by OpenBLAS, and OpenBLAS with 2
-threads gives different bits than with 1 (measured: studies/RESULTS_PLASTICITY.md),
+threads gives different bits than with 1 (measured: studies/RESULTS.md, "Plasticity"),
 so a run pins every loaded OpenBLAS to ``blas_threads`` threads (default 1,
 stored in the checkpoint and used again on resume) and restores the previous
 count afterwards. With another BLAS, set its thread count yourself (e.g.
@@ -114,6 +127,7 @@ from .geometry import expmap
 from .loads import Loads
 from .newton import Workspace
 from .observers import Observers, Recorder
+from .progress import progress
 from .solve import equilibrate, stiffness_matrix
 from .tissue import Tissue
 
@@ -484,7 +498,7 @@ class Plasticity:
             until: float | None = None, seed: int = 0, hardened=None, observe: Observers | None = None,
             checkpoint: str | Path | None = None, checkpoint_every: int = 1000,
             checkpoint_seconds: float = 300.0, out: str | Path | None = None,
-            blas_threads: int | None = 1) -> PlasticRun:
+            blas_threads: int | None = 1, progress: bool | None = None) -> PlasticRun:
         """Run Gillespie plasticity from ``tissue`` under ``loads``.
 
         Parameters
@@ -510,6 +524,10 @@ class Plasticity:
         blas_threads : int or None
             OpenBLAS threads during the run (1: bit-reproducible everywhere;
             None: leave the process setting).
+        progress : bool or None
+            False: no progress bar. Otherwise a tqdm bar (events or simulated
+            time, events so far, steps per second) when standard error is a
+            terminal and ``EQUITISSUE_QUIET`` is unset (:mod:`equitissue.progress`).
 
         Raises
         ------
@@ -522,16 +540,17 @@ class Plasticity:
         with pinned_blas_threads(blas_threads):
             engine = _Engine.start(self.params, tissue, loads, seed, hardened, observe or Observers())
             engine.blas_threads = blas_threads
-            return engine.loop(events, until, checkpoint, checkpoint_every, checkpoint_seconds, out)
+            return engine.loop(events, until, checkpoint, checkpoint_every, checkpoint_seconds, out, progress)
 
     @staticmethod
     def resume(checkpoint: str | Path, *, events: int | None = None, until: float | None = None,
                checkpoint_every: int | None = None, checkpoint_seconds: float | None = None,
-               out: str | Path | None = None) -> PlasticRun:
+               out: str | Path | None = None, progress: bool | None = None) -> PlasticRun:
         """Continue a run from its checkpoint, bit-identically.
 
         The stop targets, checkpoint schedule and ``out`` default to those of
         the original run; the checkpoint keeps being written to the same file.
+        ``progress`` as in :meth:`run`.
 
         Raises
         ------
@@ -545,7 +564,7 @@ class Plasticity:
                                targets["until"] if until is None else until, checkpoint,
                                targets["checkpoint_every"] if checkpoint_every is None else checkpoint_every,
                                targets["checkpoint_seconds"] if checkpoint_seconds is None else checkpoint_seconds,
-                               targets["out"] if out is None else out)
+                               targets["out"] if out is None else out, progress)
 
 
 _SET_THREADS = ("openblas_set_num_threads", "scipy_openblas_set_num_threads64_",
@@ -996,24 +1015,34 @@ class _Engine:
             f"{what} failed: {why}{where}", self.time, self.n_events, saved, self.result("failed"))
 
     # ------------------------------------------------------------ the loop
-    def loop(self, events, until, path, every, seconds, out) -> PlasticRun:
+    def loop(self, events, until, path, every, seconds, out, show: bool | None = None) -> PlasticRun:
         targets = dict(events=events, until=until, checkpoint_every=every, checkpoint_seconds=seconds,
                        out=None if out is None else str(out))
         self._wall0 = time.perf_counter()
         last_steps, last_wall = self.n_steps, time.perf_counter()
         reason = "events"
-        while True:
-            if events is not None and self.n_events >= events:
-                break
-            if until is not None and self.time >= until:
-                reason = "until"
-                break
-            if not self._step(until, path, targets):
-                reason = "until" if until is not None and self.time >= until else "no_events"
-                break
-            if path is not None and (self.n_steps - last_steps >= every or time.perf_counter() - last_wall >= seconds):
-                self._checkpoint(path, targets)
-                last_steps, last_wall = self.n_steps, time.perf_counter()
+        by_events = events is not None
+        with progress(events if by_events else until, "plasticity", quiet=show is False,
+                      unit="event" if by_events else "s") as bar:
+            bar.update(self.n_events if by_events else self.time)
+            while True:
+                if events is not None and self.n_events >= events:
+                    break
+                if until is not None and self.time >= until:
+                    reason = "until"
+                    break
+                before = self.n_events if by_events else self.time
+                if not self._step(until, path, targets):
+                    reason = "until" if until is not None and self.time >= until else "no_events"
+                    break
+                bar.update((self.n_events if by_events else self.time) - before)
+                wall = time.perf_counter() - self._wall0
+                bar.set_postfix_str(f"{self.n_events} events, t = {self.time:.1f} s, "
+                                    f"{self.n_steps / max(wall, 1e-9):.1f} steps/s", refresh=False)
+                if path is not None and (self.n_steps - last_steps >= every
+                                         or time.perf_counter() - last_wall >= seconds):
+                    self._checkpoint(path, targets)
+                    last_steps, last_wall = self.n_steps, time.perf_counter()
         self.recorder.sample_before(self.time, self.tissue, self.reactions, self.potential, inclusive=True)
         if path is not None:
             self._checkpoint(path, targets)

@@ -25,7 +25,6 @@ import json
 import math
 import multiprocessing
 import os
-import sys
 import traceback
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -33,6 +32,8 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
+
+from .progress import progress
 
 __all__ = ["SweepError", "canonical", "load_records", "run_sweep", "summarise", "to_csv"]
 
@@ -100,26 +101,6 @@ def _append(fh, record: dict) -> None:
 
 def _call(task: Callable[..., dict], params: dict) -> dict:
     return task(**params)
-
-
-class _NoProgress:
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc) -> None:
-        return None
-
-    def update(self, n: int = 1) -> None:
-        return None
-
-
-def _progress(total: int, quiet: bool, desc: str):
-    """A tqdm bar, or nothing (tqdm starts a monitor thread even for disabled bars)."""
-    if quiet or not sys.stderr.isatty():
-        return _NoProgress()
-    from tqdm.auto import tqdm
-
-    return tqdm(total=total, desc=desc, leave=False)
 
 
 #: Thread-pool variables set to 1 for the local workers (unless the user set them): one BLAS
@@ -226,7 +207,7 @@ def run_sweep(task: Callable[..., dict], params: Sequence[dict], out: str | os.P
     failures: list[tuple[dict, str]] = []
     if pending:
         runner = _local(task, pending, workers) if scheduler is None else _dask(task, pending, scheduler)
-        with open(path, "a") as fh, _progress(len(pending), quiet, path.stem) as bar:
+        with open(path, "a") as fh, progress(len(pending), path.stem, quiet=quiet, unit="task") as bar:
             for p, result, error in runner:
                 if error is not None:
                     failures.append((p, error))

@@ -79,17 +79,26 @@ def main() -> None:
         n, planar, tol, solver = args.child
         child(int(float(n)), bool(int(planar)), float(tol), solver)
         return
+    from equitissue.progress import progress
+
     rows = []
+    sizes = [int(float(s)) for s in args.sizes.split(",")]
+    bar = progress(2 * len(sizes) + args.million, "scaling", unit="run")
     for planar in (True, False):
-        for n in (int(float(s)) for s in args.sizes.split(",")):
+        for n in sizes:
+            bar.set_postfix_str(f"N = {n}, {'planar' if planar else '6N'}")
             row = run(n, planar, 1e-10, "auto")
             rows.append(row)
+            bar.update()
             report(row)
         fit(rows, planar)
     if args.million:
+        bar.set_postfix_str("N = 1e6, planar")
         row = run(1_000_000, True, 1e-8, "auto")
         rows.append(row)
+        bar.update()
         report(row)
+    bar.close()
     args.out.mkdir(parents=True, exist_ok=True)
     keys = sorted({k for r in rows for k in r})
     with (args.out / "scaling.csv").open("w", newline="") as fh:

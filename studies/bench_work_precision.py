@@ -30,6 +30,7 @@ import numpy as np
 
 import equitissue as et
 from equitissue.geometry import expmap, hat
+from equitissue.progress import progress
 
 TOLS = [1e-2, 1e-4, 1e-6, 1e-8, 1e-10, 1e-12]
 
@@ -188,12 +189,16 @@ def main() -> None:
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     rows = []
+    methods = args.methods.split(",")
+    bar = progress(len(args.scenes) * len(methods), "work-precision", unit="run")
     for name in args.scenes:
         tissue, loads, free = scene(name, args.quick)
         ref = et.equilibrate(tissue, loads, tol=1e-13, raise_on_failure=True).tissue.positions
         print(f"scene {name}: N={tissue.n_particles} L={tissue.n_links}")
-        for method in args.methods.split(","):
+        for method in methods:
+            bar.set_postfix_str(f"scene {name}, {method}")
             hits = METHODS[method](tissue, loads, args.budget)
+            bar.update()
             for tol in TOLS:
                 if tol in hits:
                     wall, res, P = hits[tol]
@@ -207,6 +212,7 @@ def main() -> None:
                                                   for r in got) + ("" if len(got) == len(TOLS) else
                                                                    f"  (not reached within {args.budget:.0f} s: "
                                                                    f"{len(TOLS) - len(got)} tolerances)"))
+    bar.close()
     path = args.out / "work_precision.csv"
     with path.open("w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=list(rows[0]))

@@ -204,7 +204,7 @@ def test_creep_strain_increases_under_constant_load():
 @pytest.mark.parametrize("axis", [0, 1])
 def test_active_intercalation_is_convergent_extension(axis):
     """Fig. 7 in small (alpha = 1): links along p form, links across p break.
-    The sheet converges along p and extends across it (see RESULTS_PLASTICITY.md)."""
+    The sheet converges along p and extends across it (see studies/RESULTS.md, Fig. 7)."""
     sheet = et.random_sheet(144, seed=3)
     p = [0.0, 0.0, 0.0]
     p[axis] = 1.0
