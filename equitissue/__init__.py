@@ -21,6 +21,8 @@ from .errors import (
 from .forces import energy, forces, link_energies, link_forces
 from .loads import Loads
 from .newton import Workspace
+from .observers import Observers
+from .plasticity import Plasticity, PlasticityError, PlasticityParams, PlasticRun
 from .result import Equilibrium, Reason
 from .scenes import force_unit
 from .solve import equilibrate, stiffness_matrix
@@ -39,6 +41,11 @@ __all__ = [
     "Loads",
     "Reason",
     "NoEquilibriumError",
+    "Observers",
+    "PlasticRun",
+    "Plasticity",
+    "PlasticityError",
+    "PlasticityParams",
     "Tissue",
     "Workspace",
     "__version__",

@@ -84,7 +84,24 @@ Scene = Callable[[object, float], Loads]
 # Continuation and fits
 # --------------------------------------------------------------------------
 def load_steps(n: int = 8, max_load: float = FIT_MAX_LOAD) -> np.ndarray:
-    """``n`` equally spaced loads ``F/F0`` in ``(0, max_load]``."""
+    """``n`` equally spaced loads ``F/F0`` in ``(0, max_load]``.
+
+    The default range is the paper's fitting range ``0 < F/F0 <= 3.2`` (after
+    eq ``uniax``).
+
+    Parameters
+    ----------
+    n : int, default 8
+        Number of loads.
+    max_load : float, default FIT_MAX_LOAD (3.2)
+        Largest load, in units of ``F0 = k3 d0``.
+
+    Returns
+    -------
+    ndarray (n,)
+        ``max_load * (1, 2, ..., n) / n``, dimensionless (multiply by
+        :func:`equitissue.force_unit` for model forces).
+    """
     return max_load * np.arange(1, n + 1) / n
 
 
@@ -95,6 +112,28 @@ def continuation(tissue, scene: Scene, forces: Sequence[float], *, workspace: Wo
     Each solve starts from the previous equilibrium (continuation) and reuses
     one :class:`~equitissue.Workspace` (sparsity pattern, symbolic
     factorisation). Loads are built on the reference ``tissue``.
+
+    Parameters
+    ----------
+    tissue : Tissue
+        The reference (usually stress-free) sample; not modified.
+    scene : callable
+        ``scene(tissue, F) -> Loads``, e.g. :func:`equitissue.scenes.uniaxial`;
+        called with the reference tissue so the same particles stay loaded.
+    forces : sequence of float
+        The loads ``F`` in order, in model units (``F0 = k3 d0``).
+    workspace : Workspace, optional
+        Shared solver state; default a new one for the series.
+    tol : float or sequence of float, default 1e-10
+        Residual tolerance of each solve (force units ``F0``), one value or
+        one per load.
+    **options
+        Passed to :func:`equitissue.equilibrate`.
+
+    Returns
+    -------
+    list of Equilibrium
+        One converged equilibrium per load, in order.
 
     Raises
     ------
@@ -115,10 +154,16 @@ def continuation(tissue, scene: Scene, forces: Sequence[float], *, workspace: Wo
 def linear_fit(x: np.ndarray, y: np.ndarray) -> tuple[float, float, np.ndarray]:
     """Least-squares line ``y = s x + c``.
 
+    Parameters
+    ----------
+    x, y : array_like (n,)
+        Abscissae (at least two distinct values) and ordinates, any units.
+
     Returns
     -------
     slope, r2 : float
-        Slope and coefficient of determination.
+        Slope (units of ``y`` per unit of ``x``) and coefficient of
+        determination (1 when ``y`` is constant).
     weights : ndarray
         ``slope = weights @ y`` (used to differentiate the fit exactly).
     """
@@ -203,13 +248,26 @@ def equilibrium_sensitivity(tissue, loads: Loads | None = None,
     loads : Loads
         The loads it is in equilibrium with.
     parameters : sequence of {"k1", "k2", "k3"}
+        Which stiffnesses to differentiate by (default all three).
 
     Returns
     -------
     dict
         ``{name: (dr, dtheta)}``, each (N, 3): derivatives of positions and
         of the (infinitesimal, spatial) rotations. In a planar scene ``k2``
-        has no effect (twist drops out) and its derivatives are zero.
+        has no effect (twist drops out) and its derivatives are zero. Units:
+        cell sizes (radians for ``dtheta``) per unit of the stiffness
+        (``k1``, ``k2`` in ``k3 d0^2``, ``k3`` force per length).
+
+    Raises
+    ------
+    ValueError
+        A name in ``parameters`` is not one of ``k1``, ``k2``, ``k3``.
+    FactorizationError
+        The pinned solve does not satisfy the full system (right-hand side not
+        orthogonal to the zero modes: ``tissue`` is not an equilibrium).
+    NoEquilibriumError
+        The loads admit no equilibrium (net force on a free body).
     """
     loads = Loads(tissue) if loads is None else loads
     K, free = stiffness_matrix(tissue, loads)
@@ -254,7 +312,19 @@ def _sensitivity_of(equilibria: Sequence[Equilibrium], loads: Sequence[Loads], p
 # --------------------------------------------------------------------------
 @dataclass(frozen=True)
 class UniaxialGauge:
-    """Particle sets defining ``L``, ``W`` and the middle gauge (module docstring)."""
+    """Particle sets defining ``L``, ``W`` and the middle gauge (module docstring).
+
+    Attributes
+    ----------
+    low, high : ndarray of int
+        The loaded stripes (x).
+    bottom, top : ndarray of int
+        Lowest and highest 10% in y of the middle band (central 50% in x).
+    mid_low, mid_high : ndarray of int
+        Bands at 20-30% and 70-80% of the x-extent (middle gauge).
+    width : float
+        y-extent ``W_s`` of the reference sample, in cell sizes.
+    """
 
     low: np.ndarray
     high: np.ndarray
@@ -266,6 +336,19 @@ class UniaxialGauge:
 
     @classmethod
     def of(cls, tissue, fraction: float = 0.1) -> UniaxialGauge:
+        """The gauge of the reference ``tissue`` for stripes of width ``fraction``.
+
+        Parameters
+        ----------
+        tissue : Tissue
+            The reference (undeformed) sample.
+        fraction : float, default 0.1
+            Width of the loaded stripes (:func:`equitissue.scenes.stripes`).
+
+        Returns
+        -------
+        UniaxialGauge
+        """
         low, high = scenes.stripes(tissue, "x", fraction)
         middle = _band(tissue, 0, 0.25, 0.75)
         lo, hi = _extent(tissue, 1)
@@ -273,7 +356,18 @@ class UniaxialGauge:
                    _band(tissue, 0, 0.2, 0.3), _band(tissue, 0, 0.7, 0.8), hi - lo)
 
     def lengths(self, positions: np.ndarray) -> np.ndarray:
-        """``(L, W, L_middle)`` at these positions."""
+        """``(L, W, L_middle)`` at these positions.
+
+        Parameters
+        ----------
+        positions : ndarray (N, 3)
+            Particle positions, in cell sizes.
+
+        Returns
+        -------
+        ndarray (3,)
+            The three gauge lengths, in cell sizes.
+        """
         return np.array([_gap(positions, self.low, self.high, 0), _gap(positions, self.bottom, self.top, 1),
                          _gap(positions, self.mid_low, self.mid_high, 0)])
 
@@ -300,6 +394,12 @@ def uniaxial_moduli(tissue, forces: Sequence[float] | None = None, *, equilibria
     equilibria : sequence of Equilibrium, optional
         Precomputed converged equilibria at ``forces`` (else computed by
         :func:`continuation` with ``scenes.uniaxial``).
+    fraction : float, default 0.1
+        Width of the loaded stripes (eq ``uniax``: ``x < 0.1 L``, ``x > 0.9 L``).
+    workspace : Workspace, optional
+        Shared solver state for the continuation.
+    tol : float, default 1e-10
+        Residual tolerance of each solve (force units ``F0``).
     sensitivities : sequence of {"k1", "k2", "k3"}
         Also return exact derivatives ``dE2D_dk1``, ``dnu2D_dk1``, ... at
         fixed forces (:func:`equilibrium_sensitivity`).
@@ -313,7 +413,16 @@ def uniaxial_moduli(tissue, forces: Sequence[float] | None = None, *, equilibria
         ``nu2D_middle`` (middle gauge), ``r2_L``, ``r2_W`` (fit quality),
         ``max_strain``, ``L0``, ``W0``, ``width``, ``forces``, ``strain_L``,
         ``strain_W``, ``iterations``, ``planar`` and ``dofs`` (of the solves);
-        plus the requested derivatives.
+        plus the requested derivatives. ``E2D`` is a force per length (units
+        of ``k3``; ``E2D ~ k3`` for ``k1 << k3``), ``nu2D`` is dimensionless,
+        lengths are in cell sizes.
+
+    Raises
+    ------
+    ValueError
+        ``forces`` are not at least two positive loads, or a stripe is empty.
+    ConvergenceError
+        An equilibrium of the continuation did not converge.
     """
     f = _default_forces(tissue, forces)
     gauge = UniaxialGauge.of(tissue, fraction)
@@ -367,6 +476,19 @@ class ShearGauge:
 
     @classmethod
     def of(cls, tissue, fraction: float = 0.1) -> ShearGauge:
+        """The gauge of the reference ``tissue`` for stripes of width ``fraction``.
+
+        Parameters
+        ----------
+        tissue : Tissue
+            The reference (undeformed) sample.
+        fraction : float, default 0.1
+            Width of the loaded stripes (:func:`equitissue.scenes.stripes`).
+
+        Returns
+        -------
+        ShearGauge
+        """
         low, high = scenes.stripes(tissue, "y", fraction)
         band = _band(tissue, 1, 0.3, 0.7)
         lo, hi = _extent(tissue, 0)
@@ -374,7 +496,20 @@ class ShearGauge:
                    _band(tissue, 0, 0.0, 0.1, band), _band(tissue, 0, 0.9, 1.0, band), hi - lo)
 
     def shears(self, dr: np.ndarray, ref: np.ndarray) -> np.ndarray:
-        """``(gamma_stripes, gamma_middle)`` for displacements ``dr`` from ``ref`` positions."""
+        """``(gamma_stripes, gamma_middle)`` for displacements ``dr`` from ``ref`` positions.
+
+        Parameters
+        ----------
+        dr : ndarray (N, 3)
+            Displacements, in cell sizes (or their derivatives).
+        ref : ndarray (N, 3)
+            Reference positions, in cell sizes.
+
+        Returns
+        -------
+        ndarray (2,)
+            Dimensionless shear strains of the loaded stripes and of the middle.
+        """
         H0 = _gap(ref, self.low, self.high, 1)
         stripes = _gap(dr, self.low, self.high, 0) / H0
         middle = (_gap(dr, self.lower, self.upper, 0) / _gap(ref, self.lower, self.upper, 1)
@@ -398,11 +533,41 @@ def shear_modulus(tissue, forces: Sequence[float] | None = None, *, equilibria: 
     ``F / L_s`` by force balance, so for an isotropic linear material it is
     the true ``G``. Parameters as :func:`uniaxial_moduli`.
 
+    Parameters
+    ----------
+    tissue : Tissue
+        Stress-free reference sample.
+    forces : sequence of float, optional
+        Total force per side at each step (model units, ``F0 = k3 d0``).
+        Default ``F/F0 = 0.4, 0.8, ..., 3.2``.
+    equilibria : sequence of Equilibrium, optional
+        Precomputed converged equilibria at ``forces`` (else computed by
+        :func:`continuation` with ``scenes.shear``).
+    fraction : float, default 0.1
+        Width of the loaded stripes (along y).
+    workspace : Workspace, optional
+        Shared solver state for the continuation.
+    tol : float, default 1e-10
+        Residual tolerance of each solve (force units ``F0``).
+    sensitivities : sequence of {"k1", "k2", "k3"}
+        Also return exact derivatives ``dG2D_dk1``, ...
+    **options
+        Passed to :func:`equitissue.equilibrate`.
+
     Returns
     -------
     dict
         ``G2D``, ``G2D_middle``, ``r2``, ``max_shear``, ``H0``, ``length``,
         ``forces``, ``shear``, ``iterations``; ``dG2D_dk1``, ... if requested.
+        ``G2D`` is a force per length (units of ``k3``), lengths are in cell
+        sizes, shears dimensionless.
+
+    Raises
+    ------
+    ValueError
+        ``forces`` are not at least two positive loads, or a stripe is empty.
+    ConvergenceError
+        An equilibrium of the continuation did not converge.
     """
     f = _default_forces(tissue, forces)
     gauge = ShearGauge.of(tissue, fraction)
@@ -437,6 +602,20 @@ def cubic_profile(s: np.ndarray, z: np.ndarray) -> dict:
     clamped Euler-Bernoulli cantilever form ``z = A s^2 + B s^3`` (zero
     deflection and slope at the clamp, ``r2_clamped``); for a tip load at
     distance ``ell`` that form has ``-A / (3 B) = ell`` (``load_point``).
+
+    Parameters
+    ----------
+    s : array_like (n,)
+        Distance from the clamp edge, in cell sizes.
+    z : array_like (n,)
+        Deflection at ``s``, in cell sizes.
+
+    Returns
+    -------
+    dict
+        ``r2_cubic``, ``r2_quadratic``, ``r2_clamped`` (coefficients of
+        determination) and ``load_point`` (cell sizes; ``inf`` if the cubic
+        coefficient ``B`` is 0).
     """
     s = np.asarray(s, float)
     z = np.asarray(z, float)
@@ -476,12 +655,25 @@ def bending_modulus(tissue, forces: Sequence[float] | None = None, *, deflection
 
     Parameters
     ----------
+    tissue : Tissue
+        Stress-free reference sheet (solved in 3D).
     forces : sequence of float, optional
         Loads. Default: small deflections, ``F = F1 (1/3, 2/3, 1)`` with
         ``F1`` giving a tip deflection ``deflection * ell`` by the linear
-        response at the stress-free state.
+        response at the stress-free state. Model units (``F0 = k3 d0``).
+    deflection : float, default 0.01
+        Target tip deflection of the default loads, relative to the lever
+        arm ``ell``.
+    fraction : float, default 0.1
+        Width of the clamped and the loaded stripe.
+    workspace : Workspace, optional
+        Shared solver state for the continuation.
     rtol : float
         Newton tolerance relative to the force per loaded particle.
+    sensitivities : sequence of {"k1", "k2", "k3"}
+        Also return exact derivatives ``dEI_dk1``, ...
+    **options
+        Passed to :func:`equitissue.equilibrate`.
 
     Returns
     -------
@@ -491,7 +683,16 @@ def bending_modulus(tissue, forces: Sequence[float] | None = None, *, deflection
         smallest and largest load), ``r2``, ``lever``, ``width``, ``length``,
         ``forces``, ``z``, ``max_deflection`` (relative to ``ell``), the
         profile fits of :func:`cubic_profile` at the largest load,
-        ``iterations``; ``dEI_dk1``, ... if requested.
+        ``iterations``; ``dEI_dk1``, ... if requested. ``EI`` is a force
+        times a length squared (``F0 d0^2 = k3 d0^3``); lengths in cell sizes.
+
+    Raises
+    ------
+    ValueError
+        The scene is planar-only (plate bending must be solved in 3D), or a
+        stripe is empty.
+    ConvergenceError
+        An equilibrium of the continuation did not converge.
     """
     low, high = scenes.stripes(tissue, "x", fraction)
     x = tissue.positions[:, 0]
@@ -530,5 +731,21 @@ def effective_thickness(EI: float, E2D: float, width: float) -> float:
     ``w = sqrt(12 EI / (E2D W))``; with ``EI = F L^3 / (3 z)`` (eq ``flex``)
     and ``W = L`` this is the paper's ``w = 2 L sqrt(F / (E2D z))``.
     Units: those of ``width`` (cell sizes in model units).
+
+    Parameters
+    ----------
+    EI : float
+        Effective bending modulus (eq ``flex``), in ``F0 d0^2``
+        (:func:`bending_modulus`).
+    E2D : float
+        2D Young's modulus, force per length (units of ``k3``;
+        :func:`uniaxial_moduli`).
+    width : float
+        Sample width ``W`` across the bending direction, in cell sizes.
+
+    Returns
+    -------
+    float
+        The thickness ``w``, in cell sizes.
     """
     return float(np.sqrt(12.0 * EI / (E2D * width)))

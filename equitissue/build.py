@@ -302,7 +302,7 @@ def sheet_points(n: int, seed: int = 0, d_min: float = 0.8, rng: np.random.Gener
     seed : int
         Seed of the numpy Generator (ignored when ``rng`` is given).
     d_min : float
-        Minimum distance between particles (paper: 0.8).
+        Minimum distance between particles, in cell sizes (paper: 0.8).
     rng : numpy.random.Generator, optional
         Random source to use instead of ``seed``.
 
@@ -345,11 +345,11 @@ def slab_points(
     n : int
         Number of particles.
     thickness : float
-        Slab thickness (z extent).
+        Slab thickness (z extent), in cell sizes.
     seed, rng :
         As in :func:`sheet_points`.
     d_min : float
-        Minimum distance between particles.
+        Minimum distance between particles, in cell sizes.
     density : float
         Particles per unit volume. The default 1 keeps the paper's unit (one
         cell per unit length cubed); with ``d_min = 0.8`` the exclusion spheres
@@ -360,6 +360,12 @@ def slab_points(
     -------
     (n, 3) float array
         Points in ``[0, a)^2 x [0, thickness)`` with ``a = sqrt(n / (density * thickness))``.
+
+    Raises
+    ------
+    ValueError
+        ``n`` is not a non-negative integer, or the region jams before ``n``
+        particles are placed (``d_min`` too large).
     """
     a = np.sqrt(_check_count(n) / (density * thickness))
     return _random_points(n, np.array([a, a, thickness]), d_min, False, seed, rng)
@@ -377,10 +383,29 @@ def ball_points(
     Parameters are as in :func:`slab_points`. The ball has radius
     ``R = (3 n / (4 pi density))^(1/3)`` and is centred at the origin.
 
+    Parameters
+    ----------
+    n : int
+        Number of particles.
+    seed : int
+        Seed of the numpy Generator (ignored when ``rng`` is given).
+    d_min : float
+        Minimum distance between particles, in cell sizes.
+    density : float
+        Particles per unit volume (cell sizes cubed).
+    rng : numpy.random.Generator, optional
+        Random source to use instead of ``seed``.
+
     Returns
     -------
     (n, 3) float array
         Points with ``|r| < R``, no two closer than ``d_min``.
+
+    Raises
+    ------
+    ValueError
+        ``n`` is not a non-negative integer, or the ball jams before ``n``
+        particles are placed (``d_min`` too large).
     """
     r = (3.0 * _check_count(n) / (4.0 * np.pi * density)) ** (1.0 / 3.0)
     return _random_points(n, np.full(3, 2.0 * r), d_min, True, seed, rng) - r
@@ -391,6 +416,18 @@ def triangular_points(nx: int, ny: int, spacing: float = 1.0) -> FloatArray:
 
     Particle ``(i, j)`` (index ``j * nx + i``) sits at
     ``x = (i + (j % 2) / 2) * spacing``, ``y = j * spacing * sqrt(3) / 2``.
+
+    Parameters
+    ----------
+    nx, ny : int
+        Particles per row and number of rows.
+    spacing : float, default 1
+        Nearest-neighbour distance, in cell sizes.
+
+    Returns
+    -------
+    (nx*ny, 3) float array
+        The positions, row by row.
     """
     i, j = np.meshgrid(np.arange(nx), np.arange(ny), indexing="xy")
     x = (i + 0.5 * (j % 2)) * spacing
@@ -405,6 +442,16 @@ def triangular_links(nx: int, ny: int) -> IntArray:
     (every particle of the lower row links the two particles above it,
     except the one at the end where the upper row is shifted away), so
     ``L = (nx - 1) ny + (2 nx - 1)(ny - 1)``.
+
+    Parameters
+    ----------
+    nx, ny : int
+        Particles per row and number of rows, as in :func:`triangular_points`.
+
+    Returns
+    -------
+    (L, 2) int64 array
+        Pairs ``(i, j)`` with ``i < j``, each once, rows in lexicographic order.
     """
     idx = np.arange(nx * ny).reshape(ny, nx)
     pairs = [np.column_stack([idx[:, :-1].ravel(), idx[:, 1:].ravel()])]
@@ -428,14 +475,40 @@ def _sorted_pairs(pairs: IntArray, n: int) -> IntArray:
 
 
 def link_lengths(positions: ArrayLike, links: ArrayLike) -> FloatArray:
-    """Lengths ``|r_j - r_i|`` of links ``(i, j)``, (L,)."""
+    """Lengths ``|r_j - r_i|`` of links ``(i, j)``, (L,).
+
+    Parameters
+    ----------
+    positions : array_like (N, 2) or (N, 3)
+        Particle positions, in cell sizes.
+    links : array_like (L, 2) of int
+        Particle index pairs.
+
+    Returns
+    -------
+    (L,) float array
+        Link lengths, in the units of ``positions``.
+    """
     pos = np.asarray(positions, dtype=float)
     lk = np.asarray(links, dtype=np.int64).reshape(-1, 2)
     return np.linalg.norm(pos[lk[:, 1]] - pos[lk[:, 0]], axis=1)
 
 
 def mean_link_length(positions: ArrayLike, links: ArrayLike) -> float:
-    """Mean link length (the paper's ``d0``; ~1.2 for its initial condition). NaN without links."""
+    """Mean link length (the paper's ``d0``; ~1.2 for its initial condition). NaN without links.
+
+    Parameters
+    ----------
+    positions : array_like (N, 2) or (N, 3)
+        Particle positions, in cell sizes.
+    links : array_like (L, 2) of int
+        Particle index pairs.
+
+    Returns
+    -------
+    float
+        Mean of :func:`link_lengths`, or NaN if ``links`` is empty.
+    """
     d = link_lengths(positions, links)
     return float(d.mean()) if len(d) else float("nan")
 
@@ -462,6 +535,12 @@ def delaunay_links(points: ArrayLike, d_max: float = 2.0, dims: int | None = Non
     -------
     (L, 2) int64 array
         Pairs ``(i, j)`` with ``i < j``, each once, rows in lexicographic order.
+
+    Raises
+    ------
+    ValueError
+        ``points`` is not (N, 2) or (N, 3), or ``dims`` is not 2 or 3 (or
+        exceeds the number of columns).
 
     Notes
     -----
@@ -519,9 +598,32 @@ def random_sheet(
 
     Parameters
     ----------
+    n : int
+        Number of particles (the square has side ``L = sqrt(n)``, in cell
+        sizes).
+    seed : int, default 0
+        Seed of the point sampler.
+    d_min : float, default 0.8
+        Minimum distance between particles, in cell sizes.
+    d_max : float, default 2
+        Voronoi neighbours closer than this are linked, in cell sizes.
     k1, k2, k3, f_star :
         Passed to :class:`~equitissue.tissue.Tissue`; ``f_star=None`` means
-        ``F0 / 3 = k3 d0 / 3`` with ``d0`` the mean link length.
+        ``F0 / 3 = k3 d0 / 3`` with ``d0`` the mean link length. ``k1``,
+        ``k2`` (default 0.01) in ``k3 d0^2``, ``k3`` (default 1) force per
+        length, ``f_star`` in ``F0``.
+
+    Returns
+    -------
+    Tissue
+        The stress-free sheet (z = 0).
+
+    Raises
+    ------
+    ValueError
+        ``n`` is invalid or the particles cannot be placed ``d_min`` apart.
+    InvalidTissueError
+        Invalid link parameters.
     """
     pos = sheet_points(n, seed=seed, d_min=d_min)
     return Tissue(pos, delaunay_links(pos, d_max), k1=k1, k2=k2, k3=k3, f_star=f_star)
@@ -540,6 +642,32 @@ def triangular_sheet(
 
     Positions from :func:`triangular_points`, nearest-neighbour links from
     :func:`triangular_links` (all of length ``spacing``).
+
+    Parameters
+    ----------
+    nx, ny : int
+        Particles per row and number of rows.
+    spacing : float, default 1
+        Nearest-neighbour distance (every rest length), in cell sizes.
+    k1, k2 : float or array_like (L,), default 0.01
+        Bend (eq ``Mbend``) and twist (eq ``Mtorque``) stiffness of every
+        link, in ``k3 d0^2``.
+    k3 : float or array_like (L,), default 1
+        Stretch stiffness (eq ``Fpara``), force per length; the paper's force
+        unit ``F0 = k3 d0`` lets it set ``k3 = 1``.
+    f_star : float or array_like (L,), optional
+        Bell force scale ``F*`` of eq ``link_removal``, in ``F0``; ``None``
+        means ``F0 / 3 = k3 d0 / 3`` with ``d0`` the mean link length.
+
+    Returns
+    -------
+    Tissue
+        The stress-free lattice (z = 0).
+
+    Raises
+    ------
+    InvalidTissueError
+        Invalid link parameters (e.g. negative stiffness).
     """
     pos = triangular_points(nx, ny, spacing)
     return Tissue(pos, triangular_links(nx, ny), k1=k1, k2=k2, k3=k3, f_star=f_star)
@@ -562,6 +690,42 @@ def random_slab(
     The paper's 2D rule carried to 3D: particles ``d_min`` apart at
     ``density`` per unit volume, Delaunay neighbours closer than ``d_max``
     linked, all links stress free.
+
+    Parameters
+    ----------
+    n : int
+        Number of particles.
+    thickness : float, default 3
+        Slab thickness (z extent), in cell sizes.
+    seed : int, default 0
+        Seed of the point sampler.
+    d_min : float, default 0.8
+        Minimum distance between particles, in cell sizes.
+    d_max : float, default 2
+        Delaunay neighbours closer than this are linked, in cell sizes.
+    k1, k2 : float or array_like (L,), default 0.01
+        Bend (eq ``Mbend``) and twist (eq ``Mtorque``) stiffness of every
+        link, in ``k3 d0^2``.
+    k3 : float or array_like (L,), default 1
+        Stretch stiffness (eq ``Fpara``), force per length; the paper's force
+        unit ``F0 = k3 d0`` lets it set ``k3 = 1``.
+    f_star : float or array_like (L,), optional
+        Bell force scale ``F*`` of eq ``link_removal``, in ``F0``; ``None``
+        means ``F0 / 3 = k3 d0 / 3`` with ``d0`` the mean link length.
+    density : float, default 1
+        Particles per unit volume (cell sizes cubed).
+
+    Returns
+    -------
+    Tissue
+        The stress-free slab.
+
+    Raises
+    ------
+    ValueError
+        ``n`` is invalid or the particles cannot be placed ``d_min`` apart.
+    InvalidTissueError
+        Invalid link parameters.
     """
     pos = slab_points(n, thickness, seed=seed, d_min=d_min, density=density)
     return Tissue(pos, delaunay_links(pos, d_max), k1=k1, k2=k2, k3=k3, f_star=f_star)
@@ -578,6 +742,42 @@ def random_ball(
     f_star: float | ArrayLike | None = None,
     density: float = 1.0,
 ) -> Tissue:
-    """A stress-free random ball: :func:`ball_points` linked by 3D :func:`delaunay_links`."""
+    """A stress-free random ball: :func:`ball_points` linked by 3D :func:`delaunay_links`.
+
+    Parameters
+    ----------
+    n : int
+        Number of particles (radius ``R = (3 n / (4 pi density))^(1/3)``,
+        centred at the origin).
+    seed : int, default 0
+        Seed of the point sampler.
+    d_min : float, default 0.8
+        Minimum distance between particles, in cell sizes.
+    d_max : float, default 2
+        Delaunay neighbours closer than this are linked, in cell sizes.
+    k1, k2 : float or array_like (L,), default 0.01
+        Bend (eq ``Mbend``) and twist (eq ``Mtorque``) stiffness of every
+        link, in ``k3 d0^2``.
+    k3 : float or array_like (L,), default 1
+        Stretch stiffness (eq ``Fpara``), force per length; the paper's force
+        unit ``F0 = k3 d0`` lets it set ``k3 = 1``.
+    f_star : float or array_like (L,), optional
+        Bell force scale ``F*`` of eq ``link_removal``, in ``F0``; ``None``
+        means ``F0 / 3 = k3 d0 / 3`` with ``d0`` the mean link length.
+    density : float, default 1
+        Particles per unit volume (cell sizes cubed).
+
+    Returns
+    -------
+    Tissue
+        The stress-free ball.
+
+    Raises
+    ------
+    ValueError
+        ``n`` is invalid or the particles cannot be placed ``d_min`` apart.
+    InvalidTissueError
+        Invalid link parameters.
+    """
     pos = ball_points(n, seed=seed, d_min=d_min, density=density)
     return Tissue(pos, delaunay_links(pos, d_max), k1=k1, k2=k2, k3=k3, f_star=f_star)

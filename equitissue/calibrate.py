@@ -73,11 +73,15 @@ class Calibration:
     F0 : float or None
         Force unit ``k3 d0``.
     converged : bool
+        Whether every residual fell within ``tol``.
     iterations : int
+        Newton iterations taken.
     history : list of dict
         Ratios and residuals per Newton iteration.
     message : str
+        One sentence: converged or not, what was solved for, the sheet size.
     units : {"model", "SI"}
+        Unit system of the values (module docstring).
     sheet : dict
         ``n_particles``, ``n_links``, ``d0`` of the calibration sheet.
     """
@@ -99,7 +103,14 @@ class Calibration:
     sheet: dict = field(default_factory=dict)
 
     def table(self) -> str:
-        """Requested beside achieved values, then the parameters."""
+        """Requested beside achieved values, then the parameters.
+
+        Returns
+        -------
+        str
+            A plain-text table (one quantity per line, with its unit), the
+            ratios ``k1/k3``, ``k2/k3`` and the message.
+        """
         unit = _UNITS[self.units]
         lines = [f"{'quantity':<10} {'requested':>12} {'achieved':>12}  unit"]
         for key in ("E2D", "nu2D", "thickness"):
@@ -218,6 +229,10 @@ def calibrate(E2D: float | None = None, nu2D: float | None = None, thickness: fl
     sheet : Tissue, optional
         Sheet to calibrate on (its stiffnesses are replaced); default
         ``random_sheet(n, seed)``. Results vary by about 1% between seeds at N = 400.
+    n : int, default 400
+        Particles of the default sheet.
+    seed : int, default 0
+        Seed of the default sheet.
     k1_over_k3 : float
         ``k1/k3`` when ``nu2D`` is not a target (default 0.01, the paper's
         example; the paper restricts to ``k1 < k3``).
@@ -227,10 +242,15 @@ def calibrate(E2D: float | None = None, nu2D: float | None = None, thickness: fl
         Range searched for ``k1/k3`` and ``k2/k3``.
     tol : float
         On ``|nu2D - target|`` and on the relative thickness error.
+    max_iter : int, default 30
+        Most Newton iterations on the ratios.
 
     Returns
     -------
     Calibration
+        ``k1``, ``k2`` (torques: ``k3`` times cell size^2) and ``k3`` (force
+        per length), the achieved values and the convergence record; check
+        ``converged``.
 
     Raises
     ------

@@ -42,6 +42,16 @@ _DIGEST = "__digest__"
 class CheckpointError(EquitissueError):
     """A checkpoint is missing, truncated or corrupt.
 
+    Parameters
+    ----------
+    path : path
+        The file that failed.
+    problem : str
+        What is wrong with it.
+    previous : Path, optional
+        The previous generation, if it exists and verifies (named in the
+        message as the file to resume from).
+
     Attributes
     ----------
     path : Path
@@ -59,7 +69,18 @@ class CheckpointError(EquitissueError):
 
 
 def previous_path(path: str | os.PathLike) -> Path:
-    """Where the previous generation of checkpoint ``path`` is kept."""
+    """Where the previous generation of checkpoint ``path`` is kept.
+
+    Parameters
+    ----------
+    path : path
+        A checkpoint file, e.g. ``out/ckpt.npz``.
+
+    Returns
+    -------
+    Path
+        ``<stem>.prev<suffix>`` next to it, e.g. ``out/ckpt.prev.npz``.
+    """
     p = Path(path)
     return p.with_name(p.stem + ".prev" + p.suffix)
 
@@ -90,10 +111,28 @@ def _fsync_dir(directory: Path) -> None:
 def save_checkpoint(path: str | os.PathLike, arrays: dict[str, np.ndarray], meta: dict) -> Path:
     """Write ``arrays`` and ``meta`` to ``path`` atomically (module docstring).
 
+    Parameters
+    ----------
+    path : path
+        The checkpoint file (parent directories are created); an existing
+        one is kept as :func:`previous_path`.
+    arrays : dict of ndarray
+        Named arrays (no object dtype; names ``__meta__``, ``__digest__``
+        are reserved).
+    meta : dict
+        JSON-serialisable metadata.
+
     Returns
     -------
     Path
         ``path``.
+
+    Raises
+    ------
+    ValueError
+        A reserved array name or an object array.
+    TypeError
+        ``meta`` is not JSON serialisable.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -138,10 +177,17 @@ def _read(path: Path) -> tuple[dict[str, np.ndarray], dict]:
 def load_checkpoint(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], dict]:
     """Read and verify a checkpoint written by :func:`save_checkpoint`.
 
+    Parameters
+    ----------
+    path : path
+        The checkpoint file.
+
     Returns
     -------
     arrays : dict of ndarray
+        The saved arrays, by name.
     meta : dict
+        The saved metadata.
 
     Raises
     ------

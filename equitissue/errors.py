@@ -18,6 +18,15 @@ class EquitissueError(Exception):
 class InvalidTissueError(EquitissueError, ValueError):
     """A tissue field is malformed.
 
+    Parameters
+    ----------
+    field : str
+        Name of the offending field.
+    message : str
+        What is wrong; the error text is ``"<field>[<index>]: <message>"``.
+    index : int, optional
+        First offending particle or link index.
+
     Attributes
     ----------
     field : str
@@ -34,8 +43,17 @@ class InvalidTissueError(EquitissueError, ValueError):
 
 
 class InvalidLoadsError(EquitissueError, ValueError):
-    """External loads or constraints are malformed (same attributes as
-    :class:`InvalidTissueError`)."""
+    """External loads or constraints are malformed (same attributes as :class:`InvalidTissueError`).
+
+    Parameters
+    ----------
+    field : str
+        Name of the offending field or argument (``"forces"``, ``"axes"``, ...).
+    message : str
+        What is wrong; the error text is ``"<field>[<index>]: <message>"``.
+    index : int, optional
+        First offending particle index, where there is one.
+    """
 
     def __init__(self, field: str, message: str, index: int | None = None) -> None:
         where = f"{field}[{index}]" if index is not None else field
@@ -45,13 +63,26 @@ class InvalidLoadsError(EquitissueError, ValueError):
 
 
 class NoEquilibriumError(EquitissueError):
-    """The loads admit no mechanical equilibrium (e.g. a net external force
-    or torque on a body that is free to translate or rotate)."""
+    """The loads admit no mechanical equilibrium.
+
+    E.g. a net external force or torque on a body that is free to translate
+    or rotate (no anchor, eq ``fix1``, and no fixed degree of freedom, eqs
+    ``relaxF``, ``relaxM``).
+    """
 
 
 class ConvergenceError(EquitissueError):
-    """Raised by ``equilibrate(..., raise_on_failure=True)`` when the solver
-    stops without converging. ``result`` holds the unconverged result."""
+    """Raised by ``equilibrate(..., raise_on_failure=True)`` when the solver stops without converging.
+
+    ``result`` holds the unconverged result.
+
+    Parameters
+    ----------
+    message : str
+        Why the solver stopped.
+    result : Equilibrium, optional
+        The unconverged result (kept as the attribute ``result``).
+    """
 
     def __init__(self, message: str, result: object = None) -> None:
         super().__init__(message)

@@ -17,13 +17,26 @@ __all__ = ["energy", "forces", "link_energies", "link_forces"]
 def link_forces(tissue) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Force on end A and torques on both ends of every link.
 
+    Torques are eqs ``Mbend`` + ``Mtorque`` = ``MA``, ``MB``; the force is
+    ``F_A = k3 (d - ell) u - u x (M_A + M_B) / d``: the axial part of eq
+    ``Fpara`` plus the shear force that solves the torque balance
+    ``torq_balance`` exactly (coordinate-free form of eqs ``Fperp1``,
+    ``Fperp2``).
+
+    Parameters
+    ----------
+    tissue : Tissue
+        The current state (positions in cell sizes ``d0``, ``k1``, ``k2`` in
+        ``k3 d0^2``, ``k3`` force per length).
+
     Returns
     -------
     F_A : ndarray (L, 3)
         Force of link ``l`` on particle ``links[l, 0]``; the force on
-        ``links[l, 1]`` is ``-F_A`` (eqs ``Fcompos``-``Fpara``).
+        ``links[l, 1]`` is ``-F_A`` (eqs ``Fcompos``-``Fpara``). In
+        ``F0 = k3 d0``.
     M_A, M_B : ndarray (L, 3)
-        Torques on the two ends (eqs ``MA``, ``MB``).
+        Torques on the two ends (eqs ``MA``, ``MB``), in ``F0 d0``.
     """
     d, tA, tB, nA, nB = tissue.link_vectors()
     length = np.linalg.norm(d, axis=1)
@@ -47,7 +60,10 @@ def forces(tissue, loads=None, *, constrained: bool = True) -> tuple[np.ndarray,
     Parameters
     ----------
     tissue : Tissue
+        The current state (positions in cell sizes ``d0``).
     loads : Loads, optional
+        External forces, torques, anchors and constraints; default none
+        (link forces only, nothing projected).
     constrained : bool
         If True (default), return ``P_i F_i`` and ``Q_i M_i`` (eqs ``relaxF``,
         ``relaxM``): the components along fixed degrees of freedom are zeroed.
@@ -56,6 +72,13 @@ def forces(tissue, loads=None, *, constrained: bool = True) -> tuple[np.ndarray,
     Returns
     -------
     F, M : ndarray (N, 3)
+        Net force on each particle in ``F0 = k3 d0`` and net torque in
+        ``F0 d0``.
+
+    Raises
+    ------
+    InvalidLoadsError
+        ``loads`` do not fit ``tissue``.
     """
     n = tissue.n_particles
     a, b = tissue.links[:, 0], tissue.links[:, 1]
@@ -76,11 +99,23 @@ def forces(tissue, loads=None, *, constrained: bool = True) -> tuple[np.ndarray,
 
 
 def link_energies(tissue) -> np.ndarray:
-    """Elastic energy of every link (L,):
+    """Elastic energy of every link (L,).
+
     ``E_l = k1 (2 - t_A.u + t_B.u) + k2 (1 - n_A.n_B) + k3/2 (d - ell)^2``.
 
     Its gradient is minus the forces and torques of :func:`link_forces`
-    (proved in ``derivations/``).
+    (proved in ``derivations/``): the bend, twist and stretch terms are the
+    potentials of eqs ``Mbend``, ``Mtorque`` and ``Fpara``.
+
+    Parameters
+    ----------
+    tissue : Tissue
+        The current state.
+
+    Returns
+    -------
+    ndarray (L,)
+        Energy of each link, in ``F0 d0 = k3 d0^2``.
     """
     d, tA, tB, nA, nB = tissue.link_vectors()
     length = np.linalg.norm(d, axis=1)
@@ -93,11 +128,30 @@ def link_energies(tissue) -> np.ndarray:
 
 
 def energy(tissue, loads=None) -> float:
-    """Total potential energy ``Pi`` (``design.md``): link energies, anchor
-    springs (eq ``fix1``) and the potential ``-sum_i F_ext_i . r_i`` of dead forces.
+    """Total potential energy ``Pi`` (``design.md``).
+
+    The sum of the link energies (:func:`link_energies`), the anchor springs
+    (eq ``fix1``) and the potential ``-sum_i F_ext_i . r_i`` of dead forces.
 
     Dead external torques have no global potential on SO(3) and are not
     included (the Newton line search accounts for their work along each step).
+
+    Parameters
+    ----------
+    tissue : Tissue
+        The current state (positions in cell sizes ``d0``).
+    loads : Loads, optional
+        External loads; default none (link energies only).
+
+    Returns
+    -------
+    float
+        ``Pi`` in ``F0 d0 = k3 d0^2``.
+
+    Raises
+    ------
+    InvalidLoadsError
+        ``loads`` do not fit ``tissue``.
     """
     total = float(link_energies(tissue).sum())
     if loads is not None:

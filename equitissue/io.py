@@ -39,8 +39,39 @@ _LOADS = ("forces", "torques", "anchor_stiffness", "anchor_points", "free_transl
 
 def save(path, tissue: Tissue, *, loads: Loads | None = None, result=None, params: dict | None = None,
          seed: int | None = None) -> Path:
-    """Write ``tissue`` (and optionally ``loads``, a result summary, run
-    parameters and the seed) to ``path`` (``.npz``), atomically."""
+    """Write ``tissue`` (and optionally ``loads``, a result summary, run parameters and the seed).
+
+    The file ``path`` (``.npz``, format of the module docstring) is written
+    atomically: a temporary file in the same directory, then a rename.
+
+    Parameters
+    ----------
+    path : path
+        Output file (parent directories are created).
+    tissue : Tissue
+        Stored bit for bit (model units: cell sizes, ``F0 = k3 d0``).
+    loads : Loads, optional
+        Stored as ``loads/<field>`` if given.
+    result : Equilibrium, optional
+        Its summary (converged, reason, residual, iterations, method) goes
+        into ``meta``.
+    params : dict, optional
+        JSON-serialisable run parameters stored in ``meta``.
+    seed : int, optional
+        Random seed stored in ``meta``.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+
+    Raises
+    ------
+    TypeError
+        ``params`` is not JSON serialisable.
+    OSError
+        The file cannot be written (nothing is left behind).
+    """
     from . import __version__
 
     path = Path(path)
@@ -70,6 +101,11 @@ def save(path, tissue: Tissue, *, loads: Loads | None = None, result=None, param
 
 def load(path) -> dict:
     """Read a file written by :func:`save`.
+
+    Parameters
+    ----------
+    path : path
+        The ``.npz`` file.
 
     Returns
     -------

@@ -34,11 +34,13 @@ class Loads:
         default anchor points).
     forces, torques : array_like (N, 3), optional
         Dead external forces ``F_ext`` and torques ``M_ext`` (model units,
-        force unit ``F0 = k3 d0``).
+        force unit ``F0 = k3 d0``, torques in ``F0 d0``); default zero.
     anchor_stiffness : array_like (N,) or float, optional
-        Spring constants ``k0`` of anchors (eq ``fix1``); 0 = no anchor.
+        Spring constants ``k0`` of anchors (eq ``fix1``), force per length
+        (units of ``k3``); 0 = no anchor. A scalar applies to every particle.
     anchor_points : array_like (N, 3), optional
-        Anchor points ``r0``; default the tissue's current positions.
+        Anchor points ``r0`` (cell sizes ``d0``); default the tissue's current
+        positions.
     free_translation, free_rotation : array_like (N, 3) of bool, optional
         Which lab-frame translations and rotations may move (the diagonal of
         ``P_i`` and ``Q_i``); default all free.
@@ -91,26 +93,114 @@ class Loads:
         return idx.astype(np.int64)
 
     def fix(self, particles, axes: str = "xyz") -> Loads:
-        """Fix the translations of ``particles`` along ``axes`` (eq ``relaxF``)."""
+        """Fix the translations of ``particles`` along ``axes`` (eq ``relaxF``).
+
+        Sets the corresponding diagonal entries of the projector ``P_i`` to 0.
+
+        Parameters
+        ----------
+        particles : int, array_like of int, or boolean mask (N,)
+            The particles to constrain.
+        axes : str, default "xyz"
+            Lab-frame axes to fix, letters from ``"xyz"``; ``"xyz"`` immobilises
+            the particles.
+
+        Returns
+        -------
+        Loads
+            ``self`` (modified in place), for chaining.
+
+        Raises
+        ------
+        InvalidLoadsError
+            ``axes`` holds a letter other than x, y, z, or ``particles`` names a
+            particle that does not exist / is a mask of the wrong size.
+        """
         self.free_translation[np.ix_(self._particles(particles), _axes(axes))] = False
         return self
 
     def slide(self, particles, axis: str) -> Loads:
-        """Let ``particles`` translate along one coordinate ``axis`` only
-        (``P_i = e e^T``; the shear scene uses ``axis="x"``)."""
+        """Let ``particles`` translate along one coordinate ``axis`` only.
+
+        The projector of eq ``relaxF`` becomes ``P_i = e e^T`` with ``e`` the
+        unit vector of ``axis`` (the other two translations are fixed); the
+        shear scene uses ``axis="x"``.
+
+        Parameters
+        ----------
+        particles : int, array_like of int, or boolean mask (N,)
+            The particles to constrain.
+        axis : {"x", "y", "z"}
+            The one lab-frame axis along which they may still move.
+
+        Returns
+        -------
+        Loads
+            ``self`` (modified in place), for chaining.
+
+        Raises
+        ------
+        InvalidLoadsError
+            ``axis`` is not one of ``"x"``, ``"y"``, ``"z"``, or ``particles``
+            is invalid.
+        """
         others = "".join(a for a in "xyz" if a != axis)
         if len(others) != 2:
             raise InvalidLoadsError("axis", f"must be one of 'x', 'y', 'z', got {axis!r}")
         return self.fix(particles, others)
 
     def lock_rotation(self, particles, axes: str = "xyz") -> Loads:
-        """Lock the rotations of ``particles`` (``Q_i = 0``, eq ``relaxM``)."""
+        """Lock the rotations of ``particles`` (``Q_i = 0``, eq ``relaxM``).
+
+        Parameters
+        ----------
+        particles : int, array_like of int, or boolean mask (N,)
+            The particles whose orientation is held.
+        axes : str, default "xyz"
+            Lab-frame rotation axes to lock, letters from ``"xyz"``; the
+            default locks all three (``Q_i = 0``).
+
+        Returns
+        -------
+        Loads
+            ``self`` (modified in place), for chaining.
+
+        Raises
+        ------
+        InvalidLoadsError
+            ``axes`` holds a letter other than x, y, z, or ``particles`` is
+            invalid.
+        """
         self.free_rotation[np.ix_(self._particles(particles), _axes(axes))] = False
         return self
 
     def anchor(self, particles, k0: float, points=None) -> Loads:
-        """Tie ``particles`` by springs of constant ``k0`` to ``points``
-        (default: their anchor points, initially the current positions), eq ``fix1``."""
+        """Tie ``particles`` by springs of constant ``k0`` to ``points`` (eq ``fix1``).
+
+        Each anchored particle feels ``F_i^ext = -k0 (r_i - r0_i)``.
+
+        Parameters
+        ----------
+        particles : int, array_like of int, or boolean mask (N,)
+            The particles to anchor.
+        k0 : float
+            Spring constant, force per length (``F0 / d0``, i.e. units of
+            ``k3``); the paper uses ``k0 = 10 k3``. 0 removes the anchor.
+        points : array_like (K, 3), optional
+            Anchor points ``r0`` (cell sizes ``d0``), one per particle; default
+            their anchor points, initially the current positions.
+
+        Returns
+        -------
+        Loads
+            ``self`` (modified in place), for chaining.
+
+        Raises
+        ------
+        InvalidLoadsError
+            ``k0`` is negative or not finite, ``points`` has the wrong shape or
+            is NaN/Inf, or ``particles`` is invalid.
+        """
         idx = self._particles(particles)
         if not np.isfinite(k0) or k0 < 0:
             raise InvalidLoadsError("k0", f"must be finite and non-negative, got {k0!r}")
@@ -120,7 +210,29 @@ class Loads:
         return self
 
     def add_force(self, particles, force) -> Loads:
-        """Add the dead force ``force`` (3,) or (K, 3) to ``particles``."""
+        """Add the dead force ``force`` (3,) or (K, 3) to ``particles``.
+
+        Forces accumulate: calling twice on a particle adds both.
+
+        Parameters
+        ----------
+        particles : int, array_like of int, or boolean mask (N,)
+            The K particles to load.
+        force : array_like (3,) or (K, 3)
+            Force per particle in ``F0 = k3 d0``; a single (3,) vector is
+            applied to each of them.
+
+        Returns
+        -------
+        Loads
+            ``self`` (modified in place), for chaining.
+
+        Raises
+        ------
+        InvalidLoadsError
+            ``force`` is NaN/Inf or does not broadcast to (K, 3), or
+            ``particles`` is invalid.
+        """
         idx = self._particles(particles)
         f = np.broadcast_to(np.asarray(force, float), (len(idx), 3))
         np.add.at(self.forces, idx, _checked("force", np.array(f), (len(idx), 3)))
@@ -128,20 +240,41 @@ class Loads:
 
     # ---------------------------------------------------------------- queries
     def copy(self) -> Loads:
+        """An independent copy (all arrays copied).
+
+        Returns
+        -------
+        Loads
+            A new object; editing it leaves ``self`` unchanged.
+        """
         new = object.__new__(Loads)
         new.__dict__ = {k: v.copy() if isinstance(v, np.ndarray) else v for k, v in self.__dict__.items()}
         return new
 
     @property
     def has_anchors(self) -> bool:
+        """True if any particle has an anchor spring (``k0 > 0``, eq ``fix1``)."""
         return bool(self.anchor_stiffness.any())
 
     @property
     def is_constrained(self) -> bool:
+        """True if any translation or rotation is fixed (``P_i``, ``Q_i`` not identity)."""
         return not (self.free_translation.all() and self.free_rotation.all())
 
     def check(self, tissue) -> None:
-        """Raise :class:`InvalidLoadsError` if these loads do not fit ``tissue``."""
+        """Raise :class:`InvalidLoadsError` if these loads do not fit ``tissue``.
+
+        Parameters
+        ----------
+        tissue : Tissue
+            The tissue the loads are to be applied to.
+
+        Raises
+        ------
+        InvalidLoadsError
+            The particle counts differ, or an array has the wrong shape or
+            holds NaN/Inf.
+        """
         if tissue.n_particles != self.n_particles:
             raise InvalidLoadsError(
                 "loads", f"built for {self.n_particles} particles, tissue has {tissue.n_particles}"
@@ -151,11 +284,33 @@ class Loads:
         _checked("anchor_stiffness", self.anchor_stiffness, (self.n_particles,))
 
     def anchor_forces(self, positions: np.ndarray) -> np.ndarray:
-        """Forces of the anchor springs ``-k0 (r - r0)`` (eq ``fix1``), (N, 3)."""
+        """Forces of the anchor springs ``-k0 (r - r0)`` (eq ``fix1``), (N, 3).
+
+        Parameters
+        ----------
+        positions : ndarray (N, 3)
+            Particle positions ``r`` in cell sizes ``d0``.
+
+        Returns
+        -------
+        ndarray (N, 3)
+            Anchor forces in ``F0 = k3 d0``; zero rows for unanchored particles.
+        """
         return -self.anchor_stiffness[:, None] * (positions - self.anchor_points)
 
     def anchor_energy(self, positions: np.ndarray) -> float:
-        """``sum_i k0_i/2 |r_i - r0_i|^2``."""
+        """``sum_i k0_i/2 |r_i - r0_i|^2``: the elastic energy of the anchors (eq ``fix1``).
+
+        Parameters
+        ----------
+        positions : ndarray (N, 3)
+            Particle positions ``r`` in cell sizes ``d0``.
+
+        Returns
+        -------
+        float
+            Energy in ``F0 d0 = k3 d0^2``.
+        """
         dr = positions - self.anchor_points
         return 0.5 * float(np.sum(self.anchor_stiffness * np.einsum("ij,ij->i", dr, dr)))
 

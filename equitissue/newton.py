@@ -101,7 +101,36 @@ class Workspace:
         self.reuses = 0
 
     def prepare(self, tissue, planar: bool, free: np.ndarray, linear_solver: str):
-        """Layout and solver for this tissue and set of unknowns."""
+        """Layout and solver for this tissue and set of unknowns.
+
+        Reuses the kept pattern and solver when the particles, unknowns,
+        solver and (without ``pattern_links``) the links are unchanged;
+        otherwise builds new ones and forgets the kept factorisation.
+
+        Parameters
+        ----------
+        tissue : Tissue
+            The tissue about to be solved.
+        planar : bool
+            Planar unknowns ``(x, y, theta_z)`` (True) or all six per particle.
+        free : ndarray (N, b) of bool
+            Which unknowns are free (not fixed by the loads).
+        linear_solver : {"auto", "cholmod", "amg", "superlu"}
+            As in :func:`equitissue.equilibrate`; ``"auto"`` chooses by the
+            number of free unknowns.
+
+        Returns
+        -------
+        layout : DofLayout
+            The sparsity pattern and scatter map, bound to ``tissue.links``.
+        solver
+            The linear solver (holding CHOLMOD's symbolic analysis if any).
+
+        Raises
+        ------
+        ValueError
+            ``linear_solver`` is not a known solver name.
+        """
         name = linear_solver if linear_solver != "auto" else choose_solver(int(free.sum()))
         own = None if self.pattern_links is not None else hash(tissue.links.tobytes())
         key = (tissue.n_particles, planar, free.tobytes(), name, own)
@@ -390,7 +419,61 @@ def newton(
     callback=None,
     workspace: Workspace | None = None,
 ) -> Equilibrium:
-    """Minimise ``Pi`` by Newton's method; see :func:`equitissue.equilibrate`."""
+    """Minimise ``Pi`` by Newton's method; see :func:`equitissue.equilibrate`.
+
+    Solves ``F_i = 0``, ``M_i = 0`` after the projections of eqs ``relaxF``,
+    ``relaxM`` (anchors of eq ``fix1`` included) with the exact sparse
+    Hessian, a backtracking line search on ``Pi`` and PSD-projected /
+    damped fallbacks where the Hessian is indefinite.
+
+    Parameters
+    ----------
+    tissue : Tissue
+        Not modified; the result holds a new tissue.
+    loads : Loads, optional
+        External loads and constraints; default none.
+    tol : float, default 1e-10
+        Stop when max over particles of ``|F_i|`` (``F0 = k3 d0``) and
+        ``|M_i|`` (``F0 d0``) after constraints is <= tol.
+    linear_solver : {"auto", "cholmod", "amg", "superlu"}
+        Linear solver for the Newton systems (see :func:`equitissue.equilibrate`).
+    max_iter : int, default 100
+        Most Newton iterations.
+    planar : bool, optional
+        None detects a planar scene and solves for ``(x, y, theta_z)``;
+        False forces the 6N solve; True requires a planar scene.
+    hessian : {"exact", "projected"}, default "exact"
+        Use the exact Hessian first, or start with every link's block
+        projected onto the positive semidefinite cone.
+    max_rotation : float, default 1
+        Largest particle rotation per step, in radians.
+    max_link_change : float, default 0.5
+        Largest relative change of any link vector per step (no link
+        collapses in one step).
+    max_time : float, optional
+        Wall-clock limit in seconds.
+    callback : callable, optional
+        ``callback(iteration, residual, tissue) -> bool``; return True to stop.
+    workspace : Workspace, optional
+        Pattern, symbolic analysis and (with ``reuse_factor``) factorisation
+        kept between calls.
+
+    Returns
+    -------
+    Equilibrium
+        The result (``converged``, ``reason``, ``residual``, ``history``, ...).
+
+    Raises
+    ------
+    ValueError
+        ``hessian`` or ``linear_solver`` is not a known name.
+    EquitissueError
+        ``planar=True`` but the scene is not planar.
+    InvalidLoadsError
+        ``loads`` do not fit ``tissue``.
+    NoEquilibriumError
+        The loads admit no equilibrium (net force on a free body).
+    """
     t_start = time.perf_counter()
     clock = _Clock()
     loads = Loads(tissue) if loads is None else loads

@@ -102,6 +102,11 @@ class Observers:
         Width of the low / high stripes (paper: 10%).
     profile_bins : int
         Bins of the width profile along ``axis``.
+
+    Raises
+    ------
+    ValueError
+        ``interval`` is not positive, or ``axis`` is not ``"x"`` or ``"y"``.
     """
 
     interval: float = 1.0
@@ -118,6 +123,13 @@ class Observers:
             raise ValueError(f"axis must be 'x' or 'y', got {self.axis!r}")
 
     def to_json(self) -> dict:
+        """The settings as a JSON-serialisable dict (``Observers(**d)`` rebuilds them).
+
+        Returns
+        -------
+        dict
+            One entry per field.
+        """
         return asdict(self)
 
 
@@ -132,6 +144,7 @@ class Recorder:
     Parameters
     ----------
     config : Observers
+        What to sample and how often.
     tissue : Tissue
         State at t = 0 (fixes the stripes and the reference length).
     loads : Loads
@@ -162,16 +175,40 @@ class Recorder:
 
     @property
     def n_samples(self) -> int:
+        """Number of samples recorded so far."""
         return len(self.samples["time"])
 
     def next_time(self) -> float:
-        """Time of the next sample."""
+        """Time of the next sample.
+
+        Returns
+        -------
+        float
+            ``n_samples * interval``, in s (``1/B = 1 s``).
+        """
         return self.n_samples * self.config.interval
 
     def sample_before(self, t: float, tissue, reactions: np.ndarray, potential: float,
                       inclusive: bool = False) -> None:
-        """Record every pending sample with ``t_k < t`` (``<=`` if ``inclusive``)
-        from the state ``tissue`` (the equilibrium holding until ``t``)."""
+        """Record every pending sample with ``t_k < t`` (``<=`` if ``inclusive``).
+
+        The samples are taken from the state ``tissue`` (the equilibrium
+        holding until ``t``: between events particles do not move).
+
+        Parameters
+        ----------
+        t : float
+            Time the state is replaced (s, ``1/B = 1 s``).
+        tissue : Tissue
+            The equilibrium holding until ``t`` (positions in cell sizes).
+        reactions : ndarray (N, 3)
+            Forces the anchors/constraints exert on the particles
+            (``Equilibrium.reactions``, eq ``fix1``), in ``F0 = k3 d0``.
+        potential : float
+            ``Pi`` of that equilibrium (``Equilibrium.energy``), in ``F0 d0``.
+        inclusive : bool, default False
+            Also record a sample due exactly at ``t`` (used at the end of a run).
+        """
         while self.next_time() < t or (inclusive and self.next_time() <= t):
             self._record(self.next_time(), tissue, reactions, potential)
 
@@ -205,13 +242,33 @@ class Recorder:
 
     # ----------------------------------------------------------------- events
     def log(self, **row) -> None:
-        """Append one row to the event log (all columns of the module docstring)."""
+        """Append one row to the event log (all columns of the module docstring).
+
+        Parameters
+        ----------
+        **row
+            One value per ``events.npz`` column (``time``, ``kind``, ``a``,
+            ``b``, ``value``, ``rate_total``, ``n_links``, ``iterations``,
+            ``factorizations``, ``substeps``, ``residual``, ``wall``).
+
+        Raises
+        ------
+        KeyError
+            A column is missing from ``row``.
+        """
         for k, column in self.events.items():
             column.append(row[k])
 
     # ----------------------------------------------------------------- arrays
     def sample_arrays(self) -> dict[str, np.ndarray]:
-        """Samples as arrays (the ``samples.npz`` members)."""
+        """Samples as arrays (the ``samples.npz`` members).
+
+        Returns
+        -------
+        dict of ndarray
+            The ``samples.npz`` members of the module docstring (empty
+            arrays of the right trailing shape before the first sample).
+        """
         shape = (len(self.groups), self.config.profile_bins)
         out = {}
         for k, v in self.samples.items():
@@ -231,14 +288,27 @@ class Recorder:
                 "positions": (n, 3), "orientations": (n, 3, 3)}.get(key, ())
 
     def event_arrays(self) -> dict[str, np.ndarray]:
-        """Event log as arrays (the ``events.npz`` members)."""
+        """Event log as arrays (the ``events.npz`` members).
+
+        Returns
+        -------
+        dict of ndarray
+            The ``events.npz`` columns of the module docstring.
+        """
         out = {k: np.asarray(self.events[k], dtype=np.int64) for k in _EVENT_INT}
         out["kind"] = out["kind"].astype(np.int8)
         out.update({k: np.asarray(self.events[k], dtype=float) for k in _EVENT_FLOAT})
         return out
 
     def state_arrays(self) -> dict[str, np.ndarray]:
-        """Everything needed to rebuild this recorder (for checkpoints)."""
+        """Everything needed to rebuild this recorder (for checkpoints).
+
+        Returns
+        -------
+        dict of ndarray
+            Samples prefixed ``sample_``, events prefixed ``event_`` and the
+            reference stripe separation ``recorder_reference``.
+        """
         out = {f"sample_{k}": v for k, v in self.sample_arrays().items()}
         out.update({f"event_{k}": v for k, v in self.event_arrays().items()})
         out["recorder_reference"] = np.array(self.reference)
@@ -246,7 +316,19 @@ class Recorder:
 
     @classmethod
     def from_state(cls, config: Observers, arrays: dict[str, np.ndarray]) -> Recorder:
-        """Inverse of :meth:`state_arrays`."""
+        """Inverse of :meth:`state_arrays`.
+
+        Parameters
+        ----------
+        config : Observers
+            The settings of the original recorder.
+        arrays : dict of ndarray
+            As returned by :meth:`state_arrays` (e.g. read from a checkpoint).
+
+        Returns
+        -------
+        Recorder
+        """
         rec = object.__new__(cls)
         rec.config = config
         rec.groups = arrays["sample_groups"].astype(np.int8)

@@ -158,6 +158,22 @@ _LOADS_FIELDS = ("forces", "torques", "anchor_stiffness", "anchor_points", "free
 class PlasticityError(EquitissueError):
     """A plasticity run stopped because a re-equilibration failed.
 
+    Also raised by :meth:`Plasticity.run` when the initial state has no
+    equilibrium under the loads (then ``checkpoint`` and ``result`` are None).
+
+    Parameters
+    ----------
+    message : str
+        What failed and why.
+    time : float
+        Time of the last good state (s, ``1/B = 1 s``).
+    event : int
+        Events done before the failing step.
+    checkpoint : Path or None
+        Checkpoint of the last good state.
+    result : PlasticRun or None
+        Everything recorded up to the last good state.
+
     Attributes
     ----------
     time : float
@@ -186,20 +202,24 @@ class PlasticityParams:
     Parameters
     ----------
     removal_rate : float
-        ``A`` of eq ``link_removal`` (1/s); paper ``B/A = 60 s``.
+        ``A`` of eq ``link_removal`` (1/s, time unit ``1/B = 1 s``); paper
+        ``B/A = 60 s``.
     insertion_rate : float
         ``B`` of eq ``link_insert`` (1/s); sets the time unit ``1/B = 1 s``.
     relaxation_rate : float
         ``C`` of eq ``linklength`` (1/s); paper ``B/C = 60 s``.
     d_max : float
-        Largest distance of a new link (paper: 2).
+        Largest distance of a new link, in cell sizes (paper: 2).
     d0 : float or None
-        Target rest length of eq ``linklength``; None = mean rest length at the start.
+        Target rest length of eq ``linklength``, in cell sizes; None = mean
+        rest length at the start.
     sigma : float or None
-        Noise intensity of eq ``linklength`` (length^2/s); None = ``2 C (0.05 d0)^2``.
+        Noise intensity of eq ``linklength`` (length^2/s, i.e. ``d0^2`` per
+        second); None = ``2 C (0.05 d0)^2``.
     f_star : float or None
-        Bell force ``F*`` of every link; None keeps the tissue's per-link
-        ``f_star`` (default ``F0/3``) and gives new links ``link_defaults["f_star"]``.
+        Bell force ``F*`` of every link, in ``F0 = k3 d0``; None keeps the
+        tissue's per-link ``f_star`` (default ``F0/3``) and gives new links
+        ``link_defaults["f_star"]``.
     alpha : float
         Anisotropy of eqs ``link_insert2``, ``link_removal2``, in [0, 1].
     polarity : tuple of 3 floats
@@ -207,7 +227,7 @@ class PlasticityParams:
     force_rule : {"axial", "magnitude", "reference"}
         ``F_l`` in Bell's rule.
     max_wait : float or None
-        Cap on the waiting time (reference code: 1).
+        Cap on the waiting time, in s (reference code: 1).
     reject_crossing : bool
         In 2D, drop candidates that cross an existing link.
     neighbour_dims : {None, 2, 3}
@@ -215,7 +235,8 @@ class PlasticityParams:
     hardening : float
         ``F*`` multiplier of links touching hardened particles.
     tol, max_iter :
-        Newton tolerance (max |F_i|, |M_i|) and iteration cap.
+        Newton tolerance (max |F_i|, |M_i|, in ``F0`` and ``F0 d0``) and
+        iteration cap.
     pattern_margin : float
         The Workspace pattern holds Delaunay pairs closer than ``d_max (1 + margin)``.
     linear_solver : str
@@ -226,6 +247,12 @@ class PlasticityParams:
         Re-equilibrate with chord steps from the last factorisation, corrected
         for the changed link (:mod:`equitissue.reuse`), refactorising only when
         they stop contracting; kept in checkpoints.
+
+    Raises
+    ------
+    ValueError
+        Unknown ``force_rule``, ``alpha`` outside [0, 1], a negative rate,
+        a non-positive ``max_wait`` or ``neighbour_dims`` not None, 2 or 3.
     """
 
     removal_rate: float = 1.0 / 60.0
@@ -265,12 +292,25 @@ class PlasticityParams:
 
     @property
     def p(self) -> np.ndarray:
-        """Unit polarity vector ``p``."""
+        """Unit polarity vector ``p`` of eqs ``link_insert2``, ``link_removal2``."""
         v = np.asarray(self.polarity, dtype=float)
         return v / np.linalg.norm(v)
 
     def resolved(self, tissue: Tissue) -> PlasticityParams:
-        """A copy with ``d0``, ``sigma`` and ``neighbour_dims`` filled in from ``tissue``."""
+        """A copy with ``d0``, ``sigma`` and ``neighbour_dims`` filled in from ``tissue``.
+
+        Parameters
+        ----------
+        tissue : Tissue
+            The run's initial state: ``d0`` defaults to its mean rest length
+            (cell sizes), ``sigma`` to ``2 C (0.05 d0)^2``, ``neighbour_dims``
+            to 2 if all its z are equal, else 3.
+
+        Returns
+        -------
+        PlasticityParams
+            A new, fully resolved parameter set (explicit values are kept).
+        """
         d0 = float(tissue.rest_length.mean()) if self.d0 is None else float(self.d0)
         sigma = 2.0 * self.relaxation_rate * (0.05 * d0) ** 2 if self.sigma is None else float(self.sigma)
         dims = self.neighbour_dims
@@ -279,10 +319,33 @@ class PlasticityParams:
         return replace(self, d0=d0, sigma=sigma, neighbour_dims=dims)
 
     def to_json(self) -> dict:
+        """The parameters as a JSON-serialisable dict (inverse of :meth:`from_json`).
+
+        Returns
+        -------
+        dict
+            One entry per field, ``polarity`` as a list-like tuple.
+        """
         return asdict(self)
 
     @classmethod
     def from_json(cls, data: dict) -> PlasticityParams:
+        """Rebuild parameters from :meth:`to_json` output.
+
+        Parameters
+        ----------
+        data : dict
+            One entry per field.
+
+        Returns
+        -------
+        PlasticityParams
+
+        Raises
+        ------
+        ValueError
+            An invalid value (as for the constructor).
+        """
         data = dict(data)
         data["polarity"] = tuple(data["polarity"])
         return cls(**data)
@@ -294,13 +357,28 @@ class PlasticityParams:
 def bell_force(tissue: Tissue, rule: str = "axial") -> tuple[np.ndarray, np.ndarray]:
     """The force ``F_l`` of Bell's rule (eq ``link_removal``) for every link.
 
+    Parameters
+    ----------
+    tissue : Tissue
+        The current (equilibrium) state.
+    rule : {"axial", "magnitude", "reference"}, default "axial"
+        Which force (module docstring): the signed axial force, or the
+        magnitude of the link's whole force on end A (with ``"reference"``
+        compressed links are also marked unremovable).
+
     Returns
     -------
     F : ndarray (L,)
         ``"axial"``: ``k3 (d - ell)`` (signed, eq ``Fpara``); ``"magnitude"``
         and ``"reference"``: ``|F_A|`` (:func:`equitissue.link_forces`).
+        In ``F0 = k3 d0``.
     removable : ndarray (L,) of bool
         False for compressed links (``d < ell``) under ``"reference"``.
+
+    Raises
+    ------
+    ValueError
+        ``rule`` is not one of ``FORCE_RULES``.
     """
     if rule not in FORCE_RULES:
         raise ValueError(f"force rule must be one of {FORCE_RULES}, not {rule!r}")
@@ -320,13 +398,27 @@ def _polar_factor(u: np.ndarray, p: np.ndarray) -> np.ndarray:
 
 
 def removal_rates(tissue: Tissue, params: PlasticityParams) -> tuple[np.ndarray, np.ndarray]:
-    """Removal rate of every link, ``A exp(F_l/F*_l) (1 - alpha (u.p)^2)``
-    (eqs ``link_removal``, ``link_removal2``).
+    """Removal rate of every link, ``A exp(F_l/F*_l) (1 - alpha (u.p)^2)``.
+
+    Eqs ``link_removal``, ``link_removal2``. The exponent is capped at 700
+    (float64 overflow); links that ``bell_force`` marks unremovable get rate 0.
+
+    Parameters
+    ----------
+    tissue : Tissue
+        The current (equilibrium) state; its per-link ``f_star`` is ``F*_l``.
+    params : PlasticityParams
+        ``removal_rate`` (``A``), ``force_rule``, ``alpha`` and ``polarity``.
 
     Returns
     -------
     rates, F : ndarray (L,)
-        Rates (1/s) and the Bell forces ``F_l`` used.
+        Rates (1/s) and the Bell forces ``F_l`` used (``F0``).
+
+    Raises
+    ------
+    ValueError
+        ``params.force_rule`` is not one of ``FORCE_RULES``.
     """
     F, removable = bell_force(tissue, params.force_rule)
     rates = params.removal_rate * np.exp(np.minimum(F / tissue.f_star, _EXP_CAP))
@@ -370,9 +462,25 @@ def _crossing(positions: np.ndarray, cand: np.ndarray, links: np.ndarray) -> np.
 
 
 def insertion_candidates(tissue: Tissue, params: PlasticityParams) -> np.ndarray:
-    """Unlinked Delaunay neighbours closer than ``d_max`` (C, 2), ``i < j``
-    (section "Plasticity"); in 2D without those crossing a link if
-    ``reject_crossing``. ``params.neighbour_dims`` must be resolved."""
+    """Unlinked Delaunay neighbours closer than ``d_max`` (C, 2), ``i < j``.
+
+    The candidates of eq ``link_insert`` (section "Plasticity"); in 2D
+    without those crossing a link if ``reject_crossing``.
+    ``params.neighbour_dims`` must be resolved.
+
+    Parameters
+    ----------
+    tissue : Tissue
+        The current state (positions in cell sizes).
+    params : PlasticityParams
+        Resolved parameters (:meth:`PlasticityParams.resolved`): ``d_max``,
+        ``neighbour_dims``, ``reject_crossing``.
+
+    Returns
+    -------
+    ndarray (C, 2) of int
+        Candidate pairs, rows in lexicographic order.
+    """
     dims = params.neighbour_dims or 3
     n = tissue.n_particles
     every = delaunay_links(tissue.positions, math.inf, dims=dims)
@@ -390,12 +498,24 @@ def insertion_candidates(tissue: Tissue, params: PlasticityParams) -> np.ndarray
 
 
 def insertion_rates(tissue: Tissue, pairs: np.ndarray, params: PlasticityParams) -> tuple[np.ndarray, np.ndarray]:
-    """Insertion rate of candidate pairs, ``B (1 - d/d_max)(1 - alpha + alpha (u.p)^2)``
-    (eqs ``link_insert``, ``link_insert2``).
+    """Insertion rate of candidate pairs, ``B (1 - d/d_max)(1 - alpha + alpha (u.p)^2)``.
+
+    Eqs ``link_insert``, ``link_insert2``; pairs at or beyond ``d_max`` get
+    rate 0.
+
+    Parameters
+    ----------
+    tissue : Tissue
+        The current state (positions in cell sizes).
+    pairs : ndarray (C, 2) of int
+        Candidate pairs (:func:`insertion_candidates`).
+    params : PlasticityParams
+        ``insertion_rate`` (``B``), ``d_max``, ``alpha`` and ``polarity``.
 
     Returns
     -------
     rates, d : ndarray (C,)
+        Rates (1/s) and the pair distances (cell sizes).
     """
     v = tissue.positions[pairs[:, 1]] - tissue.positions[pairs[:, 0]]
     d = np.linalg.norm(v, axis=1)
@@ -413,6 +533,26 @@ def advance_rest_lengths(ell: np.ndarray, tau: float, d0: float, C: float, sigma
     ``s^2 = sigma/(2C) (1 - e^{-2 C tau})`` (``sigma tau`` when ``C = 0``);
     noise intensity ``sigma`` (``<xi(t) xi(t')> = sigma delta(t - t')``).
     Draws ``len(ell)`` standard normals from ``rng``; the result is clipped at 0.
+
+    Parameters
+    ----------
+    ell : ndarray (L,)
+        Rest lengths now, in cell sizes.
+    tau : float
+        Elapsed time, in s (``1/B = 1 s``).
+    d0 : float
+        Target rest length, in cell sizes.
+    C : float
+        Relaxation rate of eq ``linklength``, 1/s (>= 0).
+    sigma : float
+        Noise intensity, cell sizes^2 per s.
+    rng : numpy.random.Generator
+        Random source (advanced by ``len(ell)`` normals).
+
+    Returns
+    -------
+    ndarray (L,)
+        The rest lengths after ``tau``, in cell sizes, >= 0.
     """
     if C > 0:
         decay = math.exp(-C * tau)
@@ -435,8 +575,9 @@ class PlasticRun:
     tissue : Tissue
         Final state (an equilibrium).
     loads : Loads
+        The loads the run was held under.
     time : float
-        Final time (s).
+        Final time (s, ``1/B = 1 s``).
     n_events, n_steps : int
         Link events, and steps including capped waits and the final advance.
     reason : str
@@ -446,7 +587,9 @@ class PlasticRun:
     params : PlasticityParams
         Resolved parameters (``d0``, ``sigma`` filled in).
     observers : Observers
+        What was recorded.
     seed : int
+        Seed of the PCG64 generator.
     stats : dict
         Wall time, events per second, Newton iterations and factorisations
         per step, pattern rebuilds, CHOLMOD symbolic analyses.
@@ -466,7 +609,18 @@ class PlasticRun:
     stats: dict = field(default_factory=dict)
 
     def save(self, directory: str | Path) -> Path:
-        """Write ``samples.npz``, ``events.npz``, ``tissue.npz`` (final state) and ``run.json``."""
+        """Write ``samples.npz``, ``events.npz``, ``tissue.npz`` (final state) and ``run.json``.
+
+        Parameters
+        ----------
+        directory : path
+            Output directory (created if needed; files are overwritten).
+
+        Returns
+        -------
+        pathlib.Path
+            ``directory``.
+        """
         d = Path(directory)
         d.mkdir(parents=True, exist_ok=True)
         np.savez(d / "samples.npz", **self.samples)
@@ -519,6 +673,10 @@ class Plasticity:
         checkpoint : path, optional
             Checkpoint file, written every ``checkpoint_every`` steps or
             ``checkpoint_seconds`` of wall time, at the end and on failure.
+        checkpoint_every : int, default 1000
+            Steps between checkpoints.
+        checkpoint_seconds : float, default 300
+            Wall-clock seconds between checkpoints.
         out : directory, optional
             Where :meth:`PlasticRun.save` writes the results at the end.
         blas_threads : int or None
@@ -529,11 +687,23 @@ class Plasticity:
             time, events so far, steps per second) when standard error is a
             terminal and ``EQUITISSUE_QUIET`` is unset (:mod:`equitissue.progress`).
 
+        Returns
+        -------
+        PlasticRun
+            Final state, samples, event log and statistics.
+
         Raises
         ------
         PlasticityError
             A re-equilibration failed (incl. no equilibrium, e.g. a ruptured
-            loaded sample); the last good state is checkpointed.
+            loaded sample); the last good state is checkpointed. Also if the
+            initial state has no equilibrium under ``loads``.
+        ValueError
+            Neither ``events`` nor ``until`` given, or the tissue has per-link
+            ``k1``, ``k2``, ``k3`` (or ``f_star`` without ``params.f_star``),
+            leaving new links without parameters.
+        InvalidTissueError, InvalidLoadsError
+            Malformed input.
         """
         if events is None and until is None:
             raise ValueError("give events= and/or until=")
@@ -552,10 +722,32 @@ class Plasticity:
         the original run; the checkpoint keeps being written to the same file.
         ``progress`` as in :meth:`run`.
 
+        Parameters
+        ----------
+        checkpoint : path
+            Checkpoint written by :meth:`run` (or an earlier resume).
+        events, until : int, float, optional
+            New stop targets (link events, time in s); default the original's.
+        checkpoint_every, checkpoint_seconds : int, float, optional
+            Checkpoint schedule (steps, wall-clock s); default the original's.
+        out : directory, optional
+            Where the results are saved at the end; default the original's.
+        progress : bool or None
+            As in :meth:`run`.
+
+        Returns
+        -------
+        PlasticRun
+            The whole run (samples and events since the start).
+
         Raises
         ------
         CheckpointError
             Missing, truncated or corrupt checkpoint.
+        ValueError
+            The checkpoint has an unsupported format version.
+        PlasticityError
+            A re-equilibration failed after resuming.
         """
         engine, meta = _Engine.from_checkpoint(checkpoint)
         targets = meta["targets"]
@@ -599,6 +791,17 @@ def pinned_blas_threads(n: int | None):
 
     Multithreaded OpenBLAS changes the rounding of CHOLMOD's dense kernels,
     so bit-reproducible runs need a fixed count (module docstring).
+
+    Parameters
+    ----------
+    n : int or None
+        Thread count inside the block; the previous counts are restored on
+        exit. None does nothing.
+
+    Returns
+    -------
+    contextmanager
+        Use as ``with pinned_blas_threads(1): ...``.
     """
     if n is None:
         yield
@@ -623,15 +826,31 @@ def _hardened_mask(hardened, n: int) -> np.ndarray:
 
 
 def negative_curvature_step(tissue: Tissue, loads: Loads | None, size: float = 0.1) -> Tissue | None:
-    """Move off a saddle of ``Pi``: a step along the eigenvector of the lowest
-    (negative) eigenvalue of the stiffness matrix, signed and sized (largest
-    particle displacement ``size``, else ``size/3``, ``3 size``) to lower ``Pi``.
+    """Move off a saddle of ``Pi`` along the lowest-eigenvalue mode of the stiffness matrix.
+
+    A step along the eigenvector of the lowest (negative) eigenvalue of the
+    stiffness matrix, signed and sized (largest particle displacement
+    ``size``, else ``size/3``, ``3 size``) to lower ``Pi``.
 
     Newton stalls next to a saddle (a compressed chain about to buckle: the
     exact Hessian is indefinite, the PSD-projected one hides the unstable
     direction). Deterministic (Lanczos from a fixed start vector). Returns the
     moved tissue, or None when the Hessian has no negative eigenvalue or no
     step lowers ``Pi``.
+
+    Parameters
+    ----------
+    tissue : Tissue
+        The stalled state (not modified).
+    loads : Loads or None
+        The loads (constraints remove unknowns; forces and anchors enter ``Pi``).
+    size : float, default 0.1
+        Largest particle displacement of the first trial step, in cell sizes.
+
+    Returns
+    -------
+    Tissue or None
+        The moved tissue with lower ``Pi``, or None.
     """
     K, free = stiffness_matrix(tissue, loads)
     n = K.shape[0]
@@ -672,8 +891,10 @@ def negative_curvature_step(tissue: Tissue, loads: Loads | None, size: float = 0
 
 
 def remove_rigid_motion(before: Tissue, after: Tissue, loads: Loads) -> Tissue:
-    """``after`` with the rigid part of its displacement from ``before`` removed
-    on every connected component free to move (module docstring, defaults).
+    """``after`` with the rigid part of its displacement from ``before`` removed.
+
+    Applied on every connected component free to move (module docstring,
+    defaults).
 
     A component with an anchor or a fixed translation is left alone; one
     carrying external forces or torques loses its mean translation only
@@ -682,6 +903,22 @@ def remove_rigid_motion(before: Tissue, after: Tissue, loads: Loads) -> Tissue:
     (sum |rho|^2 I - rho rho^T + n I) omega`` (``rho = r - rbar``), applied as
     an exact rigid rotation about the centroid. Rigid motions keep a free
     component in equilibrium, so the result is the same equilibrium.
+
+    Parameters
+    ----------
+    before : Tissue
+        The previous equilibrium (same particles).
+    after : Tissue
+        The new equilibrium (not modified); its links define the components.
+    loads : Loads
+        Anchors and fixed translations hold a component; forces, torques and
+        locked rotations keep its rotation.
+
+    Returns
+    -------
+    Tissue
+        A copy of ``after`` in the gauge of the overdamped relaxation
+        (positions in cell sizes).
     """
     n = after.n_particles
     graph = coo_matrix((np.ones(after.n_links), (after.links[:, 0], after.links[:, 1])), shape=(n, n))

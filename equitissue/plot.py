@@ -12,9 +12,24 @@ __all__ = ["link_colors", "plot_displacements", "plot_tissue"]
 
 
 def link_colors(strain: np.ndarray, scale: float | None = None) -> np.ndarray:
-    """RGBA colours (L, 4): blue at zero strain, towards red for compression
-    and green for tension, saturating at ``|strain| = scale`` (default: the
-    95th percentile of ``|strain|``)."""
+    """RGBA colours (L, 4) of links by strain, as in the paper's insets.
+
+    Blue at zero strain, towards red for compression and green for tension,
+    saturating at ``|strain| = scale`` (default: the 95th percentile of
+    ``|strain|``).
+
+    Parameters
+    ----------
+    strain : array_like (L,)
+        Link strains ``(d - ell) / ell`` (dimensionless).
+    scale : float, optional
+        Strain at which the colour saturates.
+
+    Returns
+    -------
+    ndarray (L, 4)
+        RGBA colours in [0, 1], opaque.
+    """
     s = np.asarray(strain, float)
     if scale is None:
         scale = float(np.percentile(np.abs(s), 95)) if s.size else 1.0
@@ -35,12 +50,32 @@ def plot_tissue(tissue, ax=None, loads=None, *, reference=None, arrows: bool = T
     Parameters
     ----------
     tissue : Tissue
+        The state to draw (axes in cell sizes, ~10 um).
     ax : matplotlib Axes, optional
+        Where to draw; default a new 6 x 6 inch figure.
     loads : Loads, optional
         External forces drawn as black arrows; constrained or anchored
         particles drawn as squares.
     reference : Tissue, optional
         Undeformed state drawn in light grey underneath.
+    arrows : bool, default True
+        Draw the external forces of ``loads``.
+    strain_scale : float, optional
+        Strain at which link colours saturate (:func:`link_colors`).
+    linewidth : float, default 0.8
+        Link line width (points).
+    title : str, optional
+        Axes title.
+
+    Returns
+    -------
+    matplotlib Axes
+        ``ax``.
+
+    Raises
+    ------
+    ImportError
+        matplotlib is not installed (extra ``plot``).
     """
     import matplotlib.pyplot as plt
     from matplotlib.collections import LineCollection
@@ -74,8 +109,33 @@ def plot_tissue(tissue, ax=None, loads=None, *, reference=None, arrows: bool = T
 
 
 def plot_displacements(reference, tissue, ax=None, *, every: int = 1, title: str | None = None):
-    """Arrows from each particle's position in ``reference`` to its position in
-    ``tissue`` (x, y): the displacement field (paper Fig. 7c)."""
+    """Arrows from each particle's position in ``reference`` to its position in ``tissue`` (x, y).
+
+    The displacement field (paper Fig. 7c), coloured by its magnitude.
+
+    Parameters
+    ----------
+    reference : Tissue
+        Initial state.
+    tissue : Tissue
+        Displaced state (same particles).
+    ax : matplotlib Axes, optional
+        Where to draw; default a new 6 x 6 inch figure.
+    every : int, default 1
+        Draw every ``every``-th particle.
+    title : str, optional
+        Axes title.
+
+    Returns
+    -------
+    matplotlib Axes
+        ``ax`` (arrows true to scale, in cell sizes, with a colour bar).
+
+    Raises
+    ------
+    ImportError
+        matplotlib is not installed (extra ``plot``).
+    """
     import matplotlib.pyplot as plt
 
     if ax is None:

@@ -17,7 +17,17 @@ __all__ = ["progress", "silenced"]
 
 
 def silenced(quiet: bool | None = None) -> bool:
-    """True if bars are off: ``quiet``, ``EQUITISSUE_QUIET=1``, or stderr is not a terminal."""
+    """True if bars are off: ``quiet``, ``EQUITISSUE_QUIET=1``, or stderr is not a terminal.
+
+    Parameters
+    ----------
+    quiet : bool, optional
+        True forces bars off; False or None defers to the environment.
+
+    Returns
+    -------
+    bool
+    """
     if quiet:
         return True
     if os.environ.get("EQUITISSUE_QUIET", "") not in ("", "0"):
@@ -57,6 +67,11 @@ def progress(total: float | None, desc: str, *, quiet: bool | None = None, unit:
         True: never show a bar.
     unit : str
         Unit shown in the rate.
+
+    Returns
+    -------
+    tqdm.tqdm or silent stand-in
+        A context manager with ``update``, ``set_postfix_str`` and ``close``.
     """
     if silenced(quiet):
         return _Silent()

@@ -39,6 +39,7 @@ class Reason(enum.Enum):
 
     @property
     def converged(self) -> bool:
+        """True for the converged reasons (positive values)."""
         return self.value > 0
 
 
@@ -52,7 +53,9 @@ class Equilibrium:
         A new tissue at the final state (the input is not modified). Only an
         equilibrium if ``converged``.
     converged : bool
+        Whether the residual reached ``tol`` (``reason.converged``).
     reason : Reason
+        Why the solver stopped.
     message : str
         One human-readable sentence on why it stopped.
     iterations : int
@@ -60,7 +63,8 @@ class Equilibrium:
     residual : float
         Max over particles of ``|F_i|`` and ``|M_i|`` after constraints (eqs
         ``relaxF``, ``relaxM``), recomputed at the final state with the
-        hand-written :func:`equitissue.forces`.
+        hand-written :func:`equitissue.forces`; forces in ``F0 = k3 d0``,
+        torques in ``F0 d0``.
     history : ndarray
         Residual at every iteration (RK4: every ``record_every`` steps).
     dofs : int
@@ -68,11 +72,11 @@ class Equilibrium:
         6 otherwise, minus eliminated constraints and pinned zero modes).
     reactions : ndarray (N, 3)
         Force each constraint or anchor exerts on its particle; zero elsewhere
-        (what the paper's Fig. 5 measures).
+        (what the paper's Fig. 5 measures; anchors: eq ``fix1``), in ``F0``.
     reaction_torques : ndarray (N, 3)
-        Torque each rotation constraint exerts on its particle.
+        Torque each rotation constraint exerts on its particle, in ``F0 d0``.
     energy : float
-        ``Pi`` at the final state (:func:`equitissue.energy`).
+        ``Pi`` at the final state (:func:`equitissue.energy`), in ``F0 d0``.
     wall_time : float
         Seconds.
     timings : dict
@@ -113,7 +117,14 @@ class Equilibrium:
         )
 
     def summary(self) -> str:
-        """One line: converged, iterations, residual, time."""
+        """One line: converged, iterations, residual, time.
+
+        Returns
+        -------
+        str
+            E.g. ``"converged (CONVERGED_RESIDUAL) in 5 iterations, residual
+            3.1e-12, 300 unknowns, 0.012 s"``.
+        """
         return (
             f"{'converged' if self.converged else 'NOT converged'} ({self.reason.name}) in "
             f"{self.iterations} {'iterations' if self.method == 'newton' else 'steps'}, "

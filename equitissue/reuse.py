@@ -91,7 +91,25 @@ class Chord:
         self.S = None if W is None else np.eye(len(index)) + D @ W[index]
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
-        """``(K_f + E D E^T)^-1 rhs``; raises ``numpy.linalg.LinAlgError`` if singular."""
+        """``(K_f + E D E^T)^-1 rhs``; raises ``numpy.linalg.LinAlgError`` if singular.
+
+        Parameters
+        ----------
+        rhs : ndarray (n,)
+            Right-hand side on the free unknowns (a gradient of ``Pi``:
+            forces in ``F0``, torques in ``F0 d0``).
+
+        Returns
+        -------
+        ndarray (n,)
+            The corrected chord direction (translations in cell sizes,
+            rotations in radians).
+
+        Raises
+        ------
+        numpy.linalg.LinAlgError
+            The Woodbury capacitance matrix ``I + D E^T W`` is singular.
+        """
         y = np.asarray(self.solver.solve(rhs)).ravel()
         if self.W is None:
             return y
@@ -129,10 +147,27 @@ class FactorMemory:
 
     @property
     def valid(self) -> bool:
+        """True while a factorisation is kept."""
         return self.layout is not None
 
     def record(self, layout: DofLayout, clamp: np.ndarray, tissue, K: sp.csc_matrix, shift: float) -> None:
-        """Note a factorisation of ``K`` (+ ``shift`` I) for ``tissue``'s links."""
+        """Note a factorisation of ``K`` (+ ``shift`` I) for ``tissue``'s links.
+
+        Parameters
+        ----------
+        layout : DofLayout
+            The layout ``K`` was assembled on.
+        clamp : ndarray of int
+            Free-unknown indices clamped (pinned) in that factorisation.
+        tissue : Tissue
+            The state whose links (fields ``links``, ``t0``, ``n0``,
+            ``rest_length``, ``k1``, ``k2``, ``k3``) were factorised.
+        K : scipy.sparse.csc_matrix
+            The factorised matrix (its values are copied).
+        shift : float
+            Diagonal shift added before factorising (Levenberg-Marquardt
+            damping; 0 for none), in the units of ``K``.
+        """
         self.layout = layout
         self.clamp = np.asarray(clamp, dtype=np.int64).copy()
         self.links = _fields(tissue)
@@ -142,9 +177,31 @@ class FactorMemory:
         self._columns = {}
 
     def chord(self, layout: DofLayout, clamp: np.ndarray, tissue, solver, planar: bool, twist: bool) -> Chord | None:
-        """A :class:`Chord` for ``tissue`` (current state), or None if the
-        kept factorisation does not apply (other layout or clamps, or more
-        than ``max_links`` links changed)."""
+        """A :class:`Chord` for ``tissue`` (current state), or None if the kept factorisation does not apply.
+
+        It does not apply for another layout or clamps, or when more than
+        ``max_links`` links changed. Changed links enter the Woodbury
+        correction through their link Hessians at the current state.
+
+        Parameters
+        ----------
+        layout : DofLayout
+            The current layout (must be the recorded one).
+        clamp : ndarray of int
+            The current clamped unknowns (must equal the recorded ones).
+        tissue : Tissue
+            The current state.
+        solver
+            The direct linear solver holding the kept factorisation.
+        planar : bool
+            Planar unknowns ``(x, y, theta_z)``.
+        twist : bool
+            Include the twist terms (eq ``Mtorque``) in the link Hessians.
+
+        Returns
+        -------
+        Chord or None
+        """
         if layout is not self.layout or not np.array_equal(np.asarray(clamp, np.int64), self.clamp):
             return None
         gone, came = self._changed_links(layout, tissue)
@@ -211,7 +268,14 @@ class FactorMemory:
 
     # ----------------------------------------------------------- checkpoints
     def state(self) -> dict[str, np.ndarray]:
-        """Arrays that restore this memory (empty if nothing is kept)."""
+        """Arrays that restore this memory (empty if nothing is kept).
+
+        Returns
+        -------
+        dict of ndarray
+            ``factor_<field>`` link arrays, ``factor_clamp``, ``factor_slot``,
+            ``factor_data`` and ``factor_shift`` (for checkpoints).
+        """
         if not self.valid:
             return {}
         out = {f"factor_{k}": np.asarray(v) for k, v in self.links.items()}
@@ -220,14 +284,32 @@ class FactorMemory:
         return out
 
     def restore(self, arrays: dict[str, np.ndarray]) -> None:
-        """Remember a :meth:`state` to refactorise once the layout exists (:meth:`apply_pending`)."""
+        """Remember a :meth:`state` to refactorise once the layout exists (:meth:`apply_pending`).
+
+        Parameters
+        ----------
+        arrays : dict of ndarray
+            As returned by :meth:`state` (possibly with other, ignored keys);
+            without ``factor_data`` nothing is kept.
+        """
         self.clear()
         if "factor_data" in arrays:
             self._pending = {k: np.asarray(arrays[k]) for k in arrays if k.startswith("factor_")}
 
     def apply_pending(self, layout: DofLayout, solver) -> None:
-        """Refactorise a restored matrix on ``layout`` (a resumed run then
-        repeats the uninterrupted run's operations bit for bit)."""
+        """Refactorise a restored matrix on ``layout``.
+
+        A resumed run then repeats the uninterrupted run's operations bit for
+        bit. Nothing happens if no state is pending, the pattern size differs
+        or the solver is not direct.
+
+        Parameters
+        ----------
+        layout : DofLayout
+            The newly built layout (same pattern as when the state was saved).
+        solver
+            The linear solver to factorise with.
+        """
         state, self._pending = self._pending, None
         if state is None or len(state["factor_data"]) != layout.nnz or not getattr(solver, "direct", False):
             return

@@ -19,12 +19,48 @@ _AXIS = {"x": 0, "y": 1, "z": 2}
 
 
 def force_unit(tissue) -> float:
-    """The paper's force unit ``F0 = k3 d0`` (mean k3 times mean rest length)."""
+    """The paper's force unit ``F0 = k3 d0`` (mean k3 times mean rest length).
+
+    Parameters
+    ----------
+    tissue : Tissue
+        The sample; its links' ``k3`` (force/length) and rest lengths (cell
+        sizes) set the unit.
+
+    Returns
+    -------
+    float
+        ``F0 = mean(k3) * mean(rest_length)``, in the model's force units.
+    """
     return float(np.mean(tissue.k3) * np.mean(tissue.rest_length))
 
 
 def stripes(tissue, axis: str = "x", fraction: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
-    """Indices of the particles in the low and high stripes along ``axis``."""
+    """Indices of the particles in the low and high stripes along ``axis``.
+
+    The stripes are the particles within ``fraction`` of the sample's extent
+    from its low / high edge (the paper's ``x < 0.1 L``, ``x > 0.9 L`` of eq
+    ``uniax``).
+
+    Parameters
+    ----------
+    tissue : Tissue
+        The sample (positions in cell sizes ``d0``).
+    axis : {"x", "y", "z"}, default "x"
+        Lab-frame axis across which the stripes are cut.
+    fraction : float, default 0.1
+        Stripe width as a fraction of the extent along ``axis``, in (0, 0.5).
+
+    Returns
+    -------
+    low, high : ndarray of int
+        Particle indices of the low and high stripes (possibly empty).
+
+    Raises
+    ------
+    ValueError
+        ``fraction`` is not in (0, 0.5).
+    """
     if not 0 < fraction < 0.5:
         raise ValueError(f"fraction must be in (0, 0.5), got {fraction}")
     c = tissue.positions[:, _AXIS[axis]]
@@ -45,26 +81,96 @@ def _pull(tissue, low, high, force: float, direction: np.ndarray) -> Loads:
 
 
 def uniaxial(tissue, force: float, fraction: float = 0.1) -> Loads:
-    """Uniaxial tension along x (eq ``uniax``): particles with ``x < 0.1 L``
-    pulled in -x, ``x > 0.9 L`` in +x, each side's forces summing to ``force``
-    (eq ``extforce``). The sample floats free (no constraint)."""
+    """Uniaxial tension along x (eq ``uniax``).
+
+    Particles with ``x < 0.1 L`` pulled in -x, ``x > 0.9 L`` in +x, each
+    side's forces summing to ``force`` (eq ``extforce``), shared equally by
+    the particles of the stripe. The sample floats free (no constraint).
+
+    Parameters
+    ----------
+    tissue : Tissue
+        The sample (positions in cell sizes ``d0``).
+    force : float
+        Total force magnitude per side, ``F`` of eq ``extforce``, in
+        ``F0 = k3 d0`` model units (see :func:`force_unit`).
+    fraction : float, default 0.1
+        Width of each loaded stripe as a fraction of the x extent.
+
+    Returns
+    -------
+    Loads
+        The dead forces; no constraints, no anchors.
+
+    Raises
+    ------
+    ValueError
+        ``fraction`` is not in (0, 0.5), or a loaded stripe is empty.
+    """
     low, high = stripes(tissue, "x", fraction)
     return _pull(tissue, low, high, force, np.array([1.0, 0.0, 0.0]))
 
 
 def shear(tissue, force: float, fraction: float = 0.1) -> Loads:
-    """In-plane shear (section "In-plane shear"): the stripe ``y < 0.1 L``
-    pulled in -x, ``y > 0.9 L`` in +x, total ``force`` per side; the loaded
-    particles are constrained to move along x ("to avoid rotation")."""
+    """In-plane shear (section "In-plane shear").
+
+    The stripe ``y < 0.1 L`` pulled in -x, ``y > 0.9 L`` in +x, total
+    ``force`` per side (the forces of eq ``uniax`` on y-stripes); the loaded
+    particles are constrained to move along x ("to avoid rotation"), i.e.
+    ``P_i = e_x e_x^T`` in eq ``relaxF``.
+
+    Parameters
+    ----------
+    tissue : Tissue
+        The sample (positions in cell sizes ``d0``).
+    force : float
+        Total force magnitude per side, in ``F0 = k3 d0`` model units.
+    fraction : float, default 0.1
+        Width of each loaded stripe as a fraction of the y extent.
+
+    Returns
+    -------
+    Loads
+        The dead forces plus the slide constraints of the loaded particles.
+
+    Raises
+    ------
+    ValueError
+        ``fraction`` is not in (0, 0.5), or a loaded stripe is empty.
+    """
     low, high = stripes(tissue, "y", fraction)
     loads = _pull(tissue, low, high, force, np.array([1.0, 0.0, 0.0]))
     return loads.slide(np.concatenate([low, high]), "x")
 
 
 def plate_bending(tissue, force: float, fraction: float = 0.1) -> Loads:
-    """Plate bending (section "Bending"): the particles of the left 10%
-    immobilised (translations fixed, rotations locked: a clamped edge), a
-    force ``force`` perpendicular to the sheet (+z) shared by the rightmost 10%."""
+    """Plate bending (section "Bending", eq ``flex``).
+
+    The particles of the left 10% immobilised (translations fixed, rotations
+    locked: a clamped edge), a force ``force`` perpendicular to the sheet
+    (+z) shared by the rightmost 10%. The tip deflection ``z`` then defines
+    ``EI`` through ``z = F L^3 / (3 EI)`` (eq ``flex``).
+
+    Parameters
+    ----------
+    tissue : Tissue
+        The sheet (positions in cell sizes ``d0``).
+    force : float
+        Total perpendicular force ``F``, in ``F0 = k3 d0`` model units.
+    fraction : float, default 0.1
+        Width of the clamped and of the loaded stripe as a fraction of the x
+        extent.
+
+    Returns
+    -------
+    Loads
+        The clamp (``P_i = Q_i = 0`` on the left stripe) and the +z forces.
+
+    Raises
+    ------
+    ValueError
+        ``fraction`` is not in (0, 0.5), or the loaded stripe is empty.
+    """
     low, high = stripes(tissue, "x", fraction)
     if len(high) == 0:
         raise ValueError("the loaded stripe is empty")
@@ -73,10 +179,34 @@ def plate_bending(tissue, force: float, fraction: float = 0.1) -> Loads:
 
 
 def clamp(tissue, fraction: float = 0.1, k0: float | None = None) -> Loads:
-    """Hold the left and right ``fraction`` stripes at their current
-    positions by stiff springs (eq ``fix1``), ``k0 = 10 k3`` by default.
+    """Hold the left and right stripes at their current positions by stiff springs (eq ``fix1``).
+
+    ``F_i^ext = -k0 (r_i - r_i^(0))`` with ``k0 = 10 k3`` by default.
     Applied to a stretched equilibrium it holds the stretch; the reactions
-    of the result are the forces needed to do so (paper Fig. 5)."""
+    of the result are the forces needed to do so (paper Fig. 5).
+
+    Parameters
+    ----------
+    tissue : Tissue
+        The sample; its current positions become the anchor points ``r^(0)``.
+    fraction : float, default 0.1
+        Width of each anchored stripe as a fraction of the x extent.
+    k0 : float, optional
+        Spring constant, force per length (units of ``k3``); default
+        ``10 * mean(k3)``.
+
+    Returns
+    -------
+    Loads
+        Anchors on both stripes; no dead forces.
+
+    Raises
+    ------
+    ValueError
+        ``fraction`` is not in (0, 0.5).
+    InvalidLoadsError
+        ``k0`` is negative or not finite.
+    """
     low, high = stripes(tissue, "x", fraction)
     k0 = 10.0 * float(np.mean(tissue.k3)) if k0 is None else float(k0)
     return Loads(tissue).anchor(np.concatenate([low, high]), k0)

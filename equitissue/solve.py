@@ -44,7 +44,8 @@ def equilibrate(
         ``"rk4"``: the paper's overdamped RK4 relaxation (reference path).
     tol : float
         Stop when max over particles of ``|F_i|`` and ``|M_i|`` is <= tol
-        (model force unit ``F0 = k3 d0`` when ``k3 = d0 = 1``).
+        (model force unit ``F0 = k3 d0`` when ``k3 = d0 = 1``; torques in
+        ``F0 d0``).
     linear_solver : {"auto", "cholmod", "amg", "superlu"}
         Newton only. ``"auto"``: CHOLMOD if scikit-sparse is installed and the
         problem has at most ``linsolve.AUTO_DIRECT_LIMIT`` unknowns, AMG-CG
@@ -71,7 +72,7 @@ def equilibrate(
         ``hessian`` ("exact" or "projected"), ``max_rotation`` (rad per
         step), ``max_link_change`` (largest relative change of any link
         vector per step, default 0.5, so no link collapses in one step),
-        ``max_time`` (s), ``workspace`` (a :class:`Workspace` that keeps
+        ``max_time`` (wall-clock s), ``workspace`` (a :class:`Workspace` that keeps
         the sparsity pattern and symbolic factorisation between calls, and
         with ``reuse_factor=True`` the factorisation itself for chord steps).
         RK4: ``dt``, ``max_steps``, ``max_time``, ``record_every``.
@@ -90,6 +91,8 @@ def equilibrate(
         The loads admit no equilibrium (net force on a free body).
     ConvergenceError
         Only with ``raise_on_failure=True``.
+    ValueError
+        ``method`` is neither ``"newton"`` nor ``"rk4"``.
     """
     if validate:
         tissue.validate()
@@ -163,9 +166,25 @@ def stiffness_matrix(tissue, loads: Loads | None = None, *, planar: bool | None 
     particle order, with the unknowns fixed by ``loads`` removed (no zero-mode
     pinning). Useful for normal modes and for benchmarking the linear solvers.
 
+    Parameters
+    ----------
+    tissue : Tissue
+        The state at which the Hessian is taken.
+    loads : Loads, optional
+        Constraints (remove unknowns) and anchors (add ``k0`` to the
+        translational diagonal, eq ``fix1``); default none.
+    planar : bool, optional
+        Solve for ``(x, y, theta_z)`` only; default None detects a planar
+        scene.
+    triangle : {"full", "lower"}, default "full"
+        Assemble the whole symmetric matrix or only its lower triangle
+        (CHOLMOD reads only the lower triangle).
+
     Returns
     -------
     K : scipy.sparse.csc_matrix
+        Second derivatives of ``Pi``: force per length (units of ``k3``) in
+        the translation block, ``F0 d0`` per radian in the rotation block.
     free : ndarray (N, b) of bool
         Which unknowns the rows and columns correspond to.
     """

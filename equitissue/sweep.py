@@ -41,6 +41,12 @@ __all__ = ["SweepError", "canonical", "load_records", "run_sweep", "summarise", 
 class SweepError(RuntimeError):
     """Some tasks of a sweep raised. The other points were computed and saved.
 
+    Parameters
+    ----------
+    failures : list of (dict, str)
+        Parameters and formatted traceback of each failed task (at least one);
+        the message names the count and the first failure.
+
     Attributes
     ----------
     failures : list of (dict, str)
@@ -63,7 +69,24 @@ def _jsonable(value):
 
 
 def canonical(params: dict) -> str:
-    """The key a point is identified by: JSON with sorted keys, no spaces."""
+    """The key a point is identified by: JSON with sorted keys, no spaces.
+
+    Parameters
+    ----------
+    params : dict
+        JSON-serialisable keyword arguments of one point (numpy scalars and
+        arrays are converted).
+
+    Returns
+    -------
+    str
+        The canonical JSON text.
+
+    Raises
+    ------
+    TypeError
+        A value is not JSON serialisable.
+    """
     return json.dumps(params, sort_keys=True, separators=(",", ":"), default=_jsonable, allow_nan=True)
 
 
@@ -76,6 +99,17 @@ def load_records(out: str | os.PathLike) -> dict[str, dict]:
 
     A last line cut short (the process was killed while writing) is dropped
     from the file, so appending continues on a fresh line.
+
+    Parameters
+    ----------
+    out : path
+        The JSON-lines sweep file; a missing file holds no points.
+
+    Returns
+    -------
+    dict
+        ``{canonical(params): {"params": ..., "result": ...}}``; a later line
+        for the same params replaces an earlier one.
     """
     path = Path(out)
     if not path.exists():
@@ -233,12 +267,27 @@ def _flatten(prefix: str, value, row: dict) -> None:
 
 
 def to_csv(results: Iterable[dict], path: str | os.PathLike) -> Path:
-    """Write sweep records as a CSV table: one row per point, the params'
-    columns first, then the result's (nested dicts as ``a.b``, lists as JSON).
+    """Write sweep records as a CSV table.
+
+    One row per point, the params' columns first, then the result's (nested
+    dicts as ``a.b``, lists as JSON).
 
     ``results`` are records ``{"params": ..., "result": ...}`` as returned by
     :func:`run_sweep`, or plain dicts (flattened as they are). A result key
     equal to a param key is written as ``result.<key>``.
+
+    Parameters
+    ----------
+    results : iterable of dict
+        Sweep records or plain dicts.
+    path : path
+        The CSV file to write (parent directories are created; overwritten).
+        Missing values are empty cells, NaN is written ``nan``.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
     """
     rows, columns = [], {}
     for rec in results:
@@ -263,10 +312,29 @@ def to_csv(results: Iterable[dict], path: str | os.PathLike) -> Path:
 
 
 def summarise(records: Iterable[dict], by: Sequence[str], values: Sequence[str]) -> list[dict]:
-    """Mean and spread of result ``values`` over records grouped by the params ``by``
-    (e.g. over seeds): one row per group, sorted, with ``<v>_mean``,
-    ``<v>_std`` (sample standard deviation, 0 for one record), ``<v>_sem``
-    (standard error of the mean) and ``count``. NaN results are ignored."""
+    """Mean and spread of result ``values`` over records grouped by the params ``by``.
+
+    Groups are e.g. the replicates over seeds: one row per group, sorted,
+    with ``<v>_mean``, ``<v>_std`` (sample standard deviation, 0 for one
+    record), ``<v>_sem`` (standard error of the mean) and ``count``. NaN
+    results are ignored.
+
+    Parameters
+    ----------
+    records : iterable of dict
+        Records ``{"params": ..., "result": ...}`` (as from :func:`run_sweep`).
+    by : sequence of str
+        Parameter names to group by (a missing parameter groups as None).
+    values : sequence of str
+        Result keys to summarise (numeric; missing / None entries skipped).
+
+    Returns
+    -------
+    list of dict
+        One row per group: the ``by`` values, ``count`` (records in the
+        group) and ``<v>_mean``, ``<v>_std``, ``<v>_sem`` for each value, in
+        the units of that result.
+    """
     groups: dict[tuple, list[dict]] = {}
     for rec in records:
         key = tuple(rec["params"].get(b) for b in by)

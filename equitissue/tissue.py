@@ -121,18 +121,29 @@ class Tissue:
         the stress-free frames of the given positions (see
         :func:`stress_free_frames`).
     rest_length : array_like (L,), optional
-        Rest length ``ell`` of each link (eq ``Fpara``). Default: the current
-        link length (stress-free).
+        Rest length ``ell`` of each link (eq ``Fpara``), in cell sizes ``d0``.
+        Default: the current link length (stress-free).
     k1, k2, k3 : float or array_like (L,)
         Bend (eq ``Mbend``), twist (eq ``Mtorque``) and stretch (eq ``Fpara``)
         stiffness, >= 0. Defaults 0.01, 0.01, 1: the paper's example
-        ``k1 = k2 = 0.01 k3`` (its force unit sets ``k3 = 1``).
+        ``k1 = k2 = 0.01 k3`` (its force unit sets ``k3 = 1``). ``k1`` and
+        ``k2`` are torques (units ``k3 d0^2 = F0 d0``), ``k3`` is a force per
+        length.
     f_star : float or array_like (L,), optional
-        Bell force scale ``F*`` of eq ``link_removal``, > 0. Default ``F0/3``
-        with ``F0 = k3 d0`` and ``d0`` the mean rest length (paper's section
-        "Intercellular forces").
+        Bell force scale ``F*`` of eq ``link_removal``, > 0, in ``F0``. Default
+        ``F0/3`` with ``F0 = k3 d0`` and ``d0`` the mean rest length (paper's
+        section "Intercellular forces").
     normal_rule : {"sheet", "reference"}
         How stress-free normals are chosen (:func:`equitissue.geometry.link_normal`).
+
+    Attributes
+    ----------
+    positions, orientations, links, t0, n0, rest_length, k1, k2, k3, f_star : ndarray
+        The validated arrays described above (per-link parameters always
+        arrays of shape (L,)).
+    link_defaults : dict
+        Parameters given to new links by :meth:`add_links` when not passed
+        explicitly (None where the tissue was built with per-link arrays).
 
     Raises
     ------
@@ -217,6 +228,13 @@ class Tissue:
 
         ``d = r_B - r_A``; ``t = R t0`` and ``n = R n0`` at each end
         (eqs ``rot1``, ``rot2``).
+
+        Returns
+        -------
+        d : ndarray (L, 3)
+            Link vectors ``r_B - r_A``, in cell sizes.
+        tA, tB, nA, nB : ndarray (L, 3)
+            Lab-frame unit preferred directions and normals at ends A and B.
         """
         a, b = self.links[:, 0], self.links[:, 1]
         d = self.positions[b] - self.positions[a]
@@ -228,17 +246,35 @@ class Tissue:
         return d, tA, tB, nA, nB
 
     def link_lengths(self) -> np.ndarray:
-        """Current link lengths ``|r_B - r_A|`` (L,)."""
+        """Current link lengths ``|r_B - r_A|`` (L,).
+
+        Returns
+        -------
+        ndarray (L,)
+            Lengths in cell sizes ``d0``.
+        """
         a, b = self.links[:, 0], self.links[:, 1]
         return np.linalg.norm(self.positions[b] - self.positions[a], axis=1)
 
     def degree(self) -> np.ndarray:
-        """Number of links at each particle (N,)."""
+        """Number of links at each particle (N,).
+
+        Returns
+        -------
+        ndarray (N,) of int
+            The coordination number of each particle (0 for an isolated one).
+        """
         return np.bincount(self.links.ravel(), minlength=self.n_particles)
 
     # ---------------------------------------------------------------- copies
     def copy(self) -> Tissue:
-        """A deep copy (all arrays copied)."""
+        """A deep copy (all arrays copied).
+
+        Returns
+        -------
+        Tissue
+            A new tissue; editing it leaves ``self`` unchanged.
+        """
         new = object.__new__(Tissue)
         for key, value in self.__dict__.items():
             new.__dict__[key] = value.copy() if isinstance(value, np.ndarray | dict) else value
@@ -248,6 +284,24 @@ class Tissue:
         """A copy with new particle positions and orientations (links unchanged).
 
         Used by the solvers; values are validated for finiteness only.
+
+        Parameters
+        ----------
+        positions : ndarray (N, 3)
+            New particle positions, in cell sizes ``d0``.
+        orientations : ndarray (N, 3, 3)
+            New rotation matrices, body to lab (not re-checked for being
+            rotations).
+
+        Returns
+        -------
+        Tissue
+            A copy of ``self`` with the new state; ``self`` is unchanged.
+
+        Raises
+        ------
+        InvalidTissueError
+            A shape differs from the tissue's, or a value is NaN/Inf.
         """
         new = self.copy()
         new.positions = _as_float("positions", positions, self.positions.shape)
@@ -276,7 +330,9 @@ class Tissue:
         pairs : array_like (K, 2) of int
             Particle pairs to link.
         k1, k2, k3, f_star : float or array_like (K,), optional
-            Parameters of the new links; default ``link_defaults``.
+            Parameters of the new links; default ``link_defaults``. Units as
+            in :class:`Tissue` (``k1``, ``k2`` in ``k3 d0^2``, ``k3`` force per
+            length, ``f_star`` in ``F0``).
 
         Returns
         -------
@@ -315,8 +371,20 @@ class Tissue:
         return np.arange(first, self.n_links)
 
     def remove_links(self, indices: Sequence[int] | np.ndarray) -> None:
-        """Remove links by index (paper eq ``link_removal``). The remaining
-        links keep their order. The tissue is unchanged if an index is invalid.
+        """Remove links by index (paper eq ``link_removal``).
+
+        The remaining links keep their order. The tissue is unchanged if an
+        index is invalid.
+
+        Parameters
+        ----------
+        indices : sequence of int or ndarray of int
+            Link indices to remove, each at most once.
+
+        Raises
+        ------
+        InvalidTissueError
+            An index is not an integer, out of range, or given twice.
         """
         idx = np.asarray(indices).reshape(-1)
         if idx.size and not np.issubdtype(idx.dtype, np.integer):
@@ -335,7 +403,17 @@ class Tissue:
             setattr(self, name, getattr(self, name)[keep])
 
     def validate(self) -> None:
-        """Check every field; raise :class:`InvalidTissueError` on the first problem."""
+        """Check every field; raise :class:`InvalidTissueError` on the first problem.
+
+        Checks shapes, finiteness, that orientations are rotations, that
+        links are in range, unique and not too short, that ``t0``, ``n0`` are
+        unit vectors and that the per-link parameters have valid signs.
+
+        Raises
+        ------
+        InvalidTissueError
+            Naming the field and first offending particle or link index.
+        """
         n, L = self.n_particles, self.n_links
         _as_float("positions", self.positions, (n, 3))
         _as_float("orientations", self.orientations, (n, 3, 3))
@@ -401,6 +479,24 @@ def stress_free_frames(
     ``n0_B = R_B^T n`` with ``u`` the unit vector from A to B and ``n`` a unit
     normal perpendicular to ``u`` (:func:`equitissue.geometry.link_normal`).
     Then the torques of eqs ``MA``, ``MB`` and the force of eq ``Fpara`` vanish.
+
+    Parameters
+    ----------
+    positions : ndarray (N, 3)
+        Particle positions, in cell sizes ``d0``.
+    orientations : ndarray (N, 3, 3)
+        Rotation matrices, body to lab.
+    links : ndarray (L, 2) of int
+        Particle index pairs ``(A, B)``.
+    normal_rule : {"sheet", "reference"}, default "sheet"
+        How the normal ``n`` is chosen (:func:`equitissue.geometry.link_normal`).
+
+    Returns
+    -------
+    t0, n0 : ndarray (L, 2, 3)
+        Body-frame unit preferred directions and normals at ends A, B.
+    ell : ndarray (L,)
+        Rest lengths (the current distances), in cell sizes.
     """
     a, b = links[:, 0], links[:, 1]
     u, ell = unit(positions[b] - positions[a])

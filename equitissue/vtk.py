@@ -22,7 +22,28 @@ __all__ = ["tissue_mesh", "write_series", "write_vtu"]
 
 
 def tissue_mesh(tissue, loads=None):
-    """A ``meshio.Mesh`` of the tissue (points = particles, lines = links)."""
+    """A ``meshio.Mesh`` of the tissue (points = particles, lines = links).
+
+    Point and cell data as in the module docstring: ``tension`` is the axial
+    force of eq ``Fpara``, ``force`` the magnitude of the whole link force
+    (eqs ``Fperp1``-``Fpara``), both in ``F0 = k3 d0``.
+
+    Parameters
+    ----------
+    tissue : Tissue
+        The state to export (positions in cell sizes).
+    loads : Loads, optional
+        If given, the external forces become point data ``external_force``.
+
+    Returns
+    -------
+    meshio.Mesh
+
+    Raises
+    ------
+    ImportError
+        meshio is not installed (extra ``io``).
+    """
     import meshio
 
     d = tissue.link_lengths()
@@ -42,7 +63,27 @@ def tissue_mesh(tissue, loads=None):
 
 
 def write_vtu(path, tissue, loads=None) -> Path:
-    """Write one ``.vtu`` file (open it in ParaView)."""
+    """Write one ``.vtu`` file (open it in ParaView).
+
+    Parameters
+    ----------
+    path : path
+        Output file (parent directories are created).
+    tissue : Tissue
+        The state to export (:func:`tissue_mesh`).
+    loads : Loads, optional
+        Adds the external forces as point data.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+
+    Raises
+    ------
+    ImportError
+        meshio is not installed (extra ``io``).
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tissue_mesh(tissue, loads).write(path)
@@ -54,8 +95,21 @@ def write_series(path, frames) -> Path:
 
     Parameters
     ----------
+    path : path
+        The ``.pvd`` collection; frame ``k`` is written next to it as
+        ``<stem>_<k:05d>.vtu``.
     frames : iterable of (time, tissue) or (time, tissue, loads)
         Time in model units (seconds for plasticity runs).
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+
+    Raises
+    ------
+    ImportError
+        meshio is not installed (extra ``io``).
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
