@@ -119,9 +119,9 @@ class DofLayout:
         # Incidence matrices (N x L) of the A and B ends: sums over a
         # particle's links become one sparse-dense product.
         L = len(links)
-        ones, arange = np.ones(L), np.arange(L)
-        self._SA = sp.csr_matrix((ones, (links[:, 0], arange)), shape=(n, L))
-        self._SB = sp.csr_matrix((ones, (links[:, 1], arange)), shape=(n, L))
+        ones, starts = np.ones(L), np.arange(L + 1)
+        self._SA = sp.csc_matrix((ones, links[:, 0].copy(), starts), shape=(n, L))  # one entry per column
+        self._SB = sp.csc_matrix((ones, links[:, 1].copy(), starts), shape=(n, L))
         self._difference = sp.csr_matrix((np.tile([-1.0, 1.0], L), links.ravel(), 2 * np.arange(L + 1)),
                                          shape=(L, n))
 

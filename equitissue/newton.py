@@ -165,6 +165,7 @@ class _Problem:
         self.p = len(self.pos)
         self.twist = (not planar) and bool(np.any(tissue.k2 > 0))
         self.workspace = workspace
+        self._floor, self._floor_origin, self._floor_base = None, None, None
         with clock("setup"):
             self.user_free = dofs.free_unknowns(loads, tissue.n_particles, planar)
             self.pins, self.soft = dofs.zero_mode_pins(tissue, loads, planar, self.user_free)
@@ -243,6 +244,12 @@ class _Problem:
         """Set the working state to ``P0 + alpha dr``, ``exp(alpha [dtheta]x) R0``."""
         dr = np.zeros_like(P0)
         dr[:, self.pos] = alpha * step[:, : self.p]
+        if self._floor is not None:  # shortest-link lower bound, relative to the state at P0
+            if P0 is not self._floor_origin:
+                self._floor_origin, self._floor_base = P0, self._floor
+            self._floor = self._floor_base - 2.0 * float(np.sqrt((dr**2).sum(axis=1).max(initial=0.0)))
+            if self._floor <= 0:
+                self._floor = None
         self.tissue.positions = P0 + dr
         if self.planar:  # exp([phi e_z]x) R0: rotate the first two rows
             phi = alpha * step[:, 2]
@@ -255,10 +262,21 @@ class _Problem:
         dth[:, self.rot] = alpha * step[:, self.p :]
         self.tissue.orientations = expmap(dth) @ R0
 
-    def max_link_change(self, step: np.ndarray) -> float:
-        """Largest relative change of a link vector, ``|dr_B - dr_A| / d``, a step causes."""
+    def max_link_change(self, step: np.ndarray, limit: float) -> float:
+        """Largest relative change of a link vector, ``|dr_B - dr_A| / d``, a step causes.
+
+        Exact when it exceeds ``limit``; otherwise possibly only an upper bound
+        (``2 max |dr| / d_min``, with ``d_min`` a lower bound of the current
+        shortest link kept by :meth:`move`), which is all the step limit needs.
+        """
         if not len(self.tissue.links):
             return 0.0
+        if self._floor is None:
+            d = self.layout.link_differences(self.tissue.positions[:, self.pos])
+            self._floor = float(np.sqrt((d**2).sum(axis=1).min()))
+        bound = 2.0 * float(np.sqrt((step[:, : self.p] ** 2).sum(axis=1).max())) / max(self._floor, 1e-300)
+        if self._floor > 0 and bound <= limit:
+            return bound
         diff = self.layout.link_differences(np.hstack([step[:, : self.p], self.tissue.positions[:, self.pos]]))
         change2 = (diff[:, : self.p] ** 2).sum(axis=1) / (diff[:, self.p :] ** 2).sum(axis=1)
         return float(np.sqrt(change2.max()))
@@ -360,7 +378,7 @@ def _chord_step(prob: _Problem, chord, steps: list[np.ndarray], g: np.ndarray, g
         return None
     blocks = prob.layout.expand(step)
     rot = np.sqrt((blocks[:, prob.p :] ** 2).sum(axis=1)).max(initial=0.0)
-    if rot > max_rotation or prob.max_link_change(blocks) > max_link_change:
+    if rot > max_rotation or prob.max_link_change(blocks, max_link_change) > max_link_change:
         return None
     slope = float(g_true @ prob.layout.restrict(blocks))
     with clock("line_search"):
@@ -557,7 +575,7 @@ def newton(
             if rot > max_rotation:
                 blocks *= max_rotation / rot
                 full = False
-            change = prob.max_link_change(blocks)
+            change = prob.max_link_change(blocks, max_link_change)
             if change > max_link_change:
                 blocks *= max_link_change / change
                 stats["limited_steps"] += 1

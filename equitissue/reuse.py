@@ -25,6 +25,7 @@ the same floating-point operations.
 from __future__ import annotations
 
 import numpy as np
+import scipy.linalg
 import scipy.sparse as sp
 
 from .assembly import DofLayout
@@ -60,38 +61,43 @@ def _slots(layout: DofLayout) -> np.ndarray:
     return np.arange(len(layout.pattern_links)) if layout.slot is None else layout.slot
 
 
-def _particle_blocks(H: np.ndarray, layout: DofLayout) -> np.ndarray:
-    """Link Hessians in local variables (k, m, m) -> particle-block form (k, 2b, 2b)."""
-    b, m = layout.b, layout.m
-    P = np.zeros((m, 2 * b))
-    P[layout.iA, np.arange(b)] = layout.sA
-    P[layout.iB, b + np.arange(b)] = layout.sB
-    return np.einsum("ri,kij,jc->krc", P.T, H, P)
-
-
 class Chord:
     """Solves with a kept factorisation, optionally corrected for changed links.
+
+    The correction is ``U C U^T`` with one block per changed link: ``U``'s
+    columns map the link's local variables ``(d, theta_A, theta_B)`` to the
+    free unknowns of its two particles (``d = r_B - r_A``), ``C`` is the
+    change of its local Hessian (design.md eq. (H)); Woodbury:
+    ``(K_f + U C U^T)^-1 r = y - W (I + C U^T W)^-1 C U^T y``, ``y = K_f^-1 r``,
+    ``W = K_f^-1 U``.
 
     Parameters
     ----------
     solver :
         A direct linear solver holding the factorisation of ``K_f``.
-    index : ndarray of int, optional
-        Free unknowns touched by the changed links (the columns of ``E``).
-    D : ndarray (m, m), optional
-        Their Hessian change ``K_now - K_f`` on those unknowns.
-    W : ndarray (n, m), optional
-        ``K_f^-1 E``.
+    rows, coef : ndarray (q, 2b), optional
+        ``U^T``: column ``k`` of ``U`` has ``coef[k, j]`` at free unknown
+        ``rows[k, j]`` (-1: none).
+    C : ndarray (q, q), optional
+        Block-diagonal local Hessian change (force per length and its
+        rotational counterparts).
+    W : ndarray (n, q), optional
+        ``K_f^-1 U``.
     """
 
-    def __init__(self, solver, index: np.ndarray | None = None, D: np.ndarray | None = None,
-                 W: np.ndarray | None = None) -> None:
-        self.solver = solver
-        self.index, self.D, self.W = index, D, W
-        self.S = None if W is None else np.eye(len(index)) + D @ W[index]
+    def __init__(self, solver, rows: np.ndarray | None = None, coef: np.ndarray | None = None,
+                 C: np.ndarray | None = None, W: np.ndarray | None = None) -> None:
+        self.solver, self.rows, self.coef, self.C, self.W = solver, rows, coef, C, W
+        self.S = None if W is None else np.eye(len(C)) + C @ self._project(W)
+
+    def _project(self, x: np.ndarray) -> np.ndarray:
+        """``U^T x`` for a vector (n,) or matrix (n, k)."""
+        ext = np.concatenate([x, np.zeros((1,) + x.shape[1:])])  # row n: the "no unknown" slot
+        picked = ext[self.rows]  # (q, 2b) or (q, 2b, k)
+        return np.einsum("qj,qj...->q...", self.coef, picked)
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
-        """``(K_f + E D E^T)^-1 rhs``; raises ``numpy.linalg.LinAlgError`` if singular.
+        """``(K_f + U C U^T)^-1 rhs``; raises ``numpy.linalg.LinAlgError`` if singular.
 
         Parameters
         ----------
@@ -108,12 +114,12 @@ class Chord:
         Raises
         ------
         numpy.linalg.LinAlgError
-            The Woodbury capacitance matrix ``I + D E^T W`` is singular.
+            The Woodbury capacitance matrix ``I + C U^T W`` is singular.
         """
         y = np.asarray(self.solver.solve(rhs)).ravel()
         if self.W is None:
             return y
-        return y - self.W @ np.linalg.solve(self.S, self.D @ y[self.index])
+        return y - self.W @ np.linalg.solve(self.S, self.C @ self._project(y))
 
 
 class FactorMemory:
@@ -143,7 +149,7 @@ class FactorMemory:
         self.slot = None
         self.data = None
         self.shift = 0.0
-        self._columns: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._columns: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
     @property
     def valid(self) -> bool:
@@ -163,7 +169,8 @@ class FactorMemory:
             The state whose links (fields ``links``, ``t0``, ``n0``,
             ``rest_length``, ``k1``, ``k2``, ``k3``) were factorised.
         K : scipy.sparse.csc_matrix
-            The factorised matrix (its values are copied).
+            The factorised matrix (its values are kept by reference, not
+            copied: the solver never modifies a matrix after factorising it).
         shift : float
             Diagonal shift added before factorising (Levenberg-Marquardt
             damping; 0 for none), in the units of ``K``.
@@ -172,7 +179,7 @@ class FactorMemory:
         self.clamp = np.asarray(clamp, dtype=np.int64).copy()
         self.links = _fields(tissue)
         self.slot = _slots(layout).copy()
-        self.data = K.data.copy()
+        self.data = K.data
         self.shift = float(shift)
         self._columns = {}
 
@@ -209,44 +216,41 @@ class FactorMemory:
             return None
         if not len(gone) and not len(came):
             return Chord(solver)
-        blocks, dofs = [], []
+        blocks: dict[tuple[int, int], np.ndarray] = {}  # (a, b) -> change of the local Hessian
         for fields, select, sign in ((self.links, gone, -1.0), (_fields(tissue), came, 1.0)):
             if not len(select):
                 continue
             sub = _Links(fields, select, tissue.positions, tissue.orientations)
             H = link_terms(sub, planar=planar, twist=twist, order=2).H
-            blocks.append(sign * _particle_blocks(H, layout))
-            b = layout.b
-            dofs.append(np.concatenate([sub.links[:, :1] * b + np.arange(b), sub.links[:, 1:] * b + np.arange(b)],
-                                       axis=1))
-        M, dof = np.concatenate(blocks), np.concatenate(dofs)
-        free = layout.index[dof]
-        keep = (free >= 0) & ~np.isin(free, self.clamp)
-        if not keep.any():
-            return Chord(solver)
-        index, W = self._inverse_columns(layout, solver, np.unique(dof[keep] // layout.b))
-        pos = np.searchsorted(index, np.where(keep, free, index[0]))
-        D = np.zeros((len(index), len(index)))
-        for k in range(len(M)):
-            on = np.flatnonzero(keep[k])
-            D[np.ix_(pos[k, on], pos[k, on])] += M[k][np.ix_(on, on)]
-        return Chord(solver, index, D, W)
+            for (i, j), h in zip(sub.links.tolist(), H, strict=True):
+                blocks[(i, j)] = blocks.get((i, j), 0.0) + sign * h
+        keys = list(blocks)
+        parts = [self._link_columns(layout, solver, key) for key in keys]
+        rows = np.concatenate([r for r, _, _ in parts])
+        coef = np.concatenate([c for _, c, _ in parts])
+        W = np.concatenate([w for _, _, w in parts], axis=1)
+        return Chord(solver, rows, coef, scipy.linalg.block_diag(*[blocks[k] for k in keys]), W)
 
-    def _inverse_columns(self, layout: DofLayout, solver, particles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Free unknowns of ``particles`` (not clamped) and the matching
-        columns of ``K_f^-1``, solved one particle block at a time and cached
-        while the factorisation is kept (so the numbers do not depend on
-        which particles were asked for together)."""
-        b = layout.b
-        for i in particles.tolist():
-            if i not in self._columns:
-                dof = layout.index[i * b + np.arange(b)]
-                dof = dof[(dof >= 0) & ~np.isin(dof, self.clamp)]
-                E = np.zeros((layout.n_free, len(dof)))
-                E[dof, np.arange(len(dof))] = 1.0
-                self._columns[i] = (dof, np.asarray(solver.solve(E)).reshape(E.shape))
-        index = np.concatenate([self._columns[i][0] for i in particles.tolist()])
-        return index, np.concatenate([self._columns[i][1] for i in particles.tolist()], axis=1)
+    def _link_columns(self, layout: DofLayout, solver, key: tuple[int, int]):
+        """``U^T`` rows (free-unknown indices, coefficients) of the link
+        ``key = (a, b)`` and ``W = K_f^-1 U`` for it, cached while the
+        factorisation is kept; one solve per link, so the numbers do not
+        depend on which links were asked for together."""
+        if key not in self._columns:
+            b, m = layout.b, layout.m
+            P = np.zeros((m, 2 * b))
+            P[layout.iA, np.arange(b)] = layout.sA
+            P[layout.iB, b + np.arange(b)] = layout.sB
+            dof = np.concatenate([key[0] * b + np.arange(b), key[1] * b + np.arange(b)])
+            free = layout.index[dof]
+            free = np.where(np.isin(free, self.clamp), -1, free)
+            rows = np.broadcast_to(free, (m, 2 * b)).copy()
+            coef = np.where(rows >= 0, P, 0.0)
+            U = np.zeros((layout.n_free + 1, m))
+            np.add.at(U, (rows, np.broadcast_to(np.arange(m)[:, None], rows.shape)), coef)
+            W = np.asarray(solver.solve(U[:-1])).reshape(layout.n_free, m)
+            self._columns[key] = (np.where(rows >= 0, rows, layout.n_free), coef, W)
+        return self._columns[key]
 
     def _changed_links(self, layout: DofLayout, tissue) -> tuple[np.ndarray, np.ndarray]:
         """Indices of the kept links that are gone (or changed stiffness) and

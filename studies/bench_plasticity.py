@@ -8,8 +8,11 @@ refactorisation-equivalents: the wall time of the step's ``equilibrate``
 calls divided by one numeric refactorisation (``Factor.cholesky_inplace``)
 of the same matrix, the planar Hessian on the run's pattern (links plus
 Delaunay pairs closer than ``d_max (1 + margin)``, the extra pairs entered as
-zero-stiffness links), timed in the same process before and after the run
-with the same single BLAS thread.
+zero-stiffness links), timed in the same process after every chunk of 250
+events (the run is checkpointed and resumed between chunks, which leaves its
+trajectory unchanged bit for bit) with the same single BLAS thread: on a
+shared machine the refactorisation time itself drifts, so each event is
+compared with one measured close to it.
 
     .venv/bin/python studies/bench_plasticity.py            # N = 1100 and 1e4
     .venv/bin/python studies/bench_plasticity.py --quick    # N = 1100, 300 events
@@ -29,6 +32,7 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -71,27 +75,38 @@ def refactor_seconds(tissue: et.Tissue, loads: et.Loads, params: PlasticityParam
     return float(np.median(times))
 
 
-def bench(n: int, events: int, tol: float, seed: int = 1) -> dict:
+def bench(n: int, events: int, tol: float, seed: int = 1, chunk: int = 250) -> dict:
+    """Run ``events`` events in chunks of ``chunk`` (checkpoint, resume: the same trajectory bit for
+    bit) and time one refactorisation of the current matrix after each chunk, so every event's cost
+    is divided by a refactorisation measured minutes, not a whole run, away from it."""
     t0 = time.perf_counter()
     with pinned_blas_threads(1):
         tissue, loads = scene(n)
     setup = time.perf_counter() - t0
     params = PlasticityParams(tol=tol)
-    with pinned_blas_threads(1):
-        before = refactor_seconds(tissue, loads, params)
-    run = Plasticity(params).run(tissue, loads, events=events, seed=seed,
-                                 observe=Observers(interval=1.0, positions=False))
-    with pinned_blas_threads(1):
-        after = refactor_seconds(run.tissue, loads, params)
-    refactor = 0.5 * (before + after)
+    spans = []  # (first step, end step, refactorisation seconds)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "ckpt.npz"
+        run = Plasticity(params).run(tissue, loads, events=min(chunk, events), seed=seed, checkpoint=path,
+                                     checkpoint_every=10**9, observe=Observers(interval=1.0, positions=False))
+        while True:
+            with pinned_blas_threads(1):
+                ref = refactor_seconds(run.tissue, loads, params)
+            spans.append((spans[-1][1] if spans else 0, len(run.events["wall"]), ref))
+            if run.n_events >= events:
+                break
+            run = Plasticity.resume(path, events=min(events, run.n_events + chunk))
     ev = run.events
-    cost = ev["wall"] / refactor
+    per_step = np.concatenate([np.full(end - start, ref) for start, end, ref in spans])
+    cost = ev["wall"] / per_step
+    refs = np.array([ref for *_, ref in spans])
     kinds = {0: "removal", 1: "insertion"}
     row = dict(n=n, events=run.n_events, steps=run.n_steps, tol=tol, setup_s=setup,
                wall_s=run.stats["wall_time"], events_per_s=run.stats["events_per_second"],
-               simulated_s=run.time, refactor_ms=1e3 * refactor, refactor_before_ms=1e3 * before,
-               refactor_after_ms=1e3 * after, equilibrate_ms=1e3 * float(ev["wall"].mean()),
+               simulated_s=run.time, refactor_ms=1e3 * float(refs.mean()), refactor_min_ms=1e3 * float(refs.min()),
+               refactor_max_ms=1e3 * float(refs.max()), equilibrate_ms=1e3 * float(ev["wall"].mean()),
                cost_refactor_equiv=float(cost.mean()), cost_median=float(np.median(cost)),
+               cost_worst_chunk=float(max(cost[a:b].mean() for a, b, _ in spans)),
                newton_iterations=float(ev["iterations"].mean()), factorizations=float(ev["factorizations"].mean()),
                rates_ms=1e3 * run.stats["rates_wall_per_step"], pattern_rebuilds=run.stats["pattern_rebuilds"],
                fallbacks=int((ev["substeps"] > 0).sum()))
@@ -129,10 +144,10 @@ def main() -> None:
     if args.threads:
         threads_check()
         return
-    cases = [(1100, 300, 1e-9)] if args.quick else [(1100, 2000, 1e-9), (1100, 2000, 1e-6), (10000, 100, 1e-9)]
+    cases = [(1100, 300, 1e-9)] if args.quick else [(1100, 2000, 1e-9), (1100, 2000, 1e-6), (10000, 300, 1e-9)]
     rows = []
     for n, events, tol in cases:
-        row = bench(n, events, tol)
+        row = bench(n, events, tol, chunk=250 if n < 5000 else 100)
         rows.append(row)
         print(json.dumps({k: (float(f"{v:.4g}") if isinstance(v, float) else v) for k, v in row.items()}), flush=True)
     RESULTS.mkdir(exist_ok=True)

@@ -52,7 +52,7 @@ def test_chord_solve_equals_solve_with_the_changed_matrix(planar, solver_name):
     rhs = np.random.default_rng(2).normal(size=n * b)
     expected = spla.spsolve(K_new.tocsc(), rhs)
     assert np.allclose(chord.solve(rhs), expected, rtol=1e-10, atol=1e-10)
-    assert len(chord.index) > 0
+    assert chord.W is not None and chord.W.shape[1] == 3 * (4 if planar else 9)  # 3 changed links
 
     # a different clamp set or too many changes: the kept factor is not used
     assert memory.chord(layout, np.array([0]), changed, solver, planar, twist=True) is None
