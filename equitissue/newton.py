@@ -65,18 +65,23 @@ class Workspace:
     contributing zeros. Zero-mode pins are applied by clamping rows and
     columns, so they do not change the pattern either.
 
-    With ``reuse_factor`` the direct solver's last factorisation is kept
-    too and tried first as a chord step (:mod:`equitissue.reuse`: the old
-    factor corrected exactly for changed links by the Woodbury identity),
-    within a solve and across solves; Newton refactorises as soon as a
-    chord step fails to cut the residual by ``chord_contraction``.
+    With ``reuse_factor`` (default) the direct solver's last factorisation
+    is kept too and tried as a chord step (modified Newton;
+    :mod:`equitissue.reuse`: the old factor corrected exactly for changed
+    links by the Woodbury identity, improved by Broyden's update): within a
+    solve once a Newton step has cut the residual at least tenfold (near the
+    solution, where the Hessian barely changes), and at the start of the
+    next solve. Newton refactorises as soon as a chord step fails to cut the
+    residual by ``chord_contraction``; convergence is judged the same way
+    either way. ``reuse_factor=False`` gives plain Newton (a factorisation
+    every iteration).
 
     Parameters
     ----------
     pattern_links : ndarray (P, 2), optional
         Links to build the pattern on; default the tissue's own links.
     reuse_factor : bool
-        Keep and reuse factorisations (direct solvers only).
+        Keep and reuse factorisations (direct solvers only; default True).
     chord_contraction : float
         A chord step is accepted if it multiplies the residual by at most this.
 
@@ -88,7 +93,7 @@ class Workspace:
         The kept factorisation (used with ``reuse_factor``).
     """
 
-    def __init__(self, pattern_links: np.ndarray | None = None, reuse_factor: bool = False,
+    def __init__(self, pattern_links: np.ndarray | None = None, reuse_factor: bool = True,
                  chord_contraction: float = 0.1) -> None:
         self.pattern_links = None if pattern_links is None else np.asarray(pattern_links, dtype=np.int64)
         self.reuse_factor = bool(reuse_factor)

@@ -7,7 +7,10 @@ solve (``planar=False``), and N = 1e6 planar with the backend ``auto`` picks
 its peak resident memory is its own. Per run: time to equilibrium, Newton
 iterations, peak RSS, the split between phases, and one CHOLMOD numeric
 refactorisation of the final matrix (Newton's total in refactorisation
-equivalents). Fits the exponent of time against N.
+equivalents). Sizes up to 2e5 are solved twice in the same process: the
+first solve pays the first touch of the factor's memory (page faults, slow
+on a virtual machine), the second (from scratch, fresh workspace) does not.
+Fits the exponent of time against N (first solves).
 
 Run: ``.venv/bin/python studies/bench_scaling.py [--sizes 1e3,3e3,...] [--million]``
 Writes ``results/scaling.csv``.
@@ -38,6 +41,9 @@ def child(n: int, planar: bool, tol: float, solver: str) -> None:
     loads = et.scenes.uniaxial(sheet, et.force_unit(sheet))
     build = time.perf_counter() - t0
     r = et.equilibrate(sheet, loads, tol=tol, planar=None if planar else False, linear_solver=solver)
+    again = None  # the same solve again, from scratch, with the process's allocator warm
+    if n <= 200_000:
+        again = et.equilibrate(sheet, loads, tol=tol, planar=None if planar else False, linear_solver=solver)
     refactor = None
     if r.linear_solver == "cholmod":
         import scipy.sparse as sp
@@ -56,6 +62,8 @@ def child(n: int, planar: bool, tol: float, solver: str) -> None:
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
     print(json.dumps(dict(n=n, planar=r.planar, dofs=r.dofs, solver=r.linear_solver, converged=r.converged,
                           reason=r.reason.name, iterations=r.iterations, residual=r.residual, wall_s=r.wall_time,
+                          wall_again_s=None if again is None else again.wall_time,
+                          factorizations=r.stats.get("factorizations"), chord_steps=r.stats.get("chord_steps"),
                           build_s=build, refactor_s=refactor, peak_gib=peak, **{f"t_{k}": v for k, v in
                                                                               r.timings.items()})))
 
@@ -112,11 +120,16 @@ def report(r: dict) -> None:
     if "wall_s" not in r:
         print(f"N={r['n']} planar={r['planar']}: {r['reason']}")
         return
-    eq = f", {r['wall_s'] / r['refactor_s']:.1f} refactorisations" if r.get("refactor_s") else ""
+    eq = ""
+    if r.get("refactor_s"):
+        eq = f", {r['wall_s'] / r['refactor_s']:.1f} refactorisations"
+        if r.get("wall_again_s"):
+            eq += f" (again, warm allocator: {r['wall_again_s']:.2f} s = {r['wall_again_s'] / r['refactor_s']:.1f})"
     phases = ", ".join(f"{k[2:]} {v:.2f}" for k, v in r.items() if k.startswith("t_"))
     print(f"N={r['n']:>8} {'3N' if r['planar'] else '6N'} ({r['dofs']} unknowns, {r['solver']}): "
           f"{'converged' if r['converged'] else 'NOT converged (' + r['reason'] + ')'} in {r['iterations']} "
-          f"iterations, {r['wall_s']:.2f} s{eq}, peak {r['peak_gib']:.2f} GiB; phases (s): {phases}")
+          f"iterations ({r.get('factorizations')} factorisations), {r['wall_s']:.2f} s{eq}, "
+          f"peak {r['peak_gib']:.2f} GiB; phases (s): {phases}")
 
 
 def fit(rows: list[dict], planar: bool) -> None:

@@ -219,13 +219,15 @@ def main() -> None:
         writer.writeheader()
         writer.writerows(rows)
     print(f"wrote {path}")
-    speedups(rows)
+    speedups(rows, args.budget)
     plot(rows, args.out)
 
 
-def speedups(rows) -> None:
+def speedups(rows, budget: float) -> None:
     """Speed-up of Newton (CHOLMOD) over each method at errors 1e-6 and 1e-10:
-    the fastest run of each method whose error is at or below the target."""
+    the fastest run of each method whose error is at or below the target; a
+    method that never got there within ``budget`` gets the lower bound
+    ``budget / Newton's time``."""
     for name in sorted({r["scene"] for r in rows}):
         for target in (1e-6, 1e-10):
             def best(method, target=target, name=name):
@@ -236,7 +238,10 @@ def speedups(rows) -> None:
             parts = []
             for method in sorted({r["method"] for r in rows} - {"newton-cholmod"}):
                 other = best(method)
-                parts.append(f"{method} " + (f"{other / newton:.0f}x" if other and newton else "not reached"))
+                if other and newton:
+                    parts.append(f"{method} {other / newton:.1f}x")
+                else:
+                    parts.append(f"{method} not reached" + (f" (> {budget / newton:.0f}x)" if newton else ""))
             print(f"  scene {name} error <= {target:.0e}: Newton {newton if newton is None else f'{newton:.3g} s'}; "
                   + ", ".join(parts))
 

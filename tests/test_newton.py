@@ -81,7 +81,8 @@ def test_newton_matches_rk4(name, spatial):
 
 def test_quadratic_convergence_1100():
     t = random_sheet(1100, seed=0, k1=0.01, k2=0.01)
-    res = et.equilibrate(t, scenes.uniaxial(t, et.force_unit(t)), tol=1e-12)
+    res = et.equilibrate(t, scenes.uniaxial(t, et.force_unit(t)), tol=1e-12,
+                         workspace=et.Workspace(reuse_factor=False))  # plain Newton: a factorisation per step
     assert res.converged
     h = res.history
     assert h[-1] <= 1e-12

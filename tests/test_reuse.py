@@ -64,7 +64,7 @@ def test_reused_factor_gives_the_same_equilibria_with_fewer_factorisations():
     sheet = et.random_sheet(300, seed=4)
     loads = et.scenes.uniaxial(sheet, force=2.0 * et.force_unit(sheet))
     first = et.equilibrate(sheet, loads, tol=1e-10, raise_on_failure=True)
-    plain, kept = Workspace(), Workspace(reuse_factor=True)
+    plain, kept = Workspace(reuse_factor=False), Workspace(reuse_factor=True)
     for ws in (plain, kept):
         et.equilibrate(first.tissue, loads, tol=1e-10, workspace=ws)
     state = first.tissue
@@ -98,3 +98,16 @@ def test_memory_state_round_trip_refactorises_the_same_matrix():
     y = et.equilibrate(again, loads, workspace=fresh)
     assert x.stats["factorizations"] == y.stats["factorizations"]
     assert np.array_equal(x.tissue.positions, y.tissue.positions)
+
+
+def test_chord_steps_within_one_solve_keep_the_answer():
+    """Default equilibrate (kept factor within the solve) equals plain Newton to tolerance, with fewer
+    factorisations."""
+    sheet = et.random_sheet(500, seed=2)
+    loads = et.scenes.uniaxial(sheet, 1.5 * et.force_unit(sheet))
+    plain = et.equilibrate(sheet, loads, tol=1e-11, workspace=Workspace(reuse_factor=False))
+    kept = et.equilibrate(sheet, loads, tol=1e-11)
+    assert plain.converged and kept.converged and kept.residual <= 1e-11
+    assert kept.stats["chord_steps"] > 0
+    assert kept.stats["factorizations"] < plain.stats["factorizations"]
+    assert np.abs(plain.tissue.positions - kept.tissue.positions).max() < 1e-8

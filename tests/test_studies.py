@@ -37,7 +37,9 @@ def test_fig2_quick(tmp_path):
     nus = [r["nu2D_mean"] for r in sorted(rows, key=lambda r: r["k1"])]
     assert np.all(np.diff(nus) < 0) and nus[-1] < 0
     check = res["k2_check"]
-    assert check["solved_3d"] > 0 and check["max_dE2D"] < 1e-12 and check["max_dnu2D"] < 1e-12
+    # equilibria are converged to tol 1e-10 (force units on a soft sheet): moduli agree to ~1e-10,
+    # while a real k2 dependence would show at 1e-3 or more
+    assert check["solved_3d"] > 0 and check["max_dE2D"] < 1e-8 and check["max_dnu2D"] < 1e-8
 
 
 def test_fig3_quick(tmp_path):
