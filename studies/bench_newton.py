@@ -27,6 +27,7 @@ import numpy as np
 
 import equitissue as et
 from equitissue import kernels
+from equitissue.progress import progress
 
 
 def best_of(fn, repeat: int = 7) -> float:
@@ -106,8 +107,15 @@ def bench_newton(n: int = 1100, rk4_budget: float = 1800.0) -> dict:
     print(f"         residual history: {' '.join(f'{h:.1e}' for h in best.history)}")
     if rk4_budget <= 0:
         return dict(n=n, newton_s=best.wall_time, iterations=best.iterations, refactor_s=t_refactor, ratio=ratio)
-    rk4 = et.equilibrate(sheet, loads, method="rk4", tol=1e-6, max_steps=10**9, max_time=rk4_budget,
-                         record_every=1000)
+    with progress(None, "RK4 to 1e-6", unit="step") as bar:
+        def report(step, res, _):
+            bar.update(1)
+            if step % 1000 == 0:
+                bar.set_postfix_str(f"residual {res:.2e}", refresh=False)
+            return False
+
+        rk4 = et.equilibrate(sheet, loads, method="rk4", tol=1e-6, max_steps=10**9, max_time=rk4_budget,
+                             record_every=1000, callback=report)
     newton6 = min((et.equilibrate(sheet, loads, tol=1e-6) for _ in range(5)), key=lambda r: r.wall_time)
     speedup = rk4.wall_time / newton6.wall_time
     verdict = "" if rk4.converged else f" (RK4 did NOT reach 1e-6 within {rk4_budget:.0f} s: speed-up is a lower bound)"
