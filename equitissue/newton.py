@@ -286,6 +286,17 @@ class _Problem:
         change2 = (diff[:, : self.p] ** 2).sum(axis=1) / (diff[:, self.p :] ** 2).sum(axis=1)
         return float(np.sqrt(change2.max()))
 
+    def max_rotation(self, step: np.ndarray) -> float:
+        """Largest rotation angle (rad) of any particle in a step."""
+        return float(np.sqrt((step[:, self.p :] ** 2).sum(axis=1)).max(initial=0.0))
+
+    def trial(self, P0: np.ndarray, R0: np.ndarray, step: np.ndarray, alpha: float, torque_work: float):
+        """Move to ``P0 + alpha step`` and return the link terms (energy,
+        gradient) there and ``Pi`` with the dead torques' work."""
+        self.move(P0, R0, step, alpha)
+        terms = link_terms(self.tissue, planar=self.planar, twist=self.twist, order=1)
+        return terms, self.potential(float(terms.energy.sum())) - alpha * torque_work
+
     def torque_work(self, step: np.ndarray) -> float:
         """Work of the dead torques along the step direction (per unit alpha)."""
         return float(np.sum(self.ext[:, self.p :] * step[:, self.p :]))
@@ -382,21 +393,23 @@ def _chord_step(prob: _Problem, chord, steps: list[np.ndarray], g: np.ndarray, g
     if not np.all(np.isfinite(step)) or float(g @ step) >= 0:
         return None
     blocks = prob.layout.expand(step)
-    rot = np.sqrt((blocks[:, prob.p :] ** 2).sum(axis=1)).max(initial=0.0)
-    if rot > max_rotation or prob.max_link_change(blocks, max_link_change) > max_link_change:
+    if prob.max_rotation(blocks) > max_rotation or prob.max_link_change(blocks, max_link_change) > max_link_change:
         return None
     slope = float(g_true @ prob.layout.restrict(blocks))
     with clock("line_search"):
-        prob.move(P0, R0, blocks, 1.0)
-        terms = link_terms(prob.tissue, planar=prob.planar, twist=prob.twist, order=1)
-        pi = prob.potential(float(terms.energy.sum())) - prob.torque_work(blocks)
+        terms, pi = prob.trial(P0, R0, blocks, 1.0, prob.torque_work(blocks))
         res1 = prob.residual(prob.gradient(terms.g))
-    noise = 1e3 * _EPS * max(abs(pi0), 1.0)
+    noise = _pi_noise(pi0)
     decrease = pi <= pi0 + c1 * slope if abs(slope) > noise else abs(pi - pi0) <= 10 * noise
     if np.isfinite(pi) and decrease and res1 <= prob.workspace.chord_contraction * res:
         return terms, step
     prob.move(P0, R0, blocks, 0.0)
     return None
+
+
+def _pi_noise(pi0: float) -> float:
+    """Rounding noise of ``Pi`` near ``pi0``: decreases below it cannot be resolved."""
+    return 1e3 * _EPS * max(abs(pi0), 1.0)
 
 
 def _line_search(prob: _Problem, P0, R0, step_blocks, slope: float, pi0: float, res0: float,
@@ -408,14 +421,12 @@ def _line_search(prob: _Problem, P0, R0, step_blocks, slope: float, pi0: float, 
     (energy and gradient) there, or ``(0.0, None)`` with the state restored.
     """
     torque_work = prob.torque_work(step_blocks)
-    noise = 1e3 * _EPS * max(abs(pi0), 1.0)
+    noise = _pi_noise(pi0)
     alpha = 1.0
     with clock("line_search"):
         for _ in range(max_trials):
-            prob.move(P0, R0, step_blocks, alpha)
+            terms, pi = prob.trial(P0, R0, step_blocks, alpha, torque_work)
             stats["line_search_trials"] += 1
-            terms = link_terms(prob.tissue, planar=prob.planar, twist=prob.twist, order=1)
-            pi = prob.potential(float(terms.energy.sum())) - alpha * torque_work
             if np.isfinite(pi):
                 if alpha * abs(slope) > noise:
                     if pi <= pi0 + c1 * alpha * slope:
@@ -576,7 +587,7 @@ def newton(
             step = _soft_rotation_step(step, g_true, soft)
             blocks = prob.layout.expand(step)
             full = True
-            rot = np.sqrt((blocks[:, prob.p :] ** 2).sum(axis=1)).max(initial=0.0)
+            rot = prob.max_rotation(blocks)
             if rot > max_rotation:
                 blocks *= max_rotation / rot
                 full = False

@@ -24,6 +24,8 @@ the same floating-point operations.
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import scipy.linalg
 import scipy.sparse as sp
@@ -320,6 +322,6 @@ class FactorMemory:
         K = sp.csc_matrix((state["factor_data"], layout.indices, layout.indptr), shape=(layout.n_free,) * 2)
         shift = float(state["factor_shift"])
         solver.factor(K, shift, pattern=layout)
-        self.layout, self.clamp, self.data, self.shift = layout, state["factor_clamp"], K.data.copy(), shift
-        self.links = {name: state[f"factor_{name}"] for name in _LINK_FIELDS}
-        self.slot = state["factor_slot"]
+        links = SimpleNamespace(**{name: state[f"factor_{name}"] for name in _LINK_FIELDS})
+        self.record(layout, state["factor_clamp"], links, K, shift)
+        self.slot = state["factor_slot"]  # the saved factor's links, not those the layout is bound to now
