@@ -12,14 +12,14 @@ _INTRO = r"""# Derivations: link energy, forces, torques, Hessians
 This package derives, with sympy, the energy formulation of the link model of Czirok &
 Isai (the paper is `shared/seed/000_a429c5ce87f2c375.txt`; equation labels such as
 `MA`, `Fperp1` are the paper's `\label`s), proves that it reproduces the paper's forces
-and torques, and prints the vectorised numpy kernels in `equitissue/kernels/`.
+and torques, and prints the vectorised numpy kernels in `equitissue/mechanics/kernels/`.
 
 Run from the repository root (with the project's virtualenv):
 
     {command}
 
 This runs every proof below (each an exact assertion that an expression is zero; a
-failure aborts before anything is written), then rewrites `equitissue/kernels/*.py` and
+failure aborts before anything is written), then rewrites `equitissue/mechanics/kernels/*.py` and
 this file.  Output is deterministic: a second run gives byte-identical files.
 `derivations.generate.render()` returns the texts (a dict path -> text, paths relative
 to the repository root) without writing; `tests/test_derivations.py` compares them with

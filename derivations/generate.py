@@ -59,9 +59,9 @@ def render() -> dict[str, str]:
     init = codegen.header("Kernel package: conventions.") + "\n" + INIT_DOC
     init += "\nfrom . import planar, spatial\n\n__all__ = [\"planar\", \"spatial\"]\n"
     return {
-        "equitissue/kernels/__init__.py": init,
-        "equitissue/kernels/spatial.py": codegen.module_source("spatial", spatial, SPATIAL_DOC),
-        "equitissue/kernels/planar.py": codegen.module_source("planar", planar, PLANAR_DOC),
+        "equitissue/mechanics/kernels/__init__.py": init,
+        "equitissue/mechanics/kernels/spatial.py": codegen.module_source("spatial", spatial, SPATIAL_DOC),
+        "equitissue/mechanics/kernels/planar.py": codegen.module_source("planar", planar, PLANAR_DOC),
         "derivations/README.md": document.render(),
     }
 

@@ -4,13 +4,20 @@ Cells are particles with a position and an orientation, joined by elastic
 beams that bend, twist and stretch. Mechanical equilibrium is found by
 Newton's method on the sparse stiffness matrix; the paper's RK4 relaxation
 is kept as the reference path.
+
+The rooms (``docs/design.md`` draws the map): the domain model at the top
+(:mod:`.tissue`, :mod:`.loads`, :mod:`.scenes`, :mod:`.build`), then
+:mod:`.mechanics` (forces, energy, generated kernels), :mod:`.solvers`
+(``equilibrate``), :mod:`.plasticity` (Gillespie layer), :mod:`.analysis`
+(moduli, calibration), :mod:`.io` (files, figures), and the workflows
+:mod:`.sweep` and :mod:`.cli`.
 """
 
 from __future__ import annotations
 
-from . import analysis, scenes, sweep
+from . import analysis, io, mechanics, plasticity, scenes, solvers, sweep
+from .analysis import Calibration, CalibrationError, calibrate
 from .build import random_ball, random_sheet, random_slab, triangular_sheet
-from .calibrate import Calibration, CalibrationError, calibrate
 from .errors import (
     ConvergenceError,
     EquitissueError,
@@ -18,14 +25,12 @@ from .errors import (
     InvalidTissueError,
     NoEquilibriumError,
 )
-from .forces import energy, forces, link_energies, link_forces
+from .io import checkpoint, plot, progress, vtk
 from .loads import Loads
-from .newton import Workspace
-from .observers import Observers
-from .plasticity import Plasticity, PlasticityError, PlasticityParams, PlasticRun
-from .result import Equilibrium, Reason
+from .mechanics import energy, forces, link_energies, link_forces
+from .plasticity import Observers, Plasticity, PlasticityError, PlasticityParams, PlasticRun, observers
 from .scenes import force_unit
-from .solve import equilibrate, stiffness_matrix
+from .solvers import Equilibrium, Reason, Workspace, equilibrate, linsolve, stiffness_matrix
 from .tissue import Tissue
 
 __version__ = "0.1.0"
@@ -34,34 +39,44 @@ __all__ = [
     "Calibration",
     "CalibrationError",
     "ConvergenceError",
+    "Equilibrium",
     "EquitissueError",
     "InvalidLoadsError",
     "InvalidTissueError",
-    "Equilibrium",
     "Loads",
-    "Reason",
     "NoEquilibriumError",
     "Observers",
     "PlasticRun",
     "Plasticity",
     "PlasticityError",
     "PlasticityParams",
+    "Reason",
     "Tissue",
     "Workspace",
     "__version__",
     "analysis",
     "calibrate",
+    "checkpoint",
     "energy",
     "equilibrate",
     "force_unit",
     "forces",
+    "io",
     "link_energies",
     "link_forces",
+    "linsolve",
+    "mechanics",
+    "observers",
+    "plasticity",
+    "plot",
+    "progress",
     "random_ball",
     "random_sheet",
     "random_slab",
     "scenes",
+    "solvers",
     "stiffness_matrix",
     "sweep",
     "triangular_sheet",
+    "vtk",
 ]

@@ -84,7 +84,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="run a benchmark from studies/ (e.g. newton -> bench_newton.py)")
     bench.add_argument("name")
     bench.add_argument("args", nargs=argparse.REMAINDER)
-    derive = sub.add_parser("derive", help="regenerate equitissue/kernels/ and derivations/README.md "
+    derive = sub.add_parser("derive", help="regenerate equitissue/mechanics/kernels/ and derivations/README.md "
                                            "(python -m derivations)")
     derive.add_argument("--check", action="store_true", help="run the proofs and report stale files, write nothing")
     resume = sub.add_parser("resume", help="resume a plasticity run from its checkpoint")
@@ -148,7 +148,7 @@ def _try_exports(out: Path, tissue, loads, reference) -> None:
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
-        from equitissue.plot import plot_tissue
+        from equitissue.io.plot import plot_tissue
 
         fig, ax = plt.subplots(figsize=(6, 6))
         plot_tissue(tissue, ax, loads, reference=reference)
@@ -232,7 +232,7 @@ def cmd_info(args) -> int:
     import scipy
 
     import equitissue as et
-    from equitissue.linsolve import AUTO_DIRECT_LIMIT, available_solvers
+    from equitissue.solvers.linsolve import AUTO_DIRECT_LIMIT, available_solvers
 
     versions = {"equitissue": et.__version__, "numpy": np.__version__, "scipy": scipy.__version__,
                 "python": sys.version.split()[0]}

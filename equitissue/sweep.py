@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .progress import progress
+from .io.progress import progress
 
 __all__ = ["SweepError", "canonical", "load_records", "run_sweep", "summarise", "to_csv"]
 

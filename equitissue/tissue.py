@@ -18,7 +18,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from .errors import InvalidTissueError
-from .geometry import link_normal, rotation_error, unit
+from .mechanics.geometry import link_normal, rotation_error, unit
 
 __all__ = ["MIN_LINK_LENGTH", "Tissue"]
 

@@ -26,8 +26,8 @@ import time
 import numpy as np
 
 import equitissue as et
-from equitissue import kernels
-from equitissue.progress import progress
+from equitissue.io.progress import progress
+from equitissue.mechanics import kernels
 
 
 def best_of(fn, repeat: int = 7) -> float:

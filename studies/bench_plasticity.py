@@ -42,8 +42,8 @@ from sksparse import cholmod
 
 import equitissue as et
 from equitissue.build import delaunay_links
-from equitissue.observers import Observers
 from equitissue.plasticity import Plasticity, PlasticityParams, pinned_blas_threads
+from equitissue.plasticity.observers import Observers
 
 RESULTS = Path(__file__).resolve().parent.parent / "results"
 

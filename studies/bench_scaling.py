@@ -87,7 +87,7 @@ def main() -> None:
         n, planar, tol, solver = args.child
         child(int(float(n)), bool(int(planar)), float(tol), solver)
         return
-    from equitissue.progress import progress
+    from equitissue.io.progress import progress
 
     rows = []
     sizes = [int(float(s)) for s in args.sizes.split(",")]

@@ -29,8 +29,8 @@ from pathlib import Path
 import numpy as np
 
 import equitissue as et
-from equitissue.geometry import expmap, hat
-from equitissue.progress import progress
+from equitissue.io.progress import progress
+from equitissue.mechanics.geometry import expmap, hat
 
 TOLS = [1e-2, 1e-4, 1e-6, 1e-8, 1e-10, 1e-12]
 

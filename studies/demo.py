@@ -15,7 +15,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 import equitissue as et  # noqa: E402
-from equitissue.plot import plot_tissue  # noqa: E402
+from equitissue.io.plot import plot_tissue  # noqa: E402
 
 
 def main() -> None:

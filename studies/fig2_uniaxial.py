@@ -66,7 +66,7 @@ def k2_check(records: list[dict]) -> dict:
 def inset(ax, n: int = 400, k1: float = 0.01) -> None:
     """A stretched sheet at F = 3.2 F0, links coloured by strain."""
     from equitissue.analysis import continuation, load_steps
-    from equitissue.plot import plot_tissue
+    from equitissue.io.plot import plot_tissue
 
     sheet = et.random_sheet(n, seed=0, k1=k1)
     forces = load_steps() * et.force_unit(sheet)

@@ -63,7 +63,7 @@ def grid(quick: bool) -> list[dict]:
 
 def inset(ax, n: int = 400, k1: float = 0.01) -> None:
     from equitissue.analysis import continuation, load_steps
-    from equitissue.plot import plot_tissue
+    from equitissue.io.plot import plot_tissue
 
     sheet = et.random_sheet(n, seed=0, k1=k1)
     forces = load_steps() * et.force_unit(sheet)

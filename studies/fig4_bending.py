@@ -88,7 +88,7 @@ def inset(ax, n: int = 400, k1: float = 0.01, k2: float = 0.01) -> None:
     from matplotlib.collections import LineCollection
 
     from equitissue.analysis import continuation
-    from equitissue.plot import link_colors
+    from equitissue.io.plot import link_colors
 
     sheet = et.random_sheet(n, seed=0, k1=k1, k2=k2)
     eq = continuation(sheet, et.scenes.plate_bending, [3e-4], tol=1e-13)[-1].tissue

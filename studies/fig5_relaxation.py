@@ -37,8 +37,8 @@ import numpy as np
 from scipy.optimize import brentq, curve_fit
 
 import equitissue as et
-from equitissue.observers import Observers
 from equitissue.plasticity import Plasticity, PlasticityError, PlasticityParams, pinned_blas_threads
+from equitissue.plasticity.observers import Observers
 from equitissue.sweep import run_sweep, to_csv
 
 OUT = Path(__file__).resolve().parent.parent / "results" / "fig5_relaxation"

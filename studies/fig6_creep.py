@@ -34,8 +34,8 @@ from pathlib import Path
 import numpy as np
 
 import equitissue as et
-from equitissue.observers import Observers
 from equitissue.plasticity import Plasticity, PlasticityError, PlasticityParams, pinned_blas_threads
+from equitissue.plasticity.observers import Observers
 from equitissue.sweep import run_sweep, to_csv
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))

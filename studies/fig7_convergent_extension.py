@@ -26,8 +26,8 @@ from pathlib import Path
 import numpy as np
 
 import equitissue as et
-from equitissue.observers import Observers
 from equitissue.plasticity import Plasticity, PlasticityParams
+from equitissue.plasticity.observers import Observers
 from equitissue.sweep import run_sweep, to_csv
 
 OUT = Path(__file__).resolve().parent.parent / "results" / "fig7_convergent_extension"

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from equitissue import Tissue
-from equitissue.geometry import expmap
+from equitissue.mechanics.geometry import expmap
 
 
 def random_state(n: int = 12, seed: int = 0, k2: float = 0.3) -> Tissue:

@@ -10,8 +10,8 @@ from __future__ import annotations
 import sys
 
 import equitissue as et
-from equitissue.observers import Observers
 from equitissue.plasticity import Plasticity, PlasticityParams, pinned_blas_threads
+from equitissue.plasticity.observers import Observers
 
 EVENTS = 400
 EVERY = 20

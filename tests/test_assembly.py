@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from conftest import random_state
 
-from equitissue.assembly import DofLayout
-from equitissue.model import link_terms
+from equitissue.mechanics.terms import link_terms
+from equitissue.solvers.assembly import DofLayout
 
 
 def dense_reference(tissue, H, planar):

@@ -7,7 +7,7 @@ import pytest
 
 import equitissue as et
 from equitissue import analysis
-from equitissue.calibrate import CalibrationError, calibrate
+from equitissue.analysis.calibrate import CalibrationError, calibrate
 
 BASE = dict(k1=0.05, k2=0.2, k3=1.0)
 

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from equitissue.checkpoint import CheckpointError, load_checkpoint, previous_path, save_checkpoint
+from equitissue.io.checkpoint import CheckpointError, load_checkpoint, previous_path, save_checkpoint
 from equitissue.plasticity import Plasticity
 
 HERE = Path(__file__).parent

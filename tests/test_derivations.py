@@ -18,10 +18,10 @@ def rendered():
 
 
 def test_render_covers_the_kernel_package(rendered):
-    kernels = sorted(p.name for p in (ROOT / "equitissue" / "kernels").glob("*.py"))
+    kernels = sorted(p.name for p in (ROOT / "equitissue" / "mechanics" / "kernels").glob("*.py"))
     assert kernels == ["__init__.py", "planar.py", "spatial.py"]
     for name in kernels:
-        assert f"equitissue/kernels/{name}" in rendered
+        assert f"equitissue/mechanics/kernels/{name}" in rendered
 
 
 def test_committed_files_are_regenerated_byte_identical(rendered):

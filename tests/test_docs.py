@@ -4,31 +4,18 @@ from __future__ import annotations
 
 import importlib
 import inspect
+import pkgutil
 import pydoc
 
 import equitissue
 
-MODULES = [
-    "equitissue",
-    "equitissue.analysis",
-    "equitissue.scenes",
-    "equitissue.sweep",
-    "equitissue.plasticity",
-    "equitissue.observers",
-    "equitissue.io",
-    "equitissue.vtk",
-    "equitissue.plot",
-    "equitissue.progress",
-    "equitissue.reuse",
-    "equitissue.checkpoint",
-    "equitissue.loads",
-    "equitissue.build",
-    "equitissue.calibrate",
-    "equitissue.solve",
-    "equitissue.newton",
-    "equitissue.tissue",
-    "equitissue.forces",
-]
+#: Modules still to be brought under the rule (their public helpers lack sections).
+PENDING = {"equitissue.cli", "equitissue.mechanics.terms", "equitissue.solvers.dofs", "equitissue.solvers.linsolve",
+           "equitissue.solvers.relax"}
+MODULES = ["equitissue"] + sorted(
+    m.name for m in pkgutil.walk_packages(equitissue.__path__, "equitissue.")
+    if ".kernels" not in m.name and m.name != "equitissue.__main__" and m.name not in PENDING
+)
 
 
 def _offenders(modules: list[str]) -> list[str]:
@@ -36,7 +23,8 @@ def _offenders(modules: list[str]) -> list[str]:
     out = []
     for m in modules:
         mod = importlib.import_module(m)
-        names = getattr(mod, "__all__", [n for n in dir(mod) if not n.startswith("_")])
+        names = getattr(mod, "__all__", [n for n in dir(mod) if not n.startswith("_")
+                                         and getattr(getattr(mod, n), "__module__", None) == m])
         for n in names:
             obj = getattr(mod, n)
             if inspect.ismodule(obj) or not callable(obj):

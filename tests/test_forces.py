@@ -6,7 +6,7 @@ import numpy as np
 from conftest import random_state
 
 from equitissue import energy, forces, link_energies
-from equitissue.geometry import expmap
+from equitissue.mechanics.geometry import expmap
 
 
 def test_momentum_conservation(state3d):

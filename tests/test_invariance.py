@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import equitissue as et
-from equitissue.geometry import expmap
+from equitissue.mechanics.geometry import expmap
 
 seeds = st.integers(0, 10_000)
 SETTINGS = settings(max_examples=15, deadline=None)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from equitissue.kernels import planar, spatial
+from equitissue.mechanics.kernels import planar, spatial
 
 # --------------------------------------------------------------------------- #
 # random states and independent reference formulas

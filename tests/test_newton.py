@@ -9,7 +9,7 @@ import pytest
 import equitissue as et
 from equitissue import scenes
 from equitissue.build import random_sheet, triangular_sheet
-from equitissue.linsolve import available_solvers
+from equitissue.solvers.linsolve import available_solvers
 
 HAVE_CHOLMOD = available_solvers()["cholmod"] is None
 

@@ -10,7 +10,6 @@ import pytest
 from scipy import stats
 
 import equitissue as et
-from equitissue.observers import Observers
 from equitissue.plasticity import (
     Plasticity,
     PlasticityError,
@@ -22,6 +21,7 @@ from equitissue.plasticity import (
     pinned_blas_threads,
     removal_rates,
 )
+from equitissue.plasticity.observers import Observers
 
 
 def stretched(n: int = 100, force: float = 3.2, seed: int = 0):

@@ -11,7 +11,7 @@ matplotlib = pytest.importorskip("matplotlib")
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from equitissue.plot import link_colors, plot_displacements, plot_tissue  # noqa: E402
+from equitissue.io.plot import link_colors, plot_displacements, plot_tissue  # noqa: E402
 
 
 def test_link_colours_follow_the_paper_convention():

@@ -12,7 +12,7 @@ import termios
 
 import pytest
 
-from equitissue.progress import progress, silenced
+from equitissue.io.progress import progress, silenced
 
 pytest.importorskip("tqdm")
 

@@ -9,11 +9,11 @@ import scipy.sparse.linalg as spla
 from conftest import random_state
 
 import equitissue as et
-from equitissue.assembly import DofLayout
-from equitissue.linsolve import make_solver
-from equitissue.model import link_terms
-from equitissue.newton import Workspace
-from equitissue.reuse import FactorMemory
+from equitissue.mechanics.terms import link_terms
+from equitissue.solvers.assembly import DofLayout
+from equitissue.solvers.chord import FactorMemory
+from equitissue.solvers.linsolve import make_solver
+from equitissue.solvers.newton import Workspace
 
 
 def _matrix(tissue, layout, planar, anchor):

@@ -116,7 +116,7 @@ def test_chain_with_floppy_modes():
 
 def test_rotations_beyond_pi():
     t = et.random_sheet(60, seed=3, k1=0.1, k2=0.1)
-    from equitissue.geometry import expmap
+    from equitissue.mechanics.geometry import expmap
 
     spin = expmap(np.tile([0.0, 0.0, 2.5 * np.pi], (t.n_particles, 1)))
     rotated = et.Tissue(t.positions, t.links, orientations=spin, k1=0.1, k2=0.1)

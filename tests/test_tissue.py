@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from equitissue import InvalidTissueError, Tissue, forces
-from equitissue.geometry import expmap
+from equitissue.mechanics.geometry import expmap
 
 POS = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0.2]])
 LINKS = np.array([[0, 1], [0, 2], [1, 3], [2, 3]])

@@ -24,16 +24,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import EquitissueError
+from ..loads import Loads
+from ..mechanics.geometry import expmap
+from ..mechanics.paper_form import forces as paper_forces
+from ..mechanics.terms import link_terms, project_psd
 from . import dofs
 from .assembly import POSITION, ROTATION, DofLayout
-from .errors import EquitissueError
-from .forces import forces as paper_forces
-from .geometry import expmap
+from .chord import FactorMemory
 from .linsolve import FactorizationError, choose_solver, make_solver
-from .loads import Loads
-from .model import link_terms, project_psd
 from .result import Equilibrium, Reason
-from .reuse import FactorMemory
 
 __all__ = ["Workspace", "newton"]
 
@@ -379,7 +379,7 @@ def _secant(z: np.ndarray, steps: list[np.ndarray]) -> np.ndarray:
 def _chord_step(prob: _Problem, chord, steps: list[np.ndarray], g: np.ndarray, g_true: np.ndarray, P0, R0,
                 pi0: float, res: float, max_rotation: float, max_link_change: float, clock: _Clock,
                 c1: float = 1e-4):
-    """One full chord step ``-K_f^-1 g`` (:mod:`equitissue.reuse`) with
+    """One full chord step ``-K_f^-1 g`` (:mod:`equitissue.solvers.chord`) with
     Broyden's update over the earlier ``steps`` (:func:`_secant`), kept only
     if it descends, respects the step limits, satisfies Armijo (or, where
     ``Pi``'s rounding hides the decrease, lowers the residual) and cuts the

@@ -5,7 +5,7 @@ Usage::
 
     import equitissue as et
     from equitissue.plasticity import Plasticity, PlasticityParams
-    from equitissue.observers import Observers
+    from equitissue.plasticity.observers import Observers
 
     run = Plasticity(PlasticityParams()).run(tissue, loads, until=100.0, seed=1,
                                              observe=Observers(interval=1.0),
@@ -119,17 +119,17 @@ from scipy.sparse.csgraph import connected_components
 from scipy.sparse.linalg import ArpackError, eigsh
 from scipy.spatial import cKDTree
 
-from .build import delaunay_links
-from .checkpoint import load_checkpoint, save_checkpoint
-from .errors import EquitissueError, NoEquilibriumError
-from .forces import energy, link_forces
-from .geometry import expmap
-from .loads import Loads
-from .newton import Workspace
+from ..build import delaunay_links
+from ..errors import EquitissueError, NoEquilibriumError
+from ..io.checkpoint import load_checkpoint, save_checkpoint
+from ..io.progress import progress
+from ..loads import Loads
+from ..mechanics.geometry import expmap
+from ..mechanics.paper_form import energy, link_forces
+from ..solvers.equilibrate import equilibrate, stiffness_matrix
+from ..solvers.newton import Workspace
+from ..tissue import Tissue
 from .observers import Observers, Recorder
-from .progress import progress
-from .solve import equilibrate, stiffness_matrix
-from .tissue import Tissue
 
 __all__ = [
     "FORCE_RULES",
@@ -568,7 +568,7 @@ def advance_rest_lengths(ell: np.ndarray, tau: float, d0: float, C: float, sigma
 # ----------------------------------------------------------------------------
 @dataclass
 class PlasticRun:
-    """Outcome of :meth:`Plasticity.run` (file formats: :mod:`equitissue.observers`).
+    """Outcome of :meth:`Plasticity.run` (file formats: :mod:`equitissue.plasticity.observers`).
 
     Attributes
     ----------

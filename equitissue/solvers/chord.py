@@ -30,8 +30,8 @@ import numpy as np
 import scipy.linalg
 import scipy.sparse as sp
 
+from ..mechanics.terms import link_terms
 from .assembly import DofLayout
-from .model import link_terms
 
 __all__ = ["Chord", "FactorMemory"]
 
@@ -45,7 +45,7 @@ def _fields(tissue) -> dict[str, np.ndarray]:
 
 class _Links:
     """Some links (from a dict of link arrays) at a given particle state:
-    what :func:`equitissue.model.link_terms` reads of a tissue."""
+    what :func:`equitissue.mechanics.terms.link_terms` reads of a tissue."""
 
     def __init__(self, fields: dict, select: np.ndarray, positions: np.ndarray, orientations: np.ndarray) -> None:
         for name in _LINK_FIELDS:
@@ -53,7 +53,7 @@ class _Links:
         self.positions, self.orientations = positions, orientations
 
     def link_vectors(self):
-        from .tissue import Tissue
+        from ..tissue import Tissue
 
         return Tissue.link_vectors(self)
 

@@ -26,8 +26,8 @@ import scipy.linalg
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
+from ..errors import NoEquilibriumError
 from .assembly import POSITION, ROTATION
-from .errors import NoEquilibriumError
 
 __all__ = ["SoftRotation", "free_unknowns", "is_planar", "rigid_modes", "rotation_stiffness", "zero_mode_pins"]
 

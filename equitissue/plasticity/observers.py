@@ -213,7 +213,7 @@ class Recorder:
             self._record(self.next_time(), tissue, reactions, potential)
 
     def _record(self, t: float, tissue, reactions: np.ndarray, potential: float) -> None:
-        from .forces import link_energies
+        from ..mechanics.paper_form import link_energies
 
         cfg, s = self.config, self.samples
         ax, other = _AXIS[cfg.axis], 1 - _AXIS[cfg.axis]

@@ -26,9 +26,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import EquitissueError
-from .loads import Loads
-from .tissue import Tissue
+from ..errors import EquitissueError
+from ..loads import Loads
+from ..tissue import Tissue
 
 __all__ = ["FORMAT_VERSION", "load", "save"]
 
@@ -72,7 +72,7 @@ def save(path, tissue: Tissue, *, loads: Loads | None = None, result=None, param
     OSError
         The file cannot be written (nothing is left behind).
     """
-    from . import __version__
+    from .. import __version__
 
     path = Path(path)
     arrays = {f"tissue/{k}": getattr(tissue, k) for k in _TISSUE}

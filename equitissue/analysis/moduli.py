@@ -49,14 +49,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import dofs, scenes
-from .assembly import POSITION, ROTATION, DofLayout
-from .linsolve import FactorizationError, make_solver
-from .loads import Loads
-from .model import link_terms
-from .newton import Workspace
-from .result import Equilibrium
-from .solve import equilibrate, stiffness_matrix
+from .. import scenes
+from ..loads import Loads
+from ..mechanics.terms import link_terms
+from ..solvers import dofs
+from ..solvers.assembly import POSITION, ROTATION, DofLayout
+from ..solvers.equilibrate import equilibrate, stiffness_matrix
+from ..solvers.linsolve import FactorizationError, make_solver
+from ..solvers.newton import Workspace
+from ..solvers.result import Equilibrium
 
 __all__ = [
     "FIT_MAX_LOAD",

@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import EquitissueError
+from ..errors import EquitissueError
 
 __all__ = ["CheckpointError", "load_checkpoint", "previous_path", "save_checkpoint"]
 

@@ -25,7 +25,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .errors import EquitissueError
+from ..errors import EquitissueError
 
 __all__ = [
     "AMG",

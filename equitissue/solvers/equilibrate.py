@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from .errors import ConvergenceError
-from .loads import Loads
+from ..errors import ConvergenceError
+from ..loads import Loads
 from .newton import newton
 from .relax import rk4
 from .result import Equilibrium
@@ -190,9 +190,9 @@ def stiffness_matrix(tissue, loads: Loads | None = None, *, planar: bool | None 
     """
     import numpy as np
 
+    from ..mechanics.terms import link_terms
     from . import dofs
     from .assembly import DofLayout
-    from .model import link_terms
 
     loads = Loads(tissue) if loads is None else loads
     use_planar = dofs.is_planar(tissue, loads) if planar is None else planar

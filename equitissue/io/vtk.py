@@ -16,7 +16,7 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-from .forces import link_forces
+from ..mechanics.paper_form import link_forces
 
 __all__ = ["tissue_mesh", "write_series", "write_vtu"]
 

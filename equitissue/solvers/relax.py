@@ -14,10 +14,10 @@ import time
 
 import numpy as np
 
-from .forces import energy as total_energy
-from .forces import forces
-from .geometry import expmap
-from .loads import Loads
+from ..loads import Loads
+from ..mechanics.geometry import expmap
+from ..mechanics.paper_form import energy as total_energy
+from ..mechanics.paper_form import forces
 from .result import Equilibrium, Reason
 
 __all__ = ["rk4", "stable_step"]

@@ -41,9 +41,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import analysis
-from .build import random_sheet
-from .errors import EquitissueError
+from ..build import random_sheet
+from ..errors import EquitissueError
+from . import moduli as analysis
 
 __all__ = ["Calibration", "CalibrationError", "calibrate"]
 

@@ -1,0 +1,10 @@
+"""Input and output: the ``.npz`` save format (:mod:`.npz`: :func:`save`,
+:func:`load`), checkpoints of long runs (:mod:`.checkpoint`), ParaView
+export (:mod:`.vtk`), figures (:mod:`.plot`) and progress bars
+(:mod:`.progress`). Heavy optional dependencies (matplotlib, meshio) are
+imported only when used."""
+
+from . import checkpoint, plot, progress, vtk
+from .npz import FORMAT_VERSION, load, save
+
+__all__ = ["FORMAT_VERSION", "checkpoint", "load", "plot", "progress", "save", "vtk"]
