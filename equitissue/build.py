@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import Delaunay, QhullError, cKDTree
 
-from .tissue import Tissue
+from .tissue import Tissue, pair_keys
 
 __all__ = [
     "ball_points",
@@ -469,8 +469,7 @@ def triangular_links(nx: int, ny: int) -> IntArray:
 # --------------------------------------------------------------------------
 def _sorted_pairs(pairs: IntArray, n: int) -> IntArray:
     """Rows ``(i, j)`` with ``i < j``, unique, in lexicographic order."""
-    lo, hi = pairs.min(axis=1), pairs.max(axis=1)
-    keys = np.unique(lo * np.int64(max(n, 1)) + hi)
+    keys = np.unique(pair_keys(pairs, max(n, 1)))
     return np.column_stack([keys // max(n, 1), keys % max(n, 1)]).astype(np.int64)
 
 

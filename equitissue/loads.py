@@ -51,6 +51,10 @@ class Loads:
         Wrong shapes, NaN/Inf, negative stiffness, naming the first bad particle.
     """
 
+    #: Every array field, in the order they are stored.
+    FIELDS: tuple[str, ...] = ("forces", "torques", "anchor_stiffness", "anchor_points",
+                               "free_translation", "free_rotation")
+
     def __init__(
         self,
         tissue,
@@ -237,6 +241,50 @@ class Loads:
         f = np.broadcast_to(np.asarray(force, float), (len(idx), 3))
         np.add.at(self.forces, idx, _checked("force", np.array(f), (len(idx), 3)))
         return self
+
+    # ---------------------------------------------------------- serialisation
+    def to_arrays(self, prefix: str = "loads/") -> dict[str, np.ndarray]:
+        """Every field as named arrays (the one serialisation of loads; see
+        :meth:`equitissue.Tissue.to_arrays`).
+
+        Parameters
+        ----------
+        prefix : str, default "loads/"
+            Prepended to every key.
+
+        Returns
+        -------
+        dict of ndarray
+            The arrays of :attr:`FIELDS` (not copied).
+        """
+        return {prefix + k: getattr(self, k) for k in self.FIELDS}
+
+    @classmethod
+    def from_arrays(cls, tissue, arrays, prefix: str = "loads/") -> Loads:
+        """The loads :meth:`to_arrays` wrote, checked against ``tissue``.
+
+        Parameters
+        ----------
+        tissue : Tissue
+            The tissue they apply to.
+        arrays : mapping of str to ndarray
+            E.g. an open ``.npz`` archive; other keys are ignored.
+        prefix : str, default "loads/"
+            As given to :meth:`to_arrays`.
+
+        Returns
+        -------
+        Loads
+
+        Raises
+        ------
+        InvalidLoadsError
+            A field is missing, or the arrays do not fit ``tissue``.
+        """
+        missing = [k for k in cls.FIELDS if prefix + k not in arrays]
+        if missing:
+            raise InvalidLoadsError(missing[0], "is missing from the stored arrays")
+        return cls(tissue, **{k: np.array(arrays[prefix + k]) for k in cls.FIELDS})
 
     # ---------------------------------------------------------------- queries
     def copy(self) -> Loads:

@@ -13,14 +13,16 @@ eq ``Fpara``) and Bell force scale ``f_star`` (eq ``link_removal``).
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
 
 import numpy as np
 
 from .errors import InvalidTissueError
 from .mechanics.geometry import link_normal, rotation_error, unit
+from .mechanics.law import LINK_PARAMETERS, STIFFNESSES
 
-__all__ = ["MIN_LINK_LENGTH", "Tissue"]
+__all__ = ["MIN_LINK_LENGTH", "Tissue", "pair_keys"]
 
 #: Links shorter than this (model length units) are rejected: their direction
 #: is undefined and their bending forces diverge as ``1/d``.
@@ -28,7 +30,6 @@ MIN_LINK_LENGTH = 1e-6
 #: Tolerance for orientations being rotations and t0, n0 being unit vectors.
 FRAME_TOL = 1e-9
 
-_LINK_PARAMETERS = ("k1", "k2", "k3", "f_star")
 
 
 def _first(mask: np.ndarray) -> int:
@@ -99,8 +100,27 @@ def _duplicate(keys: np.ndarray) -> int | None:
     return int(order[1:][same].min())
 
 
-def _link_keys(links: np.ndarray, n_particles: int) -> np.ndarray:
-    lo, hi = np.minimum(links[:, 0], links[:, 1]), np.maximum(links[:, 0], links[:, 1])
+def pair_keys(pairs: np.ndarray, n_particles: int) -> np.ndarray:
+    """One integer per unordered particle pair: ``min(i, j) * N + max(i, j)``.
+
+    The one encoding of pairs used everywhere (link uniqueness, sparsity
+    patterns, candidate pairs of the plasticity layer); ``divmod(key, N)``
+    gives the pair back with ``i < j``.
+
+    Parameters
+    ----------
+    pairs : ndarray (K, 2) of int
+        Particle index pairs, either order.
+    n_particles : int
+        N, the number of particles (the key's base).
+
+    Returns
+    -------
+    ndarray (K,) of int64
+        The keys.
+    """
+    pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    lo, hi = np.minimum(pairs[:, 0], pairs[:, 1]), np.maximum(pairs[:, 0], pairs[:, 1])
     return lo * np.int64(n_particles) + hi
 
 
@@ -150,6 +170,17 @@ class Tissue:
     InvalidTissueError
         Naming the field and first offending particle or link index.
     """
+
+    #: Per-particle state fields.
+    PARTICLE_FIELDS: tuple[str, ...] = ("positions", "orientations")
+    #: Per-link geometry fields (the link's stress-free frames and rest length).
+    LINK_GEOMETRY: tuple[str, ...] = ("links", "t0", "n0", "rest_length")
+    #: Per-link parameter fields (declared by the link law, :mod:`equitissue.mechanics.law`).
+    LINK_PARAMETERS: tuple[str, ...] = LINK_PARAMETERS
+    #: Every array field, in the order they are stored.
+    FIELDS: tuple[str, ...] = (*PARTICLE_FIELDS, *LINK_GEOMETRY, *LINK_PARAMETERS)
+    #: What a link's stiffness matrix depends on besides the particle state.
+    MECHANICAL_LINK_FIELDS: tuple[str, ...] = (*LINK_GEOMETRY, *STIFFNESSES)
 
     def __init__(
         self,
@@ -266,6 +297,67 @@ class Tissue:
         """
         return np.bincount(self.links.ravel(), minlength=self.n_particles)
 
+    # ---------------------------------------------------------- serialisation
+    def to_arrays(self, prefix: str = "tissue/") -> dict[str, np.ndarray]:
+        """Every field as named arrays, plus the metadata as a JSON string array.
+
+        The one serialisation of a tissue: the save format
+        (:func:`equitissue.io.save`), checkpoints and plastic runs all store
+        these arrays bit for bit.
+
+        Parameters
+        ----------
+        prefix : str, default "tissue/"
+            Prepended to every key (``prefix + field``, ``prefix + "meta"``).
+
+        Returns
+        -------
+        dict of ndarray
+            The arrays of :attr:`FIELDS` (not copied) and ``meta``: a 0-d
+            string array holding ``normal_rule`` and ``link_defaults`` as JSON.
+        """
+        out = {prefix + k: getattr(self, k) for k in self.FIELDS}
+        out[prefix + "meta"] = np.array(json.dumps({"normal_rule": self.normal_rule,
+                                                    "link_defaults": self.link_defaults}))
+        return out
+
+    @classmethod
+    def from_arrays(cls, arrays, prefix: str = "tissue/", *, validate: bool = True) -> Tissue:
+        """The tissue :meth:`to_arrays` wrote (bit for bit).
+
+        Parameters
+        ----------
+        arrays : mapping of str to ndarray
+            E.g. an open ``.npz`` archive; other keys are ignored.
+        prefix : str, default "tissue/"
+            As given to :meth:`to_arrays`.
+        validate : bool, default True
+            Check every field (:meth:`validate`). Only skip it for arrays this
+            process wrote itself.
+
+        Returns
+        -------
+        Tissue
+
+        Raises
+        ------
+        InvalidTissueError
+            A field is missing (naming it) or invalid (naming it and the
+            first bad particle or link index).
+        """
+        missing = [k for k in cls.FIELDS if prefix + k not in arrays]
+        if missing:
+            raise InvalidTissueError(missing[0], "is missing from the stored arrays")
+        new = object.__new__(cls)
+        for k in cls.FIELDS:
+            new.__dict__[k] = np.array(arrays[prefix + k])
+        meta = json.loads(str(arrays[prefix + "meta"])) if prefix + "meta" in arrays else {}
+        new.normal_rule = meta.get("normal_rule", "sheet")
+        new.link_defaults = {k: None for k in LINK_PARAMETERS} | dict(meta.get("link_defaults", {}))
+        if validate:
+            new.validate()
+        return new
+
     # ---------------------------------------------------------------- copies
     def copy(self) -> Tissue:
         """A deep copy (all arrays copied).
@@ -346,7 +438,7 @@ class Tissue:
             within ``pairs``), or bad parameters.
         """
         new = _as_links(pairs, self.n_particles)
-        keys = _link_keys(np.concatenate([self.links, new]), self.n_particles)
+        keys = pair_keys(np.concatenate([self.links, new]), self.n_particles)
         dup = _duplicate(keys)
         if dup is not None:
             raise InvalidTissueError(
@@ -354,7 +446,7 @@ class Tissue:
             )
         _check_lengths(self.positions, new)
         params = {}
-        for name, value in zip(_LINK_PARAMETERS, (k1, k2, k3, f_star), strict=True):
+        for name, value in zip(LINK_PARAMETERS, (k1, k2, k3, f_star), strict=True):
             if value is None:
                 value = self.link_defaults[name]
             if value is None:
@@ -399,7 +491,7 @@ class Tissue:
             raise InvalidTissueError("indices", f"link {idx[i]} given twice", i)
         keep = np.ones(self.n_links, dtype=bool)
         keep[idx] = False
-        for name in ("links", "t0", "n0", "rest_length", *_LINK_PARAMETERS):
+        for name in (*self.LINK_GEOMETRY, *self.LINK_PARAMETERS):
             setattr(self, name, getattr(self, name)[keep])
 
     def validate(self) -> None:
@@ -424,7 +516,7 @@ class Tissue:
         _as_unit("t0", self.t0, L)
         _as_unit("n0", self.n0, L)
         _per_link("rest_length", self.rest_length, L)
-        for name in _LINK_PARAMETERS:
+        for name in LINK_PARAMETERS:
             _per_link(name, getattr(self, name), L, positive=name == "f_star")
 
 
@@ -439,7 +531,7 @@ def _check_rotations(rot: np.ndarray) -> None:
 
 
 def _check_unique(links: np.ndarray, n_particles: int) -> None:
-    dup = _duplicate(_link_keys(links, n_particles))
+    dup = _duplicate(pair_keys(links, n_particles))
     if dup is not None:
         raise InvalidTissueError("links", f"pair {links[dup].tolist()} appears twice", dup)
 

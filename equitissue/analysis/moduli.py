@@ -51,6 +51,7 @@ import numpy as np
 
 from .. import scenes
 from ..loads import Loads
+from ..mechanics.law import STIFFNESSES
 from ..mechanics.terms import link_terms
 from ..solvers import dofs
 from ..solvers.assembly import POSITION, ROTATION, DofLayout
@@ -76,7 +77,7 @@ __all__ = [
 #: Upper end of the paper's fitting range ``0 < F/F0 <= 3.2`` (after eq ``uniax``).
 FIT_MAX_LOAD = 3.2
 #: Stiffness parameters the energy is linear in (eqs ``Mbend``, ``Mtorque``, ``Fpara``).
-PARAMETERS = ("k1", "k2", "k3")
+PARAMETERS = STIFFNESSES
 
 Scene = Callable[[object, float], Loads]
 

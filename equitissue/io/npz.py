@@ -2,11 +2,14 @@
 
 Format (``FORMAT_VERSION = 1``): one uncompressed ``.npz`` archive holding
 
-* ``tissue/<field>`` for every public Tissue field (``positions``,
+* ``tissue/<field>`` for every field of ``Tissue.FIELDS`` (``positions``,
   ``orientations``, ``links``, ``t0``, ``n0``, ``rest_length``, ``k1``, ``k2``,
-  ``k3``, ``f_star``), float64/int64 exactly as in memory;
-* ``loads/<field>`` (``forces``, ``torques``, ``anchor_stiffness``,
-  ``anchor_points``, ``free_translation``, ``free_rotation``) if loads were given;
+  ``k3``, ``f_star``), float64/int64 exactly as in memory, and ``tissue/meta``
+  (``normal_rule``, ``link_defaults``): :meth:`Tissue.to_arrays`, the one
+  serialisation that checkpoints and plastic runs use too;
+* ``loads/<field>`` for ``Loads.FIELDS`` (``forces``, ``torques``,
+  ``anchor_stiffness``, ``anchor_points``, ``free_translation``,
+  ``free_rotation``) if loads were given (:meth:`Loads.to_arrays`);
 * ``meta``: a JSON string with ``format``, ``equitissue`` (library version),
   ``normal_rule``, ``link_defaults``, and the caller's ``params``, ``seed`` and
   an equilibrium summary (converged, reason, residual, iterations) if given.
@@ -33,8 +36,6 @@ from ..tissue import Tissue
 __all__ = ["FORMAT_VERSION", "load", "save"]
 
 FORMAT_VERSION = 1
-_TISSUE = ("positions", "orientations", "links", "t0", "n0", "rest_length", "k1", "k2", "k3", "f_star")
-_LOADS = ("forces", "torques", "anchor_stiffness", "anchor_points", "free_translation", "free_rotation")
 
 
 def save(path, tissue: Tissue, *, loads: Loads | None = None, result=None, params: dict | None = None,
@@ -75,9 +76,9 @@ def save(path, tissue: Tissue, *, loads: Loads | None = None, result=None, param
     from .. import __version__
 
     path = Path(path)
-    arrays = {f"tissue/{k}": getattr(tissue, k) for k in _TISSUE}
+    arrays = tissue.to_arrays("tissue/")
     if loads is not None:
-        arrays.update({f"loads/{k}": getattr(loads, k) for k in _LOADS})
+        arrays.update(loads.to_arrays("loads/"))
     meta = {"format": FORMAT_VERSION, "equitissue": __version__, "normal_rule": tissue.normal_rule,
             "link_defaults": tissue.link_defaults, "params": params or {}, "seed": seed}
     if result is not None:
@@ -124,22 +125,17 @@ def load(path) -> dict:
     try:
         with np.load(path, allow_pickle=False) as data:
             files = set(data.files)
-            if "meta" not in files or not all(f"tissue/{k}" in files for k in _TISSUE):
+            if "meta" not in files or not all(f"tissue/{k}" in files for k in Tissue.FIELDS):
                 raise EquitissueError(f"{path}: not an equitissue file (missing fields)")
             meta = json.loads(str(data["meta"]))
-            fields = {k: data[f"tissue/{k}"] for k in _TISSUE}
-            load_fields = {k: data[f"loads/{k}"] for k in _LOADS} if f"loads/{_LOADS[0]}" in files else None
+            arrays = {k: data[k] for k in files}
     except (zipfile.BadZipFile, OSError, ValueError, EOFError, KeyError) as exc:
         raise EquitissueError(f"{path}: corrupt or truncated file ({exc})") from None
     if meta.get("format") != FORMAT_VERSION:
         raise EquitissueError(f"{path}: format {meta.get('format')!r}, this library reads {FORMAT_VERSION}")
-    tissue = Tissue(fields["positions"], fields["links"], orientations=fields["orientations"], t0=fields["t0"],
-                    n0=fields["n0"], rest_length=fields["rest_length"], k1=fields["k1"], k2=fields["k2"],
-                    k3=fields["k3"], f_star=fields["f_star"], normal_rule=meta.get("normal_rule", "sheet"))
-    tissue.link_defaults = dict(meta.get("link_defaults", tissue.link_defaults))
-    loads = None
-    if load_fields is not None:
-        loads = Loads(tissue, forces=load_fields["forces"], torques=load_fields["torques"],
-                      anchor_stiffness=load_fields["anchor_stiffness"], anchor_points=load_fields["anchor_points"],
-                      free_translation=load_fields["free_translation"], free_rotation=load_fields["free_rotation"])
+    if "tissue/meta" not in arrays:  # files written before Tissue.to_arrays kept this in the file's meta
+        arrays["tissue/meta"] = np.array(json.dumps({k: meta[k] for k in ("normal_rule", "link_defaults")
+                                                     if k in meta}))
+    tissue = Tissue.from_arrays(arrays, "tissue/")
+    loads = Loads.from_arrays(tissue, arrays, "loads/") if "loads/forces" in arrays else None
     return {"tissue": tissue, "loads": loads, "meta": meta}

@@ -20,6 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .law import TERMS
+
 __all__ = ["LinkTerms", "link_terms", "project_psd"]
 
 
@@ -60,28 +62,27 @@ def link_terms(tissue, *, planar: bool, twist: bool = True, order: int = 2) -> L
         Use the planar kernels (unknowns x, y, theta_z); the caller guarantees
         the state is planar (:func:`equitissue.newton.is_planar`).
     twist : bool
-        Include the twist term (ignored when ``planar``).
+        Include the optional terms (twist; :func:`~equitissue.mechanics.law.optional_terms_needed`);
+        ignored for terms constant in the plane when ``planar``.
     order : {0, 1, 2}
         0: energy only (line search); 1: energy and gradient; 2: all three.
     """
-    from .kernels import planar as planar_kernels
-    from .kernels import spatial as spatial_kernels
+    from . import kernels
 
     suffix = ("e", "eg", "egh")[order]
     if planar:
         d, tA, tB = _planar_vectors(tissue)
-        K = planar_kernels
-        stretch = getattr(K, f"stretch_{suffix}")(d, tissue.rest_length, tissue.k3)
-        bend = getattr(K, f"bend_{suffix}")(d, tA, tB, tissue.k1)
-        parts = [(bend, slice(0, 4)), (stretch, slice(0, 2))]
+        vectors, K = {"d": d, "tA": tA, "tB": tB}, kernels.planar
     else:
         d, tA, tB, nA, nB = tissue.link_vectors()
-        K = spatial_kernels
-        stretch = getattr(K, f"stretch_{suffix}")(d, tissue.rest_length, tissue.k3)
-        bend = getattr(K, f"bend_{suffix}")(d, tA, tB, tissue.k1)
-        parts = [(bend, slice(0, 9)), (stretch, slice(0, 3))]
-        if twist:
-            parts.append((getattr(K, f"twist_{suffix}")(nA, nB, tissue.k2), slice(3, 9)))
+        vectors, K = {"d": d, "tA": tA, "tB": tB, "nA": nA, "nB": nB}, kernels.spatial
+    parts = []
+    for term in TERMS:
+        where = term.planar if planar else term.spatial
+        if where is None or (term.optional and not twist):
+            continue
+        args = [vectors[k] if k in vectors else getattr(tissue, k) for k in term.inputs]
+        parts.append((getattr(K, f"{term.name}_{suffix}")(*args, getattr(tissue, term.parameter)), where))
     if order == 0:
         return LinkTerms(sum(p for p, _ in parts), None, None)
     energy = sum(p[0] for p, _ in parts)

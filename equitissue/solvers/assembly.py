@@ -15,6 +15,8 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
+from ..tissue import pair_keys
+
 __all__ = ["DofLayout", "POSITION", "ROTATION"]
 
 #: Components of a particle block that are translations / rotations, and
@@ -103,11 +105,10 @@ class DofLayout:
             self.slot = None
         else:
             if self._pattern_keys is None:
-                pl = self.pattern_links
-                keys = np.minimum(pl[:, 0], pl[:, 1]) * n + np.maximum(pl[:, 0], pl[:, 1])
+                keys = pair_keys(self.pattern_links, n)
                 self._pattern_order = np.argsort(keys)
                 self._pattern_keys = keys[self._pattern_order]
-            keys = np.minimum(links[:, 0], links[:, 1]) * n + np.maximum(links[:, 0], links[:, 1])
+            keys = pair_keys(links, n)
             at = np.searchsorted(self._pattern_keys, keys).clip(0, len(self._pattern_keys) - 1)
             missing = self._pattern_keys[at] != keys if len(keys) else np.zeros(0, bool)
             if missing.any():

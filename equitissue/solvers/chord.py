@@ -30,13 +30,15 @@ import numpy as np
 import scipy.linalg
 import scipy.sparse as sp
 
+from ..mechanics.law import STIFFNESSES
 from ..mechanics.terms import link_terms
+from ..tissue import Tissue
 from .assembly import DofLayout
 
 __all__ = ["Chord", "FactorMemory"]
 
 #: Link fields a factorisation depends on (with the particle state).
-_LINK_FIELDS = ("links", "t0", "n0", "rest_length", "k1", "k2", "k3")
+_LINK_FIELDS = Tissue.MECHANICAL_LINK_FIELDS
 
 
 def _fields(tissue) -> dict[str, np.ndarray]:
@@ -53,8 +55,6 @@ class _Links:
         self.positions, self.orientations = positions, orientations
 
     def link_vectors(self):
-        from ..tissue import Tissue
-
         return Tissue.link_vectors(self)
 
 
@@ -264,7 +264,7 @@ class FactorMemory:
         j = at_old[slot]
         both = np.flatnonzero(j >= 0)
         same = np.ones(len(both), bool)
-        for name in ("k1", "k2", "k3"):
+        for name in STIFFNESSES:
             same &= self.links[name][j[both]] == getattr(tissue, name)[both]
         came = np.ones(len(slot), bool)
         came[both[same]] = False

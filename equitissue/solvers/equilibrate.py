@@ -7,6 +7,7 @@ from ..loads import Loads
 from .newton import newton
 from .relax import rk4
 from .result import Equilibrium
+from .stepping import follow
 
 __all__ = ["equilibrate", "stiffness_matrix"]
 
@@ -129,31 +130,21 @@ def _scaled(loads: Loads, s: float) -> Loads:
 
 
 def _load_stepping(tissue, loads: Loads | None, direct: Equilibrium | None, kwargs: dict) -> Equilibrium:
-    """Apply the dead loads in adaptive increments (see ``continuation``)."""
+    """Apply the dead loads in adaptive increments (see ``continuation``; :func:`.stepping.follow`)."""
     if loads is None or not (loads.forces.any() or loads.torques.any()):
         return direct if direct is not None else newton(tissue, loads, **kwargs)
-    done, step, current, steps, iterations = 0.0, 1 / 8, tissue, 0, 0
-    last = direct
-    while done < 1.0:
-        target = min(1.0, done + step)
-        last = newton(current, _scaled(loads, target), **kwargs)
-        steps += 1
-        iterations += last.iterations
-        if last.converged:
-            done, current, step = target, last.tissue, min(2 * step, 0.5)
-        else:
-            step /= 2
-            if step < 1 / 256:
-                # report the last state reached against the full loads, not the partial ones
-                reason, message = last.reason, last.message
-                last = newton(current, loads, **{**kwargs, "max_iter": 0})
-                last.reason, last.converged = reason, False
-                last.message = f"load stepping stalled at {done:.4f} of the load: {message}"
-                break
-    last.stats["load_steps"] = steps
-    last.stats["load_step_iterations"] = iterations
+    path = follow(lambda state, s: newton(state, _scaled(loads, s), **kwargs), tissue)
+    last = path.result
+    if not path.converged:
+        # report the last state reached against the full loads, not the partial ones
+        reason, message = last.reason, last.message
+        last = newton(path.state, loads, **{**kwargs, "max_iter": 0})
+        last.reason, last.converged = reason, False
+        last.message = f"load stepping stalled at {path.reached:.4f} of the load: {message}"
+    last.stats["load_steps"] = path.steps
+    last.stats["load_step_iterations"] = path.iterations
     if last.converged:
-        last.message += f" (after load stepping in {steps} increments)"
+        last.message += f" (after load stepping in {path.steps} increments)"
     return last
 
 
@@ -190,6 +181,7 @@ def stiffness_matrix(tissue, loads: Loads | None = None, *, planar: bool | None 
     """
     import numpy as np
 
+    from ..mechanics.law import optional_terms_needed
     from ..mechanics.terms import link_terms
     from . import dofs
     from .assembly import DofLayout
@@ -198,7 +190,7 @@ def stiffness_matrix(tissue, loads: Loads | None = None, *, planar: bool | None 
     use_planar = dofs.is_planar(tissue, loads) if planar is None else planar
     free = dofs.free_unknowns(loads, tissue.n_particles, use_planar)
     layout = DofLayout(tissue.n_particles, tissue.links, use_planar, free, triangle)
-    terms = link_terms(tissue, planar=use_planar, twist=bool(np.any(tissue.k2 > 0)), order=2)
+    terms = link_terms(tissue, planar=use_planar, twist=optional_terms_needed(tissue), order=2)
     diag = None
     if loads.has_anchors:
         diag = np.zeros(free.shape)

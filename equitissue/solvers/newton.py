@@ -27,6 +27,7 @@ import numpy as np
 from ..errors import EquitissueError
 from ..loads import Loads
 from ..mechanics.geometry import expmap
+from ..mechanics.law import optional_terms_needed
 from ..mechanics.paper_form import forces as paper_forces
 from ..mechanics.terms import link_terms, project_psd
 from . import dofs
@@ -168,7 +169,7 @@ class _Problem:
         self.pos = POSITION[self.b]
         self.rot = ROTATION[self.b]
         self.p = len(self.pos)
-        self.twist = (not planar) and bool(np.any(tissue.k2 > 0))
+        self.twist = (not planar) and optional_terms_needed(tissue)
         self.workspace = workspace
         self._floor, self._floor_origin, self._floor_base = None, None, None
         with clock("setup"):
