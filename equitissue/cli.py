@@ -55,6 +55,12 @@ def _non_negative(text: str) -> float:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``equitissue`` argument parser (subcommands run, info, study, bench, derive, resume).
+
+    Returns
+    -------
+    argparse.ArgumentParser
+    """
     parser = _Parser(prog="equitissue", description="Cell-resolved tissue mechanics (Czirok & Isai model).")
     parser.add_argument("--quiet", action="store_true",
                         help="no progress bars (there are none either when stderr is not a terminal)")
@@ -108,7 +114,7 @@ def _scene_loads(scene: str, sheet, load: float):
     raise BadInput(f"unknown scene {scene!r}")
 
 
-def cmd_run(args) -> int:
+def _cmd_run(args) -> int:
     import equitissue as et
     from equitissue import io
 
@@ -204,7 +210,7 @@ def _report_plastic(args, run) -> int:
     return EXIT_OK
 
 
-def cmd_script(folder: str, prefix: str, args) -> int:
+def _cmd_script(folder: str, prefix: str, args) -> int:
     root = _source_tree()
     candidates = [root / folder / f"{args.name}.py", root / folder / f"{prefix}{args.name}.py"]
     script = next((c for c in candidates if c.exists()), None)
@@ -217,7 +223,7 @@ def cmd_script(folder: str, prefix: str, args) -> int:
     return EXIT_OK
 
 
-def cmd_derive(args) -> int:
+def _cmd_derive(args) -> int:
     root = _source_tree()
     sys.path.insert(0, str(root))
     sys.argv = ["derivations", *(["--check"] if args.check else [])]
@@ -228,7 +234,7 @@ def cmd_derive(args) -> int:
     return EXIT_OK
 
 
-def cmd_info(args) -> int:
+def _cmd_info(args) -> int:
     import scipy
 
     import equitissue as et
@@ -256,7 +262,7 @@ def cmd_info(args) -> int:
     return EXIT_OK
 
 
-def cmd_resume(args) -> int:
+def _cmd_resume(args) -> int:
     if not args.checkpoint.exists():
         raise BadInput(f"{args.checkpoint}: no such file")
     from equitissue.plasticity import Plasticity
@@ -272,6 +278,19 @@ def cmd_resume(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the command line.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Arguments after the program name; default ``sys.argv[1:]``.
+
+    Returns
+    -------
+    int
+        Exit code: 0 success, 1 not converged (or a plastic run stopped
+        early), 2 bad input.
+    """
     from equitissue.errors import EquitissueError
 
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
@@ -279,9 +298,9 @@ def main(argv: list[str] | None = None) -> int:
         args = build_parser().parse_args(argv)
         if args.quiet:  # silences every progress bar, also in studies and benchmarks run from here
             os.environ["EQUITISSUE_QUIET"] = "1"
-        handler = {"run": cmd_run, "info": cmd_info, "derive": cmd_derive, "resume": cmd_resume,
-                   "study": lambda a: cmd_script("studies", "fig", a),
-                   "bench": lambda a: cmd_script("studies", "bench_", a)}[args.command]
+        handler = {"run": _cmd_run, "info": _cmd_info, "derive": _cmd_derive, "resume": _cmd_resume,
+                   "study": lambda a: _cmd_script("studies", "fig", a),
+                   "bench": lambda a: _cmd_script("studies", "bench_", a)}[args.command]
         return handler(args)
     except BadInput as exc:
         print(f"error: {exc}", file=sys.stderr)

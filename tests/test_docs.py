@@ -10,8 +10,7 @@ import pydoc
 import equitissue
 
 #: Modules still to be brought under the rule (their public helpers lack sections).
-PENDING = {"equitissue.cli", "equitissue.mechanics.terms", "equitissue.solvers.dofs", "equitissue.solvers.linsolve",
-           "equitissue.solvers.relax"}
+PENDING: set[str] = set()
 MODULES = ["equitissue"] + sorted(
     m.name for m in pkgutil.walk_packages(equitissue.__path__, "equitissue.")
     if ".kernels" not in m.name and m.name != "equitissue.__main__" and m.name not in PENDING

@@ -11,7 +11,7 @@ from conftest import random_state
 import equitissue as et
 from equitissue.mechanics.terms import link_terms
 from equitissue.solvers.assembly import DofLayout
-from equitissue.solvers.chord import FactorMemory
+from equitissue.solvers.factor_memory import FactorMemory
 from equitissue.solvers.linsolve import make_solver
 from equitissue.solvers.newton import Workspace
 

@@ -100,7 +100,20 @@ def link_terms(tissue, *, planar: bool, twist: bool = True, order: int = 2) -> L
 def project_psd(H: np.ndarray, floor: float = 0.0) -> np.ndarray:
     """Project each symmetric local Hessian onto the positive semidefinite cone
     (negative eigenvalues replaced by ``floor``): the guaranteed-descent
-    fallback of the Newton solver where links are compressed or buckle."""
+    fallback of the Newton solver where links are compressed or buckle.
+
+    Parameters
+    ----------
+    H : ndarray (L, m, m)
+        Symmetric local link Hessians.
+    floor : float, default 0
+        Value that replaces negative eigenvalues.
+
+    Returns
+    -------
+    ndarray (L, m, m)
+        The projected Hessians (``H`` itself if none had a negative eigenvalue).
+    """
     w, V = np.linalg.eigh(H)
     if (w >= floor).all():
         return H

@@ -35,7 +35,19 @@ _PLANAR_TOL = 1e-12
 
 
 def is_planar(tissue, loads) -> bool:
-    """True if the scene stays in the z = 0 plane (see module docstring)."""
+    """True if the scene stays in the z = 0 plane (see module docstring).
+
+    Parameters
+    ----------
+    tissue : Tissue
+        Positions, orientations and link frames are checked.
+    loads : Loads or None
+        Forces must be in-plane, torques about z, anchors in the plane.
+
+    Returns
+    -------
+    bool
+    """
     if tissue.n_particles == 0:
         return False
     if np.abs(tissue.positions[:, 2]).max() > _PLANAR_TOL:
@@ -60,7 +72,21 @@ def is_planar(tissue, loads) -> bool:
 
 
 def free_unknowns(loads, n_particles: int, planar: bool) -> np.ndarray:
-    """Boolean (N, b) mask of unknowns allowed by the constraints."""
+    """Boolean (N, b) mask of unknowns allowed by the constraints.
+
+    Parameters
+    ----------
+    loads : Loads or None
+        Their ``free_translation`` / ``free_rotation`` masks (None: all free).
+    n_particles : int
+        N.
+    planar : bool
+        Block ``(x, y, theta_z)`` (b = 3) or all six (b = 6).
+
+    Returns
+    -------
+    ndarray (N, b) of bool
+    """
     b = 3 if planar else 6
     free = np.ones((n_particles, b), dtype=bool)
     if loads is not None:
@@ -75,6 +101,19 @@ def rigid_modes(positions: np.ndarray, planar: bool, center: np.ndarray | None =
 
     Translations along each axis, and rotations about each axis through
     ``center`` (displacement ``omega x (r - c)``, rotation ``omega``).
+
+    Parameters
+    ----------
+    positions : ndarray (N, 3)
+        Particle positions.
+    planar : bool
+        Blocks ``(x, y, theta_z)`` with modes x, y, theta_z (k = 3), or six.
+    center : ndarray (3,), optional
+        Rotation centre; default the centroid.
+
+    Returns
+    -------
+    ndarray (N, b, k)
     """
     n = len(positions)
     c = positions.mean(axis=0) if center is None else center
@@ -113,6 +152,17 @@ class SoftRotation:
 
 def zero_mode_pins(tissue, loads, planar: bool, free: np.ndarray) -> tuple[np.ndarray, list[SoftRotation]]:
     """Unknowns to pin so that the stiffness matrix has no rigid-body zero modes.
+
+    Parameters
+    ----------
+    tissue : Tissue
+        The state (links decide the connected components).
+    loads : Loads or None
+        Forces, torques, anchors and constraints.
+    planar : bool
+        Planar unknowns.
+    free : ndarray (N, b) of bool
+        Unknowns allowed by the constraints (:func:`free_unknowns`).
 
     Returns
     -------
@@ -195,6 +245,20 @@ def rotation_stiffness(positions: np.ndarray, forces: np.ndarray, axes: np.ndarr
     centroid is ``w^T S w`` with ``S = sum (F.r) I - sym(r F^T)``; returns
     ``axes^T S axes``. With the internal gradient in place of ``F`` it is the
     stiffness the internal stresses give the same rotations.
+
+    Parameters
+    ----------
+    positions : ndarray (N, 3)
+        Particle positions.
+    forces : ndarray (N, 3)
+        Forces ``F_i`` (``F0``).
+    axes : ndarray (3, k)
+        Orthonormal rotation axes.
+
+    Returns
+    -------
+    ndarray (k, k)
+        Stiffness in ``F0 d0`` per rad^2.
     """
     r = positions - positions.mean(axis=0)
     C = np.einsum("ni,nj->ij", r, forces)

@@ -1,25 +1,36 @@
-"""Linear solvers for the Newton step, behind one small interface.
+"""Linear solvers for the Newton step: a declared protocol and a registry.
 
-Each backend is an object with one job (in the spirit of scikit-sparse's
-``Factor`` and pyamg's multilevel solvers):
+A backend is a small object with one job (in the spirit of scikit-sparse's
+``Factor`` and pyamg's multilevel solvers); :class:`LinearSolver` declares
+what the Newton solver uses:
 
-``factor(K, shift=0.0)``
+``name``, ``triangle`` (``"lower"`` or ``"full"``: which part of the
+symmetric matrix it reads), ``direct`` (a factorisation that chord steps
+may reuse), ``analyses`` (symbolic analyses so far);
+``factor(K, shift=0.0, pattern=None)``
     Prepare to solve with ``K + shift I`` (numeric factorisation or AMG
-    set-up); raise :class:`FactorizationError` if ``K`` is not positive
-    definite or singular.
+    set-up; ``pattern`` identifies the sparsity pattern, so that symbolic
+    work can be kept while it is the same object); raise
+    :class:`FactorizationError` if ``K`` is not positive definite or singular.
 ``solve(rhs, rtol)``
     Return ``x`` with ``(K + shift I) x = rhs``.
+Optional: ``set_rigid_modes(V)`` (near-null-space vectors for iterative
+solvers) and ``report() -> dict`` (counters for ``result.stats``).
 
-Backends: :class:`Cholmod` (supernodal CHOLMOD via scikit-sparse; the
+Built in: :class:`Cholmod` (supernodal CHOLMOD via scikit-sparse; the
 symbolic analysis is kept while the sparsity pattern is unchanged),
 :class:`AMG` (pyamg smoothed aggregation with rigid-body near-null-space
 vectors, as a CG preconditioner) and :class:`SuperLU` (scipy; the fallback
-when scikit-sparse is not installed).
+when scikit-sparse is not installed). :func:`register` adds a backend under
+a new name; ``equilibrate(..., linear_solver=name)`` then uses it.
 """
 
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 import scipy.sparse as sp
@@ -31,10 +42,12 @@ __all__ = [
     "AMG",
     "Cholmod",
     "FactorizationError",
+    "LinearSolver",
     "SuperLU",
     "available_solvers",
     "choose_solver",
     "make_solver",
+    "register",
 ]
 
 log = logging.getLogger(__name__)
@@ -57,6 +70,45 @@ AUTO_SUPERLU_LIMIT = 200_000
 
 class FactorizationError(EquitissueError):
     """The matrix is not positive definite, or singular, for this backend."""
+
+
+@runtime_checkable
+class LinearSolver(Protocol):
+    """What the Newton solver needs of a linear-solver backend (module docstring)."""
+
+    name: str
+    triangle: str
+    direct: bool
+    analyses: int
+
+    def factor(self, K: sp.csc_matrix, shift: float = 0.0, pattern: object = None) -> None:
+        """Prepare to solve with ``K + shift I``; raise :class:`FactorizationError` on failure.
+
+        Parameters
+        ----------
+        K : scipy.sparse.csc_matrix
+            The stiffness matrix on the free unknowns (the ``triangle`` part is read).
+        shift : float
+            Diagonal shift (Levenberg-Marquardt damping), units of ``K``.
+        pattern : object, optional
+            Identifies the sparsity pattern: the same object, the same pattern.
+        """
+
+    def solve(self, rhs: np.ndarray, rtol: float = 0.0) -> np.ndarray:
+        """``x`` with ``(K + shift I) x = rhs`` (``rtol``: relative tolerance of iterative solvers).
+
+        Parameters
+        ----------
+        rhs : ndarray (n,) or (n, k)
+            Right-hand side(s).
+        rtol : float
+            Relative residual tolerance (ignored by direct solvers).
+
+        Returns
+        -------
+        ndarray
+            The solution, shaped like ``rhs``.
+        """
 
 
 def _shifted(K: sp.spmatrix, shift: float) -> sp.spmatrix:
@@ -82,6 +134,22 @@ class Cholmod:
         self.analyses = 0
 
     def factor(self, K: sp.csc_matrix, shift: float = 0.0, pattern: object = None) -> None:
+        """Numeric Cholesky factorisation of ``K + shift I`` (symbolic analysis kept per ``pattern``).
+
+        Parameters
+        ----------
+        K : scipy.sparse.csc_matrix
+            Lower triangle of the stiffness matrix.
+        shift : float
+            Diagonal shift, units of ``K``.
+        pattern : object, optional
+            The layout the matrix was assembled on (keeps the analysis).
+
+        Raises
+        ------
+        FactorizationError
+            ``K + shift I`` is not positive definite.
+        """
         if self._factor is None or pattern is None or pattern is not self._pattern:
             self._factor = _cholmod.analyze(K, mode="supernodal")
             self._pattern = pattern
@@ -92,6 +160,20 @@ class Cholmod:
             raise FactorizationError(f"CHOLMOD: not positive definite ({exc})") from None
 
     def solve(self, rhs: np.ndarray, rtol: float = 0.0) -> np.ndarray:
+        """Forward and back substitution with the factor.
+
+        Parameters
+        ----------
+        rhs : ndarray (n,) or (n, k)
+            Right-hand side(s).
+        rtol : float
+            Ignored (direct solve).
+
+        Returns
+        -------
+        ndarray
+            The solution.
+        """
         return self._factor(rhs)
 
 
@@ -108,6 +190,22 @@ class SuperLU:
         self.analyses = 0
 
     def factor(self, K: sp.csc_matrix, shift: float = 0.0, pattern: object = None) -> None:
+        """LU factorisation of ``K + shift I`` (symmetric mode, minimum-degree ordering).
+
+        Parameters
+        ----------
+        K : scipy.sparse.csc_matrix
+            The whole stiffness matrix.
+        shift : float
+            Diagonal shift, units of ``K``.
+        pattern : object, optional
+            Unused (SuperLU redoes its analysis every time).
+
+        Raises
+        ------
+        FactorizationError
+            The matrix is singular.
+        """
         try:
             self._lu = spla.splu(_shifted(K, shift), permc_spec="MMD_AT_PLUS_A",
                                  diag_pivot_thresh=0.1, options={"SymmetricMode": True})
@@ -116,6 +214,25 @@ class SuperLU:
         self.analyses += 1
 
     def solve(self, rhs: np.ndarray, rtol: float = 0.0) -> np.ndarray:
+        """Solve with the LU factors.
+
+        Parameters
+        ----------
+        rhs : ndarray (n,) or (n, k)
+            Right-hand side(s).
+        rtol : float
+            Ignored (direct solve).
+
+        Returns
+        -------
+        ndarray
+            The solution.
+
+        Raises
+        ------
+        FactorizationError
+            The solution is not finite (singular matrix).
+        """
         x = self._lu.solve(rhs)
         if not np.all(np.isfinite(x)):
             raise FactorizationError("SuperLU: solution is not finite (singular matrix)")
@@ -164,7 +281,43 @@ class AMG:
         self.analyses += 1
         self._stale = False
 
+    def set_rigid_modes(self, V: np.ndarray) -> None:
+        """Near-null-space vectors for the aggregation (the rigid-body modes).
+
+        Parameters
+        ----------
+        V : ndarray (n, k)
+            Rigid-body modes on the free unknowns.
+        """
+        self.near_null_space = V
+
+    def report(self) -> dict:
+        """Counters for ``result.stats``: the CG iterations of every solve.
+
+        Returns
+        -------
+        dict
+            ``{"cg_iterations": [...]}``.
+        """
+        return {"cg_iterations": list(self.cg_iterations)}
+
     def factor(self, K: sp.csc_matrix, shift: float = 0.0, pattern: object = None) -> None:
+        """Set up (or reuse) the AMG hierarchy for ``K + shift I``.
+
+        Parameters
+        ----------
+        K : scipy.sparse.csc_matrix
+            The whole stiffness matrix.
+        shift : float
+            Diagonal shift, units of ``K``.
+        pattern : object, optional
+            The layout (the hierarchy is reused while it is the same).
+
+        Raises
+        ------
+        FactorizationError
+            A non-positive diagonal entry (not positive definite).
+        """
         A = _shifted(K, shift).tocsr()
         if A.diagonal().min() <= 0:
             raise FactorizationError("AMG: non-positive diagonal (matrix not positive definite)")
@@ -174,6 +327,25 @@ class AMG:
             self._pattern = pattern
 
     def solve(self, rhs: np.ndarray, rtol: float = 1e-10) -> np.ndarray:
+        """Preconditioned CG to relative residual ``rtol`` (one hierarchy rebuild on failure).
+
+        Parameters
+        ----------
+        rhs : ndarray (n,)
+            Right-hand side.
+        rtol : float
+            Relative residual asked for.
+
+        Returns
+        -------
+        ndarray (n,)
+            The solution.
+
+        Raises
+        ------
+        FactorizationError
+            CG did not reach ``max(10 rtol, 1e-8)`` (the matrix may be indefinite).
+        """
         for attempt in range(2):
             count = [0]
 
@@ -196,13 +368,56 @@ class AMG:
         )
 
 
-_BACKENDS = {"cholmod": Cholmod, "amg": AMG, "superlu": SuperLU}
+@dataclass(frozen=True)
+class _Backend:
+    factory: Callable[[], LinearSolver]
+    available: Callable[[], str | None]
+
+
+_REGISTRY: dict[str, _Backend] = {}
+
+
+def register(name: str, factory: Callable[[], LinearSolver], *,
+             available: Callable[[], str | None] | None = None, replace: bool = False) -> None:
+    """Make a linear-solver backend available as ``linear_solver=name``.
+
+    Parameters
+    ----------
+    name : str
+        The name users pass to :func:`equitissue.equilibrate`.
+    factory : callable
+        ``factory() -> LinearSolver``: a new backend object (one per workspace).
+    available : callable, optional
+        ``available() -> None`` if usable, else the reason it is not (shown by
+        ``equitissue info``); default always usable.
+    replace : bool, default False
+        Allow replacing an existing backend of that name.
+
+    Raises
+    ------
+    ValueError
+        ``name`` is ``"auto"`` or already registered (without ``replace``).
+    """
+    if name == "auto" or (name in _REGISTRY and not replace):
+        raise ValueError(f"linear solver {name!r} is reserved or already registered")
+    _REGISTRY[name] = _Backend(factory, available or (lambda: None))
+
+
+register("cholmod", Cholmod,
+         available=lambda: None if _cholmod is not None else f"scikit-sparse not importable: {_CHOLMOD_ERROR}")
+register("amg", AMG)
+register("superlu", SuperLU)
 
 
 def available_solvers() -> dict[str, str | None]:
-    """Map backend name -> None if usable, else the reason it is not."""
-    return {"cholmod": None if _cholmod is not None else f"scikit-sparse not importable: {_CHOLMOD_ERROR}",
-            "amg": None, "superlu": None}
+    """Every registered backend and whether it is usable.
+
+    Returns
+    -------
+    dict
+        ``name -> None`` if usable, else the reason it is not.
+    """
+    return {name: backend.available() for name, backend in _REGISTRY.items()}
 
 
 def choose_solver(n_unknowns: int) -> str:
@@ -211,16 +426,46 @@ def choose_solver(n_unknowns: int) -> str:
     CHOLMOD when installed and ``n_unknowns <= AUTO_DIRECT_LIMIT`` (the
     factor fits in memory on a 24 GB machine), AMG beyond; without CHOLMOD,
     SuperLU up to ``AUTO_SUPERLU_LIMIT`` and AMG beyond.
+
+    Parameters
+    ----------
+    n_unknowns : int
+        Free unknowns of the system.
+
+    Returns
+    -------
+    str
+        A registered backend name.
     """
     if _cholmod is not None:
         return "cholmod" if n_unknowns <= AUTO_DIRECT_LIMIT else "amg"
     return "superlu" if n_unknowns <= AUTO_SUPERLU_LIMIT else "amg"
 
 
-def make_solver(name: str, n_unknowns: int):
-    """Instantiate a backend by name (``"auto"``, ``"cholmod"``, ``"amg"``, ``"superlu"``)."""
+def make_solver(name: str, n_unknowns: int) -> LinearSolver:
+    """A new backend object by name.
+
+    Parameters
+    ----------
+    name : str
+        ``"auto"`` (:func:`choose_solver`) or a registered name.
+    n_unknowns : int
+        Free unknowns (for ``"auto"``).
+
+    Returns
+    -------
+    LinearSolver
+
+    Raises
+    ------
+    ValueError
+        Unknown name (the message lists the registered ones).
+    EquitissueError
+        The backend is registered but not usable here (says why).
+    """
     if name == "auto":
         name = choose_solver(n_unknowns)
-    if name not in _BACKENDS:
-        raise ValueError(f"linear_solver must be 'auto', 'cholmod', 'amg' or 'superlu', not {name!r}")
-    return _BACKENDS[name]()
+    if name not in _REGISTRY:
+        known = ", ".join(repr(k) for k in ("auto", *_REGISTRY))
+        raise ValueError(f"linear_solver must be one of {known}, not {name!r}")
+    return _REGISTRY[name].factory()

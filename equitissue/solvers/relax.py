@@ -18,7 +18,7 @@ from ..loads import Loads
 from ..mechanics.geometry import expmap
 from ..mechanics.paper_form import energy as total_energy
 from ..mechanics.paper_form import forces
-from .result import Equilibrium, Reason
+from .result import Equilibrium, Reason, Stop, StopRule, equilibrium
 
 __all__ = ["rk4", "stable_step"]
 
@@ -30,6 +30,20 @@ def stable_step(tissue, loads: Loads | None = None, safety: float = 0.9) -> floa
     per-link stiffness bounds (stretch ``k3``, bending ``k1`` through the
     ``1/d`` lever arms, twist ``k2``) and anchors ``k0``; RK4's real
     stability interval is ``h lambda < 2.785``.
+
+    Parameters
+    ----------
+    tissue : Tissue
+        The state (link lengths, stiffnesses).
+    loads : Loads, optional
+        Anchors add their ``k0``.
+    safety : float, default 0.9
+        Fraction of the stability limit.
+
+    Returns
+    -------
+    float
+        Time step in model time units.
     """
     d = np.maximum(tissue.link_lengths(), 1e-12)
     inv = 1.0 / d
@@ -81,26 +95,15 @@ def rk4(
         work.orientations = expmap(phi) @ R0
         return forces(work, loads)
 
-    reason, message = Reason.DIVERGED_MAX_STEPS, f"reached max_steps = {max_steps}"
+    stop_rule = StopRule(tol, max_steps, "max_steps", Reason.DIVERGED_MAX_STEPS, max_time, callback, t_start)
     step = 0
     F, M = rates(work.positions.copy(), work.orientations.copy(), np.zeros((tissue.n_particles, 3)))
     for step in range(max_steps + 1):
         res = _residual(F, M)
         if step % record_every == 0:
             history.append(res)
-        if not np.isfinite(res):
-            reason, message = Reason.DIVERGED_NAN, f"residual became NaN/inf at step {step} (dt = {h:.3g})"
-            break
-        if res <= tol:
-            reason, message = Reason.CONVERGED_RESIDUAL, f"residual {res:.3e} <= tol {tol:.1e}"
-            break
-        if step == max_steps:
-            break
-        if max_time is not None and time.perf_counter() - t_start > max_time:
-            reason, message = Reason.DIVERGED_MAX_TIME, f"exceeded max_time = {max_time} s"
-            break
-        if callback is not None and callback(step, res, work):
-            reason, message = Reason.DIVERGED_USER, "callback requested stop"
+        stop = stop_rule(step, res, work)
+        if stop is not None:
             break
         P, R0 = work.positions.copy(), work.orientations.copy()
         zero = np.zeros_like(P)
@@ -112,30 +115,10 @@ def rk4(
                      h / 6 * (k1M + 2 * k2M + 2 * k3M + k4M))
     if history and history[-1] != res:
         history.append(res)
-    F_net, M_net = forces(work, loads, constrained=False)
-    return Equilibrium(
-        tissue=_final(tissue, work),
-        converged=reason.converged,
-        reason=reason,
-        message=message,
-        iterations=step,
-        residual=res,
-        history=np.array(history),
-        dofs=int(loads.free_translation.sum() + loads.free_rotation.sum()),
-        reactions=loads.anchor_forces(work.positions) - F_net * ~loads.free_translation,
-        reaction_torques=-M_net * ~loads.free_rotation,
-        energy=total_energy(work, loads),
-        wall_time=time.perf_counter() - t_start,
-        timings={"forces": time.perf_counter() - t_start},
-        method="rk4",
-        linear_solver=None,
-        planar=False,
-        stats={"dt": h, "steps": step},
-    )
-
-
-def _final(tissue, work):
-    out = tissue.copy()
-    out.positions = work.positions.copy()
-    out.orientations = work.orientations.copy()
-    return out
+    reason, message = stop
+    if reason is Reason.DIVERGED_NAN:
+        message += f" at step {step} (dt = {h:.3g})"
+    return equilibrium(tissue, work, loads, Stop(reason, message, step, history, tol), dict(
+        dofs=int(loads.free_translation.sum() + loads.free_rotation.sum()), energy=total_energy(work, loads),
+        timings={"forces": time.perf_counter() - t_start}, method="rk4", linear_solver=None, planar=False,
+        stats={"dt": h, "steps": step}, started=t_start))

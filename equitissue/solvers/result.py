@@ -8,11 +8,12 @@ residual. An unconverged result is never an equilibrium.
 from __future__ import annotations
 
 import enum
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Equilibrium", "Reason"]
+__all__ = ["Equilibrium", "Reason", "Stop", "StopRule", "equilibrium"]
 
 
 class Reason(enum.Enum):
@@ -130,3 +131,141 @@ class Equilibrium:
             f"{self.iterations} {'iterations' if self.method == 'newton' else 'steps'}, "
             f"residual {self.residual:.2e}, {self.dofs} unknowns, {self.wall_time:.3f} s"
         )
+
+
+@dataclass
+class Stop:
+    """How a solver's iteration ended (input to :func:`equilibrium`).
+
+    Attributes
+    ----------
+    reason : Reason
+        Why it stopped.
+    message : str
+        One sentence.
+    iterations : int
+        Newton iterations (RK4: time steps).
+    history : list of float
+        Residual per iteration (RK4: per ``record_every`` steps).
+    tol : float
+        The tolerance the residual was tested against.
+    """
+
+    reason: Reason
+    message: str
+    iterations: int
+    history: list
+    tol: float
+
+
+@dataclass
+class StopRule:
+    """The stop tests shared by Newton and RK4, in order: NaN, ``tol``,
+    iteration limit, callback, wall time.
+
+    Attributes
+    ----------
+    tol : float
+        Residual tolerance (``F0``; torques ``F0 d0``).
+    limit : int
+        Iteration (or step) limit.
+    limit_name : str
+        Its option name for the message (``max_iter``, ``max_steps``).
+    limit_reason : Reason
+        Reason reported when it is reached.
+    max_time : float or None
+        Wall-clock limit in seconds.
+    callback : callable or None
+        ``callback(iteration, residual, tissue) -> bool``; True stops.
+    started : float
+        ``time.perf_counter()`` at the start of the solve.
+    """
+
+    tol: float
+    limit: int
+    limit_name: str
+    limit_reason: Reason
+    max_time: float | None
+    callback: object
+    started: float
+
+    def __call__(self, iteration: int, residual: float, tissue) -> tuple[Reason, str] | None:
+        """The reason to stop now, or None to go on.
+
+        Parameters
+        ----------
+        iteration : int
+            The iteration about to be taken (0 first).
+        residual : float
+            Residual of the current state (``F0``).
+        tissue : Tissue
+            The current state (passed to the callback).
+
+        Returns
+        -------
+        tuple of (Reason, str) or None
+            Reason and message, or None.
+        """
+        if not np.isfinite(residual):
+            return Reason.DIVERGED_NAN, "residual is NaN or infinite"
+        if residual <= self.tol:
+            return Reason.CONVERGED_RESIDUAL, f"residual {residual:.3e} <= tol {self.tol:.1e}"
+        if iteration == self.limit:
+            return self.limit_reason, f"reached {self.limit_name} = {self.limit}"
+        if self.callback is not None and self.callback(iteration, residual, tissue):
+            return Reason.DIVERGED_USER, "callback requested stop"
+        if self.max_time is not None and time.perf_counter() - self.started > self.max_time:
+            return Reason.DIVERGED_MAX_TIME, f"exceeded max_time = {self.max_time} s"
+        return None
+
+
+def equilibrium(start, work, loads, stop: Stop, info: dict) -> Equilibrium:
+    """The result of a solve, built the same way for every method.
+
+    The residual is recomputed at the final state with the hand-written
+    paper-form forces (:func:`equitissue.forces`, eqs ``MA``, ``MB``,
+    ``Fpara``, ``torq_balance``) after the constraints; a solver that
+    believed it converged but fails that check is reported as
+    ``DIVERGED_STAGNATION``. Reactions are what the constraints and anchors
+    (eq ``fix1``) exert.
+
+    Parameters
+    ----------
+    start : Tissue
+        The caller's tissue (not modified; the result holds a copy).
+    work : Tissue
+        The final state.
+    loads : Loads
+        The loads solved for.
+    stop : Stop
+        How the iteration ended.
+    info : dict
+        The remaining :class:`Equilibrium` fields: ``dofs``, ``energy``,
+        ``timings``, ``method``, ``linear_solver``, ``planar``, ``stats``,
+        ``started`` (``time.perf_counter()`` at the start).
+
+    Returns
+    -------
+    Equilibrium
+    """
+    from ..mechanics.paper_form import forces as paper_forces
+
+    F_net, M_net = paper_forces(work, loads, constrained=False)
+    F_c = F_net * loads.free_translation
+    M_c = M_net * loads.free_rotation
+    residual = float(max(np.linalg.norm(F_c, axis=1).max(initial=0.0),
+                         np.linalg.norm(M_c, axis=1).max(initial=0.0)))
+    reason, message = stop.reason, stop.message
+    if reason.converged and not residual <= stop.tol:
+        reason = Reason.DIVERGED_STAGNATION
+        message = f"solver residual {stop.history[-1]:.3e} met tol but the paper-form residual is {residual:.3e}"
+    final = start.copy()
+    final.positions = work.positions.copy()
+    final.orientations = work.orientations.copy()
+    info = dict(info)
+    started = info.pop("started")
+    return Equilibrium(
+        tissue=final, converged=reason.converged, reason=reason, message=message, iterations=stop.iterations,
+        residual=residual, history=np.array(stop.history),
+        reactions=loads.anchor_forces(work.positions) - F_net * ~loads.free_translation,
+        reaction_torques=-M_net * ~loads.free_rotation, wall_time=time.perf_counter() - started, **info)
