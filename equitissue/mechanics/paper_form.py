@@ -3,7 +3,7 @@
 This module is the independent reference: it implements eqs ``Mbend``,
 ``Mtorque``, ``MA``, ``MB``, ``Fpara`` and the torque balance
 ``torq_balance`` directly, in the coordinate-free form
-``F_A = k3 (d - ell) u - u x (M_A + M_B) / d`` (``design.md``), without the
+``F_A = k3 (d - ell) u - u x (M_A + M_B) / d`` (``docs/design.md``), without the
 generated kernels. The RK4 reference relaxer and the tests use it.
 """
 
@@ -128,7 +128,7 @@ def link_energies(tissue) -> np.ndarray:
 
 
 def energy(tissue, loads=None) -> float:
-    """Total potential energy ``Pi`` (``design.md``).
+    """Total potential energy ``Pi`` (``docs/design.md``).
 
     The sum of the link energies (:func:`link_energies`), the anchor springs
     (eq ``fix1``) and the potential ``-sum_i F_ext_i . r_i`` of dead forces.

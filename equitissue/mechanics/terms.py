@@ -1,6 +1,6 @@
 """Per-link energy, gradient and Hessian, composed from the generated kernels.
 
-The link energy of ``design.md`` (its gradient is minus the paper's forces,
+The link energy of ``docs/design.md`` (its gradient is minus the paper's forces,
 eqs ``MA``, ``MB``, ``Fpara``, ``torq_balance``) is the sum of three small
 terms, each a generated kernel (:mod:`equitissue.kernels`):
 

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 from ..errors import ConvergenceError
 from ..loads import Loads
+from . import dofs
 from .newton import newton
 from .relax import rk4
 from .result import Equilibrium
 from .stepping import follow
+from .threads import for_unknowns, limited
 
 __all__ = ["equilibrate", "stiffness_matrix"]
 
@@ -24,6 +26,7 @@ def equilibrate(
     raise_on_failure: bool = False,
     continuation: bool | str = "auto",
     validate: bool = True,
+    threads: int | str | None = "auto",
     **options,
 ) -> Equilibrium:
     """Find the mechanical equilibrium of ``tissue`` under ``loads``.
@@ -31,7 +34,7 @@ def equilibrate(
     Equilibrium means ``F_i = 0`` and ``M_i = 0`` for every particle after
     the constraints (paper section "Mechanical equilibrium", eqs ``relaxF``,
     ``relaxM``); it is a stationary point of the energy ``Pi`` of
-    ``design.md``.
+    ``docs/design.md``.
 
     Parameters
     ----------
@@ -68,6 +71,12 @@ def equilibrate(
         Check ``tissue`` (:meth:`Tissue.validate`) first. Callers that
         built and edited the tissue through its own methods (the plasticity
         layer) may skip it; the loads are always checked.
+    threads : int, "auto" or None
+        BLAS/OpenMP threads during the solve (:mod:`equitissue.solvers.threads`):
+        ``"auto"`` (default) one thread below
+        ``threads.SINGLE_THREAD_BELOW`` unknowns, where waking a second one
+        costs more than it saves (measured, ``studies/BENCHMARKS.md``), the
+        process's setting above; an int: that many; None: leave the setting.
     **options
         Newton: ``planar`` (None = detect, False = force the 6N solve),
         ``hessian`` ("exact" or "projected"), ``max_rotation`` (rad per
@@ -99,6 +108,17 @@ def equilibrate(
         tissue.validate()
     if loads is not None:
         loads.check(tissue)
+    planar_guess = dofs.is_planar(tissue, loads) if options.get("planar") is None else options["planar"]
+    unknowns = tissue.n_particles * (3 if planar_guess else 6)
+    with limited(for_unknowns(unknowns, threads)):
+        result = _solve(tissue, loads, method, tol, linear_solver, max_iter, callback, continuation, options)
+    if raise_on_failure and not result.converged:
+        raise ConvergenceError(f"{method} did not converge: {result.message}", result)
+    return result
+
+
+def _solve(tissue, loads, method, tol, linear_solver, max_iter, callback, continuation, options) -> Equilibrium:
+    """The chosen method, with load stepping for Newton (see :func:`equilibrate`)."""
     if method == "newton":
         kwargs = dict(tol=tol, linear_solver=linear_solver, max_iter=max_iter, callback=callback, **options)
         result = None
@@ -110,8 +130,6 @@ def equilibrate(
         result = rk4(tissue, loads, tol=tol, callback=callback, **options)
     else:
         raise ValueError(f"method must be 'newton' or 'rk4', not {method!r}")
-    if raise_on_failure and not result.converged:
-        raise ConvergenceError(f"{method} did not converge: {result.message}", result)
     return result
 
 

@@ -10,7 +10,7 @@ the Woodbury identity,
     y = K_f^-1 r,   W = K_f^-1 E,
 
 (``E``: unit columns of the unknowns the changed links touch; ``D``: the
-change of their link Hessians, design.md eq. (H)), costs one multi-column
+change of their link Hessians, docs/design.md, eq. (H)), costs one multi-column
 triangular solve instead of a numeric factorisation. It is a chord
 (modified Newton) step: :func:`equitissue.newton.newton` takes it only
 while it contracts the residual quickly and refactorises otherwise, so the
@@ -69,7 +69,7 @@ class Chord:
     The correction is ``U C U^T`` with one block per changed link: ``U``'s
     columns map the link's local variables ``(d, theta_A, theta_B)`` to the
     free unknowns of its two particles (``d = r_B - r_A``), ``C`` is the
-    change of its local Hessian (design.md eq. (H)); Woodbury:
+    change of its local Hessian (docs/design.md, eq. (H)); Woodbury:
     ``(K_f + U C U^T)^-1 r = y - W (I + C U^T W)^-1 C U^T y``, ``y = K_f^-1 r``,
     ``W = K_f^-1 U``.
 

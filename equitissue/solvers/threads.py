@@ -19,9 +19,14 @@ from __future__ import annotations
 from collections.abc import Iterator
 from contextlib import contextmanager
 
-from threadpoolctl import threadpool_info, threadpool_limits
+import numpy as np
+from threadpoolctl import ThreadpoolController, threadpool_info
 
-__all__ = ["limited", "platform"]
+__all__ = ["SINGLE_THREAD_BELOW", "for_unknowns", "limited", "platform"]
+
+#: Below this many unknowns a second thread costs more than it saves
+#: (measured by ``studies/bench_threads.py``; ``studies/BENCHMARKS.md``).
+SINGLE_THREAD_BELOW = 50_000
 
 
 @contextmanager
@@ -43,8 +48,50 @@ def limited(threads: int | None) -> Iterator[None]:
         return
     if int(threads) < 1:
         raise ValueError(f"threads must be >= 1 or None, not {threads!r}")
-    with threadpool_limits(limits=int(threads)):
+    with _controller().limit(limits=int(threads)):
         yield
+
+
+_CONTROLLER: list[ThreadpoolController] = []
+
+
+def _controller() -> ThreadpoolController:
+    """The pools of the process, found once (0.5 ms) and kept: every library
+    that matters (numpy's, scipy's and CHOLMOD's OpenBLAS, libgomp) is loaded
+    when :mod:`equitissue` is imported."""
+    if not _CONTROLLER:
+        _CONTROLLER.append(ThreadpoolController())
+    return _CONTROLLER[0]
+
+
+def for_unknowns(n_unknowns: int, threads: int | str | None = "auto") -> int | None:
+    """The thread limit a solve of ``n_unknowns`` runs under.
+
+    Parameters
+    ----------
+    n_unknowns : int
+        Unknowns of the linear systems (3 or 6 per particle).
+    threads : int, "auto" or None
+        ``"auto"``: 1 below :data:`SINGLE_THREAD_BELOW` unknowns, else the
+        process's setting; an int: that many; None: the process's setting.
+
+    Returns
+    -------
+    int or None
+        For :func:`limited`.
+
+    Raises
+    ------
+    ValueError
+        ``threads`` is neither "auto", None nor an int >= 1.
+    """
+    if threads == "auto":
+        return 1 if n_unknowns < SINGLE_THREAD_BELOW else None
+    if threads is None:
+        return None
+    if isinstance(threads, bool) or not isinstance(threads, int | np.integer) or threads < 1:
+        raise ValueError(f"threads must be 'auto', None or an int >= 1, not {threads!r}")
+    return int(threads)
 
 
 def platform() -> list[dict]:
