@@ -1,21 +1,28 @@
-"""Measurements on equilibria: elastic moduli of the paper's Figs. 2-4
-(:mod:`.moduli`) and calibration of the microscopic parameters from tissue
-data (:mod:`.calibrate`)."""
+"""Measurements on equilibria, split by job.
+
+* :mod:`.sensitivity`: exact derivatives of equilibria with respect to the
+  stiffnesses, ``dx/dk = -K^-1 d(grad Pi)/dk``, and the linear response
+  ``K^-1 f`` (the linear algebra the moduli's derivatives and calibration use);
+* :mod:`.moduli`: the measurement protocols of the paper's Figs. 2-4
+  (uniaxial tension, in-plane shear, plate bending), their load
+  continuation and fits;
+* :mod:`.calibrate`: microscopic parameters ``k1``, ``k2``, ``k3`` from
+  measured tissue properties.
+"""
 
 from .calibrate import Calibration, CalibrationError, calibrate
 from .moduli import (
     FIT_MAX_LOAD,
-    PARAMETERS,
     bending_modulus,
     continuation,
     cubic_profile,
     effective_thickness,
-    equilibrium_sensitivity,
     linear_fit,
     load_steps,
     shear_modulus,
     uniaxial_moduli,
 )
+from .sensitivity import PARAMETERS, equilibrium_sensitivity, linear_response, sensitivity_series
 
 __all__ = [
     "FIT_MAX_LOAD",
@@ -29,7 +36,9 @@ __all__ = [
     "effective_thickness",
     "equilibrium_sensitivity",
     "linear_fit",
+    "linear_response",
     "load_steps",
+    "sensitivity_series",
     "shear_modulus",
     "uniaxial_moduli",
 ]

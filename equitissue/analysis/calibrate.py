@@ -5,8 +5,9 @@ from tissue thickness, macroscopic elastic modulus ..."), made a tool: given
 any subset of the 2D Young's modulus ``E2D``, the 2D Poisson's ratio
 ``nu2D`` and the thickness ``w``, find ``k1``, ``k2``, ``k3`` that reproduce
 them on a sheet, by Newton's method on the exact sensitivities of the
-equilibria (:func:`equitissue.analysis.equilibrium_sensitivity`), not finite
-differences of whole solves.
+equilibria (:func:`equitissue.analysis.sensitivity.equilibrium_sensitivity`,
+through the moduli's ``sensitivities=``), not finite differences of whole
+solves.
 
 Structure used (paper section "Elastic parameters"): forces scale with
 ``k3`` (loads in units of ``F0 = k3 d0``), so ``E2D / k3``, ``nu2D`` and
@@ -43,7 +44,7 @@ import numpy as np
 
 from ..build import random_sheet
 from ..errors import EquitissueError
-from . import moduli as analysis
+from . import moduli
 
 __all__ = ["Calibration", "CalibrationError", "calibrate"]
 
@@ -146,7 +147,7 @@ class _Point:
 
     @property
     def thickness(self) -> float:
-        return analysis.effective_thickness(self.EI, self.E2D, self.width)
+        return moduli.effective_thickness(self.EI, self.E2D, self.width)
 
 
 def _evaluate(sheet, r1: float, r2: float, need_bending: bool, free: tuple) -> _Point:
@@ -154,11 +155,11 @@ def _evaluate(sheet, r1: float, r2: float, need_bending: bool, free: tuple) -> _
     t.k1 = np.full(t.n_links, r1)
     t.k2 = np.full(t.n_links, r2)
     t.k3 = np.ones(t.n_links)
-    u = analysis.uniaxial_moduli(t, sensitivities=("k1",) if "k1" in free else ())
+    u = moduli.uniaxial_moduli(t, sensitivities=("k1",) if "k1" in free else ())
     d = {k: v for k, v in u.items() if k.startswith("d")}
     EI, width = None, 0.0
     if need_bending:
-        b = analysis.bending_modulus(t, sensitivities=free)
+        b = moduli.bending_modulus(t, sensitivities=free)
         EI, width = b["EI"], b["width"]
         d.update({k: v for k, v in b.items() if k.startswith("dEI")})
     return _Point(u["E2D"], u["nu2D"], EI, width, d)

@@ -36,10 +36,11 @@ tissue, so the same particles are followed through the continuation.
   and ``E = E2D / w``), the paper's ``w = 2 L sqrt(F / (E2D z))`` when
   ``ell = W_s = L``.
 
-Exact sensitivities: the energy is linear in ``k1``, ``k2``, ``k3`` link by
-link, so ``d(grad Pi)/dk`` is the gradient with unit stiffness in that term
-and zero in the others, and ``dx/dk = -K^-1 d(grad Pi)/dk`` with ``K`` the
-Hessian at the equilibrium (:func:`equilibrium_sensitivity`).
+Exact derivatives of every modulus with respect to ``k1``, ``k2``, ``k3``
+(``sensitivities=...``) come from the derivatives of the equilibria,
+``dx/dk = -K^-1 d(grad Pi)/dk`` (:mod:`equitissue.analysis.sensitivity`),
+pushed through the gauges and the linear fits (which are linear in the
+measured deformations).
 """
 
 from __future__ import annotations
@@ -51,23 +52,20 @@ import numpy as np
 
 from .. import scenes
 from ..loads import Loads
-from ..mechanics.law import STIFFNESSES
-from ..mechanics.terms import link_terms
 from ..solvers import dofs
-from ..solvers.assembly import POSITION, ROTATION, DofLayout
-from ..solvers.equilibrate import equilibrate, stiffness_matrix
-from ..solvers.linsolve import FactorizationError, make_solver
+from ..solvers.equilibrate import equilibrate
 from ..solvers.newton import Workspace
 from ..solvers.result import Equilibrium
+from .sensitivity import PARAMETERS, equilibrium_sensitivity, linear_response, sensitivity_series  # noqa: F401
+
+# PARAMETERS and equilibrium_sensitivity are importable from here as before the split (module .sensitivity).
 
 __all__ = [
     "FIT_MAX_LOAD",
-    "PARAMETERS",
     "bending_modulus",
     "continuation",
     "cubic_profile",
     "effective_thickness",
-    "equilibrium_sensitivity",
     "linear_fit",
     "load_steps",
     "shear_modulus",
@@ -76,8 +74,6 @@ __all__ = [
 
 #: Upper end of the paper's fitting range ``0 < F/F0 <= 3.2`` (after eq ``uniax``).
 FIT_MAX_LOAD = 3.2
-#: Stiffness parameters the energy is linear in (eqs ``Mbend``, ``Mtorque``, ``Fpara``).
-PARAMETERS = STIFFNESSES
 
 Scene = Callable[[object, float], Loads]
 
@@ -195,118 +191,6 @@ def _band(tissue, axis: int, lo_frac: float, hi_frac: float, subset: np.ndarray 
 
 def _gap(positions: np.ndarray, low: np.ndarray, high: np.ndarray, axis: int) -> float:
     return float(positions[high, axis].mean() - positions[low, axis].mean())
-
-
-# --------------------------------------------------------------------------
-# Sensitivities
-# --------------------------------------------------------------------------
-def _unit_gradient(tissue, layout: DofLayout, parameter: str, planar: bool) -> np.ndarray:
-    """``d(grad Pi)/dk`` per particle block (N, b) for a uniform change of ``parameter``."""
-    unit = tissue.copy()
-    for name in PARAMETERS:
-        setattr(unit, name, np.full(tissue.n_links, 1.0 if name == parameter else 0.0))
-    terms = link_terms(unit, planar=planar, twist=parameter == "k2", order=1)
-    return layout.gradient(terms.g)
-
-
-def _solve_pinned(K, rhs: np.ndarray, pinned: np.ndarray) -> np.ndarray:
-    """Solve ``K x = rhs`` with the unknowns ``pinned`` held at 0 (removes zero modes)."""
-    keep = np.ones(K.shape[0], bool)
-    keep[pinned] = False
-    Kr = K[keep][:, keep].tocsc()
-    x = np.zeros_like(rhs)
-    try:
-        solver = make_solver("auto", int(keep.sum()))
-        solver.factor(Kr)
-    except FactorizationError:
-        solver = make_solver("superlu", int(keep.sum()))
-        solver.factor(Kr)
-    x[keep] = solver.solve(rhs[keep])
-    return x
-
-
-def equilibrium_sensitivity(tissue, loads: Loads | None = None,
-                            parameters: Sequence[str] = PARAMETERS) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """Exact derivatives of an equilibrium with respect to uniform ``k1``, ``k2``, ``k3``.
-
-    At an equilibrium ``grad Pi(x; k) = 0``; differentiating,
-    ``K dx/dk = -d(grad Pi)/dk`` with ``K`` the Hessian
-    (:func:`equitissue.stiffness_matrix`). The energy ``E_l`` is linear in
-    ``k1``, ``k2``, ``k3`` (eqs ``Mbend``, ``Mtorque``, ``Fpara``), so the
-    right-hand side is the gradient of the link energies with that stiffness
-    set to 1 on every link and the others to 0; the loads do not depend on
-    ``k``. Rigid-body zero modes of a free sample (``K`` singular along
-    them) are removed by pinning the unknowns the Newton solver pins
-    (:func:`equitissue.dofs.zero_mode_pins`): the right-hand side is a sum of
-    self-equilibrated link forces (no net force or torque, eq
-    ``torq_balance``), so it is orthogonal to those modes and the pinned
-    solution is the exact one up to a rigid motion, which no modulus here
-    depends on. The full system is checked after the solve.
-
-    Parameters
-    ----------
-    tissue : Tissue
-        A converged equilibrium (``Equilibrium.tissue``).
-    loads : Loads
-        The loads it is in equilibrium with.
-    parameters : sequence of {"k1", "k2", "k3"}
-        Which stiffnesses to differentiate by (default all three).
-
-    Returns
-    -------
-    dict
-        ``{name: (dr, dtheta)}``, each (N, 3): derivatives of positions and
-        of the (infinitesimal, spatial) rotations. In a planar scene ``k2``
-        has no effect (twist drops out) and its derivatives are zero. Units:
-        cell sizes (radians for ``dtheta``) per unit of the stiffness
-        (``k1``, ``k2`` in ``k3 d0^2``, ``k3`` force per length).
-
-    Raises
-    ------
-    ValueError
-        A name in ``parameters`` is not one of ``k1``, ``k2``, ``k3``.
-    FactorizationError
-        The pinned solve does not satisfy the full system (right-hand side not
-        orthogonal to the zero modes: ``tissue`` is not an equilibrium).
-    NoEquilibriumError
-        The loads admit no equilibrium (net force on a free body).
-    """
-    loads = Loads(tissue) if loads is None else loads
-    K, free = stiffness_matrix(tissue, loads)
-    planar = free.shape[1] == 3
-    b = free.shape[1]
-    p = len(POSITION[b])
-    layout = DofLayout(tissue.n_particles, tissue.links, planar, free)
-    pins, _ = dofs.zero_mode_pins(tissue, loads, planar, free)
-    pinned = layout.index[np.flatnonzero(pins.ravel())]
-    out = {}
-    for name in parameters:
-        if name not in PARAMETERS:
-            raise ValueError(f"parameter must be one of {PARAMETERS}, not {name!r}")
-        rhs = -layout.restrict(_unit_gradient(tissue, layout, name, planar))
-        x = _solve_pinned(K, rhs, pinned)
-        scale = max(float(np.abs(rhs).max()), 1e-300)
-        if float(np.abs(K @ x - rhs).max()) > 1e-6 * scale:
-            raise FactorizationError(f"sensitivity to {name}: the pinned solve does not satisfy the full system "
-                                     "(right-hand side not orthogonal to the zero modes)")
-        blocks = layout.expand(x)
-        dr = np.zeros((tissue.n_particles, 3))
-        dth = np.zeros((tissue.n_particles, 3))
-        dr[:, POSITION[b]] = blocks[:, :p]
-        dth[:, ROTATION[b]] = blocks[:, p:]
-        out[name] = (dr, dth)
-    return out
-
-
-def _sensitivity_of(equilibria: Sequence[Equilibrium], loads: Sequence[Loads], parameters: Sequence[str],
-                    measure: Callable[[np.ndarray], float]) -> dict[str, np.ndarray]:
-    """d(measure)/dk at each load step, ``measure`` linear in the positions."""
-    out = {name: np.zeros(len(equilibria)) for name in parameters}
-    for j, (eq, ld) in enumerate(zip(equilibria, loads, strict=True)):
-        sens = equilibrium_sensitivity(eq.tissue, ld, parameters)
-        for name in parameters:
-            out[name][j] = measure(sens[name][0])
-    return out
 
 
 # --------------------------------------------------------------------------
@@ -444,9 +328,9 @@ def uniaxial_moduli(tissue, forces: Sequence[float] | None = None, *, equilibria
                planar=bool(equilibria[0].planar), dofs=int(equilibria[0].dofs))
     if sensitivities:
         loads = [scenes.uniaxial(tissue, float(F), fraction) for F in f]
-        dL = _sensitivity_of(equilibria, loads, sensitivities,
+        dL = sensitivity_series(equilibria, loads, sensitivities,
                              lambda dr: _gap(dr, gauge.low, gauge.high, 0) / ref[0])
-        dW = _sensitivity_of(equilibria, loads, sensitivities,
+        dW = sensitivity_series(equilibria, loads, sensitivities,
                              lambda dr: -_gap(dr, gauge.bottom, gauge.top, 1) / ref[1])
         for name in sensitivities:
             da, db = float(wts @ dL[name]), float(wts @ dW[name])
@@ -587,7 +471,7 @@ def shear_modulus(tissue, forces: Sequence[float] | None = None, *, equilibria: 
                iterations=int(sum(eq.iterations for eq in equilibria)))
     if sensitivities:
         loads = [scenes.shear(tissue, float(F), fraction) for F in f]
-        dg = _sensitivity_of(equilibria, loads, sensitivities, lambda dr: gauge.shears(dr, ref)[0])
+        dg = sensitivity_series(equilibria, loads, sensitivities, lambda dr: gauge.shears(dr, ref)[0])
         for name in sensitivities:
             out[f"dG2D_d{name}"] = -float(wts @ dg[name]) / c**2
     return out
@@ -637,14 +521,10 @@ def cubic_profile(s: np.ndarray, z: np.ndarray) -> dict:
 
 def _stress_free_compliance(tissue, loads: Loads, high: np.ndarray) -> float:
     """Mean z of the loaded stripe per unit load from the stress-free stiffness (linear response)."""
-    K, free = stiffness_matrix(tissue, loads)
-    if free.shape[1] != 6:
+    if dofs.is_planar(tissue, loads):
         raise ValueError("plate bending must be solved in 3D")
-    layout = DofLayout(tissue.n_particles, tissue.links, False, free)
-    rhs = np.zeros((tissue.n_particles, 6))
-    rhs[:, :3] = loads.forces
-    x = _solve_pinned(K, layout.restrict(rhs), np.zeros(0, np.int64))
-    return float(layout.expand(x)[high, 2].mean()) / float(loads.forces[:, 2].sum())
+    dr, _ = linear_response(tissue, loads)
+    return float(dr[high, 2].mean()) / float(loads.forces[:, 2].sum())
 
 
 def bending_modulus(tissue, forces: Sequence[float] | None = None, *, deflection: float = 0.01,
@@ -720,7 +600,7 @@ def bending_modulus(tissue, forces: Sequence[float] | None = None, *, deflection
                **profile)
     if sensitivities:
         loads = [scenes.plate_bending(tissue, float(F), fraction) for F in f]
-        dz = _sensitivity_of(eqs, loads, sensitivities, lambda dr: float(dr[high, 2].mean()))
+        dz = sensitivity_series(eqs, loads, sensitivities, lambda dr: float(dr[high, 2].mean()))
         for name in sensitivities:
             out[f"dEI_d{name}"] = -lever**3 / (3 * c**2) * float(wts @ dz[name])
     return out

@@ -149,7 +149,7 @@ def _load_stepping(tissue, loads: Loads | None, direct: Equilibrium | None, kwar
 
 
 def stiffness_matrix(tissue, loads: Loads | None = None, *, planar: bool | None = None,
-                     triangle: str = "full"):
+                     triangle: str = "full", return_layout: bool = False):
     """The Hessian of ``Pi`` at the current state, assembled (CSC).
 
     Unknowns per particle: ``(x, y, theta_z)`` when planar (detected if
@@ -170,6 +170,9 @@ def stiffness_matrix(tissue, loads: Loads | None = None, *, planar: bool | None 
     triangle : {"full", "lower"}, default "full"
         Assemble the whole symmetric matrix or only its lower triangle
         (CHOLMOD reads only the lower triangle).
+    return_layout : bool, default False
+        Also return the :class:`~equitissue.solvers.assembly.DofLayout` the
+        matrix was assembled with (maps particle blocks to unknowns).
 
     Returns
     -------
@@ -178,6 +181,8 @@ def stiffness_matrix(tissue, loads: Loads | None = None, *, planar: bool | None 
         the translation block, ``F0 d0`` per radian in the rotation block.
     free : ndarray (N, b) of bool
         Which unknowns the rows and columns correspond to.
+    layout : DofLayout
+        Only with ``return_layout=True``.
     """
     import numpy as np
 
@@ -195,4 +200,5 @@ def stiffness_matrix(tissue, loads: Loads | None = None, *, planar: bool | None 
     if loads.has_anchors:
         diag = np.zeros(free.shape)
         diag[:, : 2 if use_planar else 3] = loads.anchor_stiffness[:, None]
-    return layout.matrix(terms.H, diag), free
+    K = layout.matrix(terms.H, diag)
+    return (K, free, layout) if return_layout else (K, free)
