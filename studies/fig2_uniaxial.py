@@ -7,13 +7,15 @@ linear fits E2D = 1/a, nu2D = b/a (see :mod:`equitissue.analysis` for how L
 and W are measured). Also checks that k2 does not change the planar result,
 also with the full 6N (3D) solve where the twist terms are present.
 
-Run: ``python studies/fig2_uniaxial.py [--quick] [--scheduler ADDR] [--workers N] [--out results/]``
-Writes ``<out>/fig2_uniaxial{,_quick}.{jsonl,csv,png}`` and prints a table.
+Run: ``python studies/fig2_uniaxial.py [--quick] [--scheduler ADDR] [--workers N] [--out DIR]``
+Writes ``results/fig2_uniaxial/`` (``--quick``: ``results/quick/fig2_uniaxial/``):
+``runs.jsonl``, ``runs.csv``, ``summary.csv`` (the main sweep by N and k1/k3),
+``k2_check.csv`` and ``fig2_uniaxial.png`` (:mod:`common`); prints a table.
 """
 
 from __future__ import annotations
 
-import argparse
+import sys
 import time
 from pathlib import Path
 
@@ -21,7 +23,9 @@ import numpy as np
 
 import equitissue as et
 from equitissue.analysis import uniaxial_moduli
-from equitissue.sweep import run_sweep, summarise, to_csv
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import common  # noqa: E402
 
 NAME = "fig2_uniaxial"
 VALUES = ("E2D", "nu2D", "E2D_middle", "nu2D_middle", "r2_L", "r2_W", "max_strain")
@@ -79,12 +83,11 @@ def inset(ax, n: int = 400, k1: float = 0.01) -> None:
     ax.set_ylabel("")
 
 
-def figure(rows: list[dict], path: Path, check: dict) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+def figure(rows: list[dict], check: dict):
+    """Panels a (E2D) and b (nu2D) against k1/k3, with the stretched-sheet inset."""
     import matplotlib.ticker
+
+    plt = common.pyplot()
 
     fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.5))
     for n, marker in zip(sorted({r["n"] for r in rows}), "os^", strict=False):
@@ -109,8 +112,7 @@ def figure(rows: list[dict], path: Path, check: dict) -> None:
     b.set_title(f"b  Poisson's ratio; k2 changes nothing: max |dE2D| = {check['max_dE2D']:.1e}", fontsize=9)
     inset(a.inset_axes([0.03, 0.4, 0.42, 0.5]))
     fig.tight_layout()
-    fig.savefig(path, dpi=140)
-    plt.close(fig)
+    return fig
 
 
 def table(rows: list[dict]) -> str:
@@ -122,36 +124,45 @@ def table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def run(quick: bool = False, out: Path = Path("results"), scheduler=None, workers: int | None = None,
+def run(quick: bool = False, out: Path | None = None, *, scheduler=None, workers: int | None = None,
         quiet: bool = False) -> dict:
-    """Run the study; returns the records, the summary rows and the k2 check."""
-    t0 = time.perf_counter()
-    stem = NAME + ("_quick" if quick else "")
+    """Run the study (:mod:`common` outputs).
+
+    Parameters
+    ----------
+    quick : bool
+        A few N = 150 sheets (seconds) instead of the full sweep.
+    out : Path, optional
+        Output folder (default ``results/fig2_uniaxial/``, quick ``results/quick/fig2_uniaxial/``).
+    scheduler, workers, quiet
+        Sweep options (:func:`equitissue.sweep.run_sweep`).
+
+    Returns
+    -------
+    dict
+        ``records`` (main sweep), ``rows`` (summary by N, k1/k3), ``k2_check``, and
+        ``out``, ``png``, ``files``, ``wall_time``.
+    """
+    study = common.Study(NAME, quick, out)
     main_params, check_params = grid(quick)
-    records = run_sweep(task, main_params + check_params, out / f"{stem}.jsonl", scheduler=scheduler,
-                        workers=workers, quiet=quiet)
-    to_csv(records, out / f"{stem}.csv")
+    records = study.sweep(task, main_params + check_params, scheduler=scheduler, workers=workers, quiet=quiet)
     main = records[: len(main_params)]
-    rows = summarise(main, ("n", "k1"), VALUES)
+    rows = study.summary(main, ("n", "k1"), VALUES)
     check = k2_check(records[len(main_params):])
-    figure(rows, out / f"{stem}.png", check)
-    return dict(records=main, rows=rows, k2_check=check, wall_time=time.perf_counter() - t0,
-                png=out / f"{stem}.png")
+    study.table([check], "k2_check")
+    study.figure(figure(rows, check))
+    return study.result(records=main, rows=rows, k2_check=check)
 
 
 def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="a few small sheets (seconds)")
-    parser.add_argument("--scheduler", default=None, help="Dask scheduler address (default: local process pool)")
-    parser.add_argument("--workers", type=int, default=None, help="local pool size (default: all cores)")
-    parser.add_argument("--out", type=Path, default=Path("results"), help="output directory")
-    args = parser.parse_args(argv)
-    res = run(args.quick, args.out, args.scheduler, args.workers)
+    """Command line: ``--quick``, ``--out``, ``--scheduler``, ``--workers``; prints the table."""
+    args = common.parser(__doc__).parse_args(argv)
+    res = run(**common.sweep_options(args))
     print(table(res["rows"]))
     c = res["k2_check"]
     print(f"k2 check ({c['runs']} runs, {c['solved_3d']} of them 6N solves with twist, k2 in {{1e-3, 1}}): "
           f"max |dE2D| = {c['max_dE2D']:.2e}, max |dnu2D| = {c['max_dnu2D']:.2e}")
-    print(f"wrote {res['png']} ({res['wall_time']:.1f} s)")
+    common.print_done(res)
     return res
 
 

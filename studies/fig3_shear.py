@@ -10,13 +10,15 @@ stress distribution), and an exactly isotropic control, the triangular
 lattice (six-fold symmetry makes 2D linear elasticity isotropic), which shows
 how much of any deviation from G = E/2(1+nu) the test geometry itself causes.
 
-Run: ``python studies/fig3_shear.py [--quick] [--scheduler ADDR] [--workers N] [--out results/]``
-Writes ``<out>/fig3_shear{,_quick}.{jsonl,csv,png}`` and prints a table.
+Run: ``python studies/fig3_shear.py [--quick] [--scheduler ADDR] [--workers N] [--out DIR]``
+Writes ``results/fig3_shear/`` (``--quick``: ``results/quick/fig3_shear/``):
+``runs.jsonl``, ``runs.csv``, ``summary.csv`` (by sheet, N and k1/k3) and
+``fig3_shear.png`` (:mod:`common`); prints a table.
 """
 
 from __future__ import annotations
 
-import argparse
+import sys
 import time
 from pathlib import Path
 
@@ -24,7 +26,9 @@ import numpy as np
 
 import equitissue as et
 from equitissue.analysis import shear_modulus, uniaxial_moduli
-from equitissue.sweep import run_sweep, summarise, to_csv
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import common  # noqa: E402
 
 NAME = "fig3_shear"
 VALUES = ("G2D", "G2D_middle", "E2D", "nu2D", "E2D_middle", "nu2D_middle", "iso", "iso_middle", "ratio",
@@ -76,11 +80,9 @@ def inset(ax, n: int = 400, k1: float = 0.01) -> None:
     ax.set_ylabel("")
 
 
-def figure(rows: list[dict], path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+def figure(rows: list[dict]):
+    """The figure (returned, not saved)."""
+    plt = common.pyplot()
 
     fig, axes = plt.subplots(1, 2, figsize=(12, 5.2), layout="constrained")
     for ax, suffix, title in ((axes[0], "", "a  paper's measure: mean x of the loaded stripes"),
@@ -107,8 +109,7 @@ def figure(rows: list[dict], path: Path) -> None:
         ax.legend(fontsize=7, loc="lower right" if suffix == "" else "upper left")
     fig.colorbar(sc, ax=axes, label="log10 k1/k3", shrink=0.8, fraction=0.04)
     inset(axes[0].inset_axes([0.03, 0.55, 0.4, 0.42]))
-    fig.savefig(path, dpi=140)
-    plt.close(fig)
+    return fig
 
 
 def table(rows: list[dict]) -> str:
@@ -121,30 +122,40 @@ def table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def run(quick: bool = False, out: Path = Path("results"), scheduler=None, workers: int | None = None,
+def run(quick: bool = False, out: Path | None = None, *, scheduler=None, workers: int | None = None,
         quiet: bool = False) -> dict:
-    t0 = time.perf_counter()
-    stem = NAME + ("_quick" if quick else "")
-    records = run_sweep(task, grid(quick), out / f"{stem}.jsonl", scheduler=scheduler, workers=workers,
-                        quiet=quiet)
-    to_csv(records, out / f"{stem}.csv")
+    """Run the study (:mod:`common` outputs).
+
+    Parameters
+    ----------
+    quick : bool
+        A few N = 150 sheets and one lattice (seconds) instead of the full sweep.
+    out : Path, optional
+        Output folder (default ``results/fig3_shear/``, quick ``results/quick/fig3_shear/``).
+    scheduler, workers, quiet
+        Sweep options (:func:`equitissue.sweep.run_sweep`).
+
+    Returns
+    -------
+    dict
+        ``records``, ``rows`` (summary by lattice, N, k1/k3), and ``out``, ``png``, ``files``,
+        ``wall_time``.
+    """
+    study = common.Study(NAME, quick, out)
+    records = study.sweep(task, grid(quick), scheduler=scheduler, workers=workers, quiet=quiet)
     for r in records:
         r["params"].setdefault("lattice", "random")
-    rows = summarise(records, ("lattice", "n", "k1"), VALUES)
-    figure(rows, out / f"{stem}.png")
-    return dict(records=records, rows=rows, wall_time=time.perf_counter() - t0, png=out / f"{stem}.png")
+    rows = study.summary(records, ("lattice", "n", "k1"), VALUES)
+    study.figure(figure(rows))
+    return study.result(records=records, rows=rows)
 
 
 def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="a few small sheets (seconds)")
-    parser.add_argument("--scheduler", default=None, help="Dask scheduler address (default: local process pool)")
-    parser.add_argument("--workers", type=int, default=None, help="local pool size (default: all cores)")
-    parser.add_argument("--out", type=Path, default=Path("results"), help="output directory")
-    args = parser.parse_args(argv)
-    res = run(args.quick, args.out, args.scheduler, args.workers)
+    """Command line: ``--quick``, ``--out``, ``--scheduler``, ``--workers``; prints the table."""
+    args = common.parser(__doc__).parse_args(argv)
+    res = run(**common.sweep_options(args))
     print(table(res["rows"]))
-    print(f"wrote {res['png']} ({res['wall_time']:.1f} s)")
+    common.print_done(res)
     return res
 
 

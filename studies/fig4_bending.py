@@ -9,13 +9,15 @@ w = sqrt(12 EI / (E2D W)) (the paper's w = 2 L sqrt(F / (E2D z)) with L the
 lever arm and width), E2D from uniaxial tension of the same sheet. Also
 w_paper: the paper's formula with L the side length of the sample.
 
-Run: ``python studies/fig4_bending.py [--quick] [--scheduler ADDR] [--workers N] [--out results/]``
-Writes ``<out>/fig4_bending{,_quick}.{jsonl,csv,png}`` and prints a table.
+Run: ``python studies/fig4_bending.py [--quick] [--scheduler ADDR] [--workers N] [--out DIR]``
+Writes ``results/fig4_bending/`` (``--quick``: ``results/quick/fig4_bending/``):
+``runs.jsonl``, ``runs.csv``, ``summary.csv`` (by N, k1/k3 and k2/k3), ``exponents.csv`` and
+``fig4_bending.png`` (:mod:`common`); prints a table.
 """
 
 from __future__ import annotations
 
-import argparse
+import sys
 import time
 from pathlib import Path
 
@@ -23,7 +25,9 @@ import numpy as np
 
 import equitissue as et
 from equitissue.analysis import bending_modulus, effective_thickness, uniaxial_moduli
-from equitissue.sweep import run_sweep, summarise, to_csv
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import common  # noqa: E402
 
 NAME = "fig4_bending"
 VALUES = ("EI", "EI_linear", "w", "w_paper", "E2D", "nonlinearity", "r2_cubic", "r2_quadratic", "r2_clamped",
@@ -105,11 +109,9 @@ def inset(ax, n: int = 400, k1: float = 0.01, k2: float = 0.01) -> None:
     ax.set_ylabel("z (cell sizes)", fontsize=5, labelpad=1)
 
 
-def figure(rows: list[dict], path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+def figure(rows: list[dict]):
+    """The figure (returned, not saved)."""
+    plt = common.pyplot()
 
     fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.6))
     k2s = sorted({r["k2"] for r in rows})
@@ -142,8 +144,7 @@ def figure(rows: list[dict], path: Path) -> None:
     b.set_title("b  thickness of the plate with the same EI and E2D", fontsize=9)
     inset(a.inset_axes([0.62, 0.07, 0.36, 0.26]))
     fig.tight_layout()
-    fig.savefig(path, dpi=140)
-    plt.close(fig)
+    return fig
 
 
 def table(rows: list[dict]) -> str:
@@ -157,31 +158,42 @@ def table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def run(quick: bool = False, out: Path = Path("results"), scheduler=None, workers: int | None = None,
+def run(quick: bool = False, out: Path | None = None, *, scheduler=None, workers: int | None = None,
         quiet: bool = False) -> dict:
-    t0 = time.perf_counter()
-    stem = NAME + ("_quick" if quick else "")
-    records = run_sweep(task, grid(quick), out / f"{stem}.jsonl", scheduler=scheduler, workers=workers,
-                        quiet=quiet)
-    to_csv(records, out / f"{stem}.csv")
-    rows = summarise(records, ("n", "k1", "k2"), VALUES)
-    figure(rows, out / f"{stem}.png")
-    return dict(records=records, rows=rows, exponents=exponents(records, min(r["n"] for r in rows)),
-                wall_time=time.perf_counter() - t0, png=out / f"{stem}.png")
+    """Run the study (:mod:`common` outputs).
+
+    Parameters
+    ----------
+    quick : bool
+        Nine N = 150 sheets (seconds) instead of the full sweep.
+    out : Path, optional
+        Output folder (default ``results/fig4_bending/``, quick ``results/quick/fig4_bending/``).
+    scheduler, workers, quiet
+        Sweep options (:func:`equitissue.sweep.run_sweep`).
+
+    Returns
+    -------
+    dict
+        ``records``, ``rows`` (summary by N, k1/k3, k2/k3), ``exponents`` (``{regime: (mean,
+        std, seeds)}`` of d log EI / d log k1), and ``out``, ``png``, ``files``, ``wall_time``.
+    """
+    study = common.Study(NAME, quick, out)
+    records = study.sweep(task, grid(quick), scheduler=scheduler, workers=workers, quiet=quiet)
+    rows = study.summary(records, ("n", "k1", "k2"), VALUES)
+    slopes = exponents(records, min(r["n"] for r in rows))
+    study.table([dict(regime=k, mean=m, std=s, seeds=c) for k, (m, s, c) in slopes.items()], "exponents")
+    study.figure(figure(rows))
+    return study.result(records=records, rows=rows, exponents=slopes)
 
 
 def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="a few small sheets (seconds)")
-    parser.add_argument("--scheduler", default=None, help="Dask scheduler address (default: local process pool)")
-    parser.add_argument("--workers", type=int, default=None, help="local pool size (default: all cores)")
-    parser.add_argument("--out", type=Path, default=Path("results"), help="output directory")
-    args = parser.parse_args(argv)
-    res = run(args.quick, args.out, args.scheduler, args.workers)
+    """Command line: ``--quick``, ``--out``, ``--scheduler``, ``--workers``; prints the table."""
+    args = common.parser(__doc__).parse_args(argv)
+    res = run(**common.sweep_options(args))
     print(table(res["rows"]))
     for name, (m, s, cnt) in res["exponents"].items():
         print(f"d log EI / d log k1 ({name}): {m:.3f} +- {s:.3f} over {cnt} seeds")
-    print(f"wrote {res['png']} ({res['wall_time']:.1f} s)")
+    common.print_done(res)
     return res
 
 
