@@ -104,11 +104,16 @@ class Study:
         Quick run (separate default folder, :func:`output_dir`).
     out : Path, optional
         Explicit output folder.
+    subfolder : str, optional
+        Write into this subfolder of it (e.g. one per noise level).
     """
 
-    def __init__(self, name: str, quick: bool = False, out: Path | None = None) -> None:
+    def __init__(self, name: str, quick: bool = False, out: Path | None = None, subfolder: str | None = None) -> None:
         self.name, self.quick = name, quick
         self.out = output_dir(name, quick, out)
+        if subfolder:
+            self.out = self.out / subfolder
+            self.out.mkdir(parents=True, exist_ok=True)
         self.files: list[Path] = []
         self._t0 = time.perf_counter()
 

@@ -18,13 +18,14 @@ import equitissue as et  # noqa: E402
 from equitissue.io.plot import plot_tissue  # noqa: E402
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
+    """Command line: ``--n``, ``--force`` (F/F0), ``--seed``, ``--out`` (PNG path)."""
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--n", type=int, default=1100, help="number of particles")
     parser.add_argument("--force", type=float, default=1.0, help="total force per side, in F0 = k3 d0")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=Path("results/demo.png"))
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
 
     sheet = et.random_sheet(args.n, seed=args.seed, k1=0.01, k2=0.01, k3=1.0)
     loads = et.scenes.uniaxial(sheet, force=args.force * et.force_unit(sheet))

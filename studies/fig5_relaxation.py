@@ -11,7 +11,7 @@ normalised by its value at t = 0. Three ``F*`` values, several seeds each;
 Link-length isotropy: mean length of links within 45 degrees of x over that
 of the others.
 
-Two loads:
+Three loads:
 
 * ``link_F0``: the paper's sentence "external forces that pulled
   longitudinal links with an average force of F0": the total force per side
@@ -22,14 +22,21 @@ Two loads:
 * ``link_F0/3``: calibrated to a mean longitudinal link force ``F0/3``
   (the paper's ``F*``), between the two.
 
-    .venv/bin/python studies/fig5_relaxation.py [--quick] [--workers 2]
+The stretched state is followed from the unloaded sheet in load steps of at
+most 2.5 F0, halved after a failed solve (:func:`equitissue.solvers.stepping.follow`).
 
-Writes results/fig5_relaxation/{runs.jsonl, series.csv, fits.csv, fig5.png}.
+Run: ``python studies/fig5_relaxation.py [--quick] [--workers N] [--scheduler ADDR] [--out DIR] [--n N] [--seeds S]``
+Writes ``results/fig5_relaxation/`` (``--quick``: ``results/quick/fig5_relaxation/``):
+``runs.jsonl`` (sweep records, resumable), ``runs.csv``, ``series.csv`` (mean held
+force and isotropy against time), ``summary.csv`` (fits per load and F*) and
+``fig5_relaxation.png`` (:mod:`common`). Quick: N = 100, 2 seeds, 10 s at the
+``fig2`` load and 1 s at ``link_F0`` (seconds).
 """
 
 from __future__ import annotations
 
-import argparse
+import functools
+import sys
 import time
 from pathlib import Path
 
@@ -39,12 +46,20 @@ from scipy.optimize import brentq, curve_fit
 import equitissue as et
 from equitissue.plasticity import Plasticity, PlasticityError, PlasticityParams, pinned_blas_threads
 from equitissue.plasticity.observers import Observers
-from equitissue.sweep import run_sweep, to_csv
+from equitissue.solvers.stepping import follow
 
-OUT = Path(__file__).resolve().parent.parent / "results" / "fig5_relaxation"
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import common  # noqa: E402
+
+NAME = "fig5_relaxation"
 F_STARS = (0.2, 1.0 / 3.0, 0.5)  # F*/F0; the paper's plastic studies use 1/3
 #: Calibrated loads: mean longitudinal link force / F0.
 LINK_TARGETS = {"link_F0": 1.0, "link_F0/3": 1.0 / 3.0}
+#: Simulated time and sampling interval (s) per load: full and quick runs.
+PLAN = {"fig2": (150.0, 1.0), "link_F0/3": (60.0, 0.5), "link_F0": (20.0, 0.25)}
+QUICK_PLAN = {"fig2": (10.0, 0.5), "link_F0": (1.0, 0.25)}
+#: Largest load step of the elastic stretch, in F0.
+MAX_LOAD_STEP = 2.5
 
 
 def longitudinal_force(tissue: et.Tissue, reference: et.Tissue) -> float:
@@ -62,13 +77,38 @@ def longitudinal_force(tissue: et.Tissue, reference: et.Tissue) -> float:
 
 
 def stretch(sheet: et.Tissue, force: float) -> et.Tissue:
-    """Elastic equilibrium under the uniaxial load ``force`` per side (eq ``uniax``),
-    reached by a continuation in steps of at most 2.5 F0."""
-    F0 = et.force_unit(sheet)
-    ws, cur = et.Workspace(), sheet
-    for f in np.linspace(0, force, int(np.ceil(force / (2.5 * F0))) + 1)[1:]:
-        cur = et.equilibrate(cur, et.scenes.uniaxial(sheet, force=f), workspace=ws, raise_on_failure=True).tissue
-    return cur
+    """Elastic equilibrium under the uniaxial load ``force`` per side (eq ``uniax``).
+
+    Followed from the unloaded ``sheet`` in equal load steps of at most
+    ``MAX_LOAD_STEP`` F0, each halved after a failed solve
+    (:func:`equitissue.solvers.stepping.follow`), one Workspace throughout.
+
+    Parameters
+    ----------
+    sheet : Tissue
+        The unloaded sheet (its stripes carry the load).
+    force : float
+        Total force per side, model units (``F0 = k3 d0``).
+
+    Returns
+    -------
+    Tissue
+        The stretched equilibrium.
+
+    Raises
+    ------
+    ConvergenceError
+        The path stalled (a step below 1/32 of the first did not converge).
+    """
+    if force <= 0:
+        return sheet.copy()
+    ws = et.Workspace()
+    step = 1.0 / np.ceil(force / (MAX_LOAD_STEP * et.force_unit(sheet)))
+    path = follow(lambda state, s: et.equilibrate(state, et.scenes.uniaxial(sheet, force=s * force), workspace=ws),
+                  sheet, first=step, max_step=step, min_step=step / 32)
+    if not path.converged:
+        raise et.ConvergenceError(f"stretch to {force:g} stalled at {path.reached:.3f} of the load", path.result)
+    return path.state
 
 
 def calibrated_force(sheet: et.Tissue, target: float = 1.0) -> float:
@@ -76,6 +116,14 @@ def calibrated_force(sheet: et.Tissue, target: float = 1.0) -> float:
     F0 = et.force_unit(sheet)
     return brentq(lambda f: longitudinal_force(stretch(sheet, f * F0), sheet) - target * F0, 5.0, 120.0,
                   xtol=0.05)
+
+
+@functools.lru_cache(maxsize=64)
+def calibrated_load(n: int, seed: int, target: float) -> float:
+    """:func:`calibrated_force` on ``random_sheet(n, seed)``, one BLAS thread, cached per process
+    (every F* run of the same sheet needs it; a pure function of its arguments)."""
+    with pinned_blas_threads(1):
+        return calibrated_force(et.random_sheet(n, seed=seed), target)
 
 
 def elastic_strain(stretched: et.Tissue, sheet: et.Tissue) -> float:
@@ -91,7 +139,7 @@ def scene(n: int, seed: int, load: str) -> tuple[et.Tissue, et.Loads, dict]:
     sheet = et.random_sheet(n, seed=seed)
     F0 = et.force_unit(sheet)
     with pinned_blas_threads(1):
-        F = calibrated_force(sheet, LINK_TARGETS[load]) if load in LINK_TARGETS else 3.2
+        F = calibrated_load(n, seed, LINK_TARGETS[load]) if load in LINK_TARGETS else 3.2
         stretched = stretch(sheet, F * F0)
     info = dict(load_per_side=F, mean_longitudinal_force=longitudinal_force(stretched, sheet) / F0,
                 strain0=elastic_strain(stretched, sheet))
@@ -133,56 +181,72 @@ def fit(t: np.ndarray, y: np.ndarray) -> tuple[float, float, float, float]:
         return (float("nan"),) * 4
 
 
-def analyse(records: list[dict], loads: list[str]) -> list[dict]:
+def _group(records: list[dict], load: str, fs: float) -> tuple[list[dict], list[dict]]:
+    """Runs of one (load, F*): those that finished and all started (a run stopped by a failed solve
+    is left out unless every run stopped)."""
+    every = [r["result"] for r in records if r["params"]["load"] == load and r["params"]["f_star"] == fs]
+    return [r for r in every if r["status"] == "ok"] or every, every
+
+
+def _fits(load: str, fs: float, runs: list[dict], every: list[dict], t, H, I) -> dict:
+    """Summary row of one group: decay fits to the runs and to their mean, isotropy, cost."""
+    fits = np.array([fit(t, h) for h in H])
+    p, tau, dp, dtau = fit(t, H.mean(0))
+    mean = lambda key: float(np.mean([r[key] for r in runs]))  # noqa: E731
+    return dict(
+        load=load, f_star=fs, runs=len(runs), runs_started=len(every), load_per_side=mean("load_per_side"),
+        longitudinal_force=mean("mean_longitudinal_force"), strain0=mean("strain0"),
+        tau_mean_fit=tau, tau_mean_fit_err=dtau, plateau_mean_fit=p, plateau_mean_fit_err=dp,
+        tau_runs_mean=float(np.nanmean(fits[:, 1])), tau_runs_std=float(np.nanstd(fits[:, 1], ddof=1)),
+        plateau_runs_mean=float(np.nanmean(fits[:, 0])), plateau_runs_std=float(np.nanstd(fits[:, 0], ddof=1)),
+        isotropy_start=float(I[:, 0].mean()), isotropy_end=float(I[:, -5:].mean()),
+        isotropy_end_std=float(I[:, -5:].mean(1).std(ddof=1)), events_mean=mean("events"),
+        wall_mean_s=mean("wall"), stopped=sum(r["status"] != "ok" for r in every))
+
+
+def analyse(records: list[dict], loads: list[str]) -> tuple[list[dict], list[dict]]:
+    """Fits per (load, F*) and the mean series.
+
+    Parameters
+    ----------
+    records : list of dict
+        Sweep records of :func:`task`.
+    loads : list of str
+        Loads to analyse, in order.
+
+    Returns
+    -------
+    rows, series : list of dict
+        One summary row per (load, F*) (``summary.csv``); mean +- std of the held force and
+        of the isotropy at each sample time (``series.csv``).
+    """
     rows, series = [], []
     for load in loads:
         for fs in F_STARS:
-            every = [r["result"] for r in records if r["params"]["load"] == load and r["params"]["f_star"] == fs]
-            runs = [r for r in every if r["status"] == "ok"] or every  # runs stopped by a failed solve left out
+            runs, every = _group(records, load, fs)
             m = min(len(r["held"]) for r in runs)
             t = np.asarray(runs[0]["time"][:m])
             H = np.array([r["held"][:m] for r in runs], float)
             I = np.array([r["isotropy"][:m] for r in runs], float)
-            fits = np.array([fit(t, h) for h in H])
-            p, tau, dp, dtau = fit(t, H.mean(0))
-            mean = lambda key, runs=runs: float(np.mean([r[key] for r in runs]))  # noqa: E731
-            rows.append(dict(
-                load=load, f_star=fs, runs=len(runs), runs_started=len(every), load_per_side=mean("load_per_side"),
-                longitudinal_force=mean("mean_longitudinal_force"), strain0=mean("strain0"),
-                tau_mean_fit=tau, tau_mean_fit_err=dtau, plateau_mean_fit=p, plateau_mean_fit_err=dp,
-                tau_runs_mean=float(np.nanmean(fits[:, 1])), tau_runs_std=float(np.nanstd(fits[:, 1], ddof=1)),
-                plateau_runs_mean=float(np.nanmean(fits[:, 0])),
-                plateau_runs_std=float(np.nanstd(fits[:, 0], ddof=1)),
-                isotropy_start=float(I[:, 0].mean()), isotropy_end=float(I[:, -5:].mean()),
-                isotropy_end_std=float(I[:, -5:].mean(1).std(ddof=1)), events_mean=mean("events"),
-                wall_mean_s=mean("wall"), stopped=sum(r["status"] != "ok" for r in every)))
+            rows.append(_fits(load, fs, runs, every, t, H, I))
             for k, tk in enumerate(t):
                 series.append(dict(load=load, f_star=fs, time=float(tk), held_mean=float(H[:, k].mean()),
                                    held_std=float(H[:, k].std(ddof=1)), isotropy_mean=float(I[:, k].mean()),
                                    isotropy_std=float(I[:, k].std(ddof=1))))
-    to_csv(series, OUT / "series.csv")
-    to_csv(rows, OUT / "fits.csv")
-    return rows
+    return rows, series
 
 
-def plot(loads: list[str]) -> None:
-    import csv
-
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    with open(OUT / "series.csv") as fh:
-        data = list(csv.DictReader(fh))
+def figure(series: list[dict], loads: list[str]):
+    """Held force (top) and isotropy (bottom) against time, one column per load (returned)."""
+    plt = common.pyplot()
     fig, axes = plt.subplots(2, len(loads), figsize=(5.5 * len(loads), 7), squeeze=False)
     for j, load in enumerate(loads):
         for fs, colour in zip(F_STARS, ("tab:red", "tab:green", "tab:blue"), strict=True):
-            rows = [r for r in data if r["load"] == load and abs(float(r["f_star"]) - fs) < 1e-9]
-            t = np.array([float(r["time"]) for r in rows])
+            rows = [r for r in series if r["load"] == load and abs(r["f_star"] - fs) < 1e-9]
+            t = np.array([r["time"] for r in rows])
             for i, (key, label) in enumerate((("held", "held force / initial"), ("isotropy", "<d> along x / across"))):
-                y = np.array([float(r[f"{key}_mean"]) for r in rows])
-                e = np.array([float(r[f"{key}_std"]) for r in rows])
+                y = np.array([r[f"{key}_mean"] for r in rows])
+                e = np.array([r[f"{key}_std"] for r in rows])
                 ax = axes[i, j]
                 ax.errorbar(t, y, e, fmt="o", ms=2.5, color=colour, elinewidth=0.6, label=f"F* = {fs:.2f} F0")
                 if key == "held":
@@ -195,32 +259,59 @@ def plot(loads: list[str]) -> None:
         axes[0, j].legend(fontsize=7)
         axes[1, j].axhline(1.0, color="k", lw=0.5)
     fig.tight_layout()
-    fig.savefig(OUT / "fig5.png", dpi=130)
+    return fig
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description="Fig. 5: stress relaxation")
-    ap.add_argument("--quick", action="store_true", help="small sample, short runs (smoke test)")
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--n", type=int, default=400)
-    ap.add_argument("--seeds", type=int, default=3)
-    args = ap.parse_args()
-    n, seeds = (100, 2) if args.quick else (args.n, args.seeds)
-    plan = {"fig2": 150.0, "link_F0/3": 60.0, "link_F0": 20.0}
-    if args.quick:
-        plan = {"fig2": 20.0, "link_F0": 5.0}
-    interval = {"fig2": 1.0, "link_F0/3": 0.5}
-    params = [dict(n=n, seed=s, f_star=fs, load=load, until=until, interval=interval.get(load, 0.25))
-              for load, until in plan.items() for fs in F_STARS for s in range(1, seeds + 1)]
-    OUT.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
-    records = run_sweep(task, params, OUT / ("runs_quick.jsonl" if args.quick else "runs.jsonl"),
-                        workers=args.workers)
-    rows = analyse(records, list(plan))
-    plot(list(plan))
-    for r in rows:
-        print({k: (round(v, 3) if isinstance(v, float) else v) for k, v in r.items()})
-    print(f"wall {time.perf_counter() - t0:.0f} s")
+def grid(quick: bool, n: int | None = None, seeds: int | None = None) -> list[dict]:
+    """Sweep points: every load of the plan x F* x seed (quick: N = 100, 2 seeds, short runs)."""
+    n = n or (100 if quick else 400)
+    seeds = seeds or (2 if quick else 3)
+    plan = QUICK_PLAN if quick else PLAN
+    return [dict(n=n, seed=s, f_star=fs, load=load, until=until, interval=interval)
+            for load, (until, interval) in plan.items() for fs in F_STARS for s in range(1, seeds + 1)]
+
+
+def run(quick: bool = False, out: Path | None = None, *, scheduler=None, workers: int | None = None,
+        quiet: bool = False, n: int | None = None, seeds: int | None = None) -> dict:
+    """Run the study (:mod:`common` outputs).
+
+    Parameters
+    ----------
+    quick : bool
+        N = 100, 2 seeds, 10 s at ``fig2`` and 1 s at ``link_F0`` (seconds).
+    out : Path, optional
+        Output folder (default ``results/fig5_relaxation/``, quick ``results/quick/fig5_relaxation/``).
+    scheduler, workers, quiet
+        Sweep options (:func:`equitissue.sweep.run_sweep`).
+    n, seeds : int, optional
+        Sheet size and seeds per group (default 400 and 3; quick 100 and 2).
+
+    Returns
+    -------
+    dict
+        ``records``, ``rows`` (fits per load and F*), ``series``, and ``out``, ``png``,
+        ``files``, ``wall_time``.
+    """
+    study = common.Study(NAME, quick, out)
+    loads = list(QUICK_PLAN if quick else PLAN)
+    records = study.sweep(task, grid(quick, n, seeds), scheduler=scheduler, workers=workers, quiet=quiet)
+    rows, series = analyse(records, loads)
+    study.table(series, "series")
+    study.table(rows, "summary")
+    study.figure(figure(series, loads), dpi=130)
+    return study.result(records=records, rows=rows, series=series)
+
+
+def main(argv: list[str] | None = None) -> dict:
+    """Command line: the common options and ``--n``, ``--seeds``; prints the fits."""
+    parser = common.parser(__doc__)
+    parser.add_argument("--n", type=int, default=None, help="particles (default 400, quick 100)")
+    parser.add_argument("--seeds", type=int, default=None, help="seeds per group (default 3, quick 2)")
+    args = parser.parse_args(argv)
+    res = run(**common.sweep_options(args), n=args.n, seeds=args.seeds)
+    common.print_rows(res["rows"], 3)
+    common.print_done(res)
+    return res
 
 
 if __name__ == "__main__":

@@ -12,14 +12,18 @@ Deformation: the displacement field is fitted by an affine map
 strain along ``p``, ``F_qq - 1`` across it. Also the change of the standard
 deviation of the positions along and across ``p``.
 
-    .venv/bin/python studies/fig7_convergent_extension.py [--quick] [--workers 2]
-
-Writes results/fig7_convergent_extension/{runs.jsonl, summary.csv, fig7.png}.
+Run: ``python studies/fig7_convergent_extension.py [--quick] [--workers N] [--scheduler ADDR] [--out DIR]
+[--n N] [--seeds S] [--long EVENTS]``
+Writes ``results/fig7_convergent_extension/`` (``--quick``:
+``results/quick/fig7_convergent_extension/``): ``runs.jsonl`` (sweep records,
+resumable), ``runs.csv``, ``summary.csv`` (deformation per run length) and
+``fig7_convergent_extension.png`` (:mod:`common`). Quick: N = 80, 2 seeds,
+150 and 300 events (seconds).
 """
 
 from __future__ import annotations
 
-import argparse
+import sys
 import time
 from pathlib import Path
 
@@ -28,9 +32,14 @@ import numpy as np
 import equitissue as et
 from equitissue.plasticity import Plasticity, PlasticityParams
 from equitissue.plasticity.observers import Observers
-from equitissue.sweep import run_sweep, to_csv
 
-OUT = Path(__file__).resolve().parent.parent / "results" / "fig7_convergent_extension"
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import common  # noqa: E402
+
+NAME = "fig7_convergent_extension"
+#: Result keys summarised per run length (mean and std over seeds).
+KEYS = ("strain_along_p", "strain_across_p", "shear", "spread_along_p", "spread_across_p", "time",
+        "links_along_fraction_start", "links_along_fraction_end", "wall")
 
 
 def affine(r0: np.ndarray, r1: np.ndarray) -> np.ndarray:
@@ -59,27 +68,34 @@ def task(n: int, seed: int, events: int) -> dict:
 
 
 def analyse(records: list[dict]) -> list[dict]:
-    keys = ("strain_along_p", "strain_across_p", "shear", "spread_along_p", "spread_across_p", "time",
-            "links_along_fraction_start", "links_along_fraction_end", "wall")
+    """Mean and std over seeds of :data:`KEYS` per run length (``summary.csv``).
+
+    Parameters
+    ----------
+    records : list of dict
+        Sweep records of :func:`task`.
+
+    Returns
+    -------
+    list of dict
+        One row per number of events: ``events``, ``runs``, ``n``, ``<key>_mean``, ``<key>_std``.
+    """
     rows = []
     for events in sorted({r["params"]["events"] for r in records}):
         runs = [r["result"] for r in records if r["params"]["events"] == events]
         row = dict(events=events, runs=len(runs), n=records[0]["params"]["n"])
-        for k in keys:
+        for k in KEYS:
             x = np.array([r[k] for r in runs], float)
             row[f"{k}_mean"], row[f"{k}_std"] = float(x.mean()), float(x.std(ddof=1)) if len(x) > 1 else 0.0
         rows.append(row)
-    to_csv(rows, OUT / "summary.csv")
     return rows
 
 
-def plot(records: list[dict]) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+def figure(records: list[dict]):
+    """Initial sheet, then per run length the final sheet and the displacements (seed 1; returned)."""
     from matplotlib.collections import LineCollection
 
+    plt = common.pyplot()
     groups = sorted({r["params"]["events"] for r in records})
     first = {g: next(r["result"] for r in records if r["params"]["events"] == g and r["params"]["seed"] == 1)
              for g in groups}
@@ -102,28 +118,60 @@ def plot(records: list[dict]) -> None:
         ax.set_aspect("equal")
         ax.autoscale()
     fig.tight_layout()
-    fig.savefig(OUT / "fig7.png", dpi=120)
+    return fig
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description="Fig. 7: convergent extension")
-    ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--n", type=int, default=400)
-    ap.add_argument("--seeds", type=int, default=3)
-    ap.add_argument("--long", type=int, default=6000, help="events of the longer run")
-    args = ap.parse_args()
-    n, seeds, long = (100, 2, 600) if args.quick else (args.n, args.seeds, args.long)
-    params = [dict(n=n, seed=s, events=e) for e in (300, long) for s in range(1, seeds + 1)]
-    OUT.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
-    records = run_sweep(task, params, OUT / ("runs_quick.jsonl" if args.quick else "runs.jsonl"),
-                        workers=args.workers)
+def grid(quick: bool, n: int | None = None, seeds: int | None = None, long: int | None = None) -> list[dict]:
+    """Sweep points: the paper's 300 events and a longer run, per seed (quick: N = 80, 150 and 300 events)."""
+    n = n or (80 if quick else 400)
+    seeds = seeds or (2 if quick else 3)
+    short, long = (150, long or 300) if quick else (300, long or 6000)
+    return [dict(n=n, seed=s, events=e) for e in (short, long) for s in range(1, seeds + 1)]
+
+
+def run(quick: bool = False, out: Path | None = None, *, scheduler=None, workers: int | None = None,
+        quiet: bool = False, n: int | None = None, seeds: int | None = None, long: int | None = None) -> dict:
+    """Run the study (:mod:`common` outputs).
+
+    Parameters
+    ----------
+    quick : bool
+        N = 80, 2 seeds, 150 and 300 events (seconds).
+    out : Path, optional
+        Output folder (default ``results/fig7_convergent_extension/``, quick
+        ``results/quick/fig7_convergent_extension/``).
+    scheduler, workers, quiet
+        Sweep options (:func:`equitissue.sweep.run_sweep`).
+    n, seeds : int, optional
+        Sheet size and seeds (default 400 and 3; quick 80 and 2).
+    long : int, optional
+        Events of the longer run (default 6000; quick 300).
+
+    Returns
+    -------
+    dict
+        ``records``, ``rows`` (deformation per run length), and ``out``, ``png``, ``files``,
+        ``wall_time``.
+    """
+    study = common.Study(NAME, quick, out)
+    records = study.sweep(task, grid(quick, n, seeds, long), scheduler=scheduler, workers=workers, quiet=quiet)
     rows = analyse(records)
-    plot(records)
-    for r in rows:
-        print({k: (round(v, 4) if isinstance(v, float) else v) for k, v in r.items()})
-    print(f"wall {time.perf_counter() - t0:.0f} s")
+    study.table(rows, "summary")
+    study.figure(figure(records), dpi=120)
+    return study.result(records=records, rows=rows)
+
+
+def main(argv: list[str] | None = None) -> dict:
+    """Command line: the common options and ``--n``, ``--seeds``, ``--long``; prints the summary."""
+    parser = common.parser(__doc__)
+    parser.add_argument("--n", type=int, default=None, help="particles (default 400, quick 80)")
+    parser.add_argument("--seeds", type=int, default=None, help="seeds (default 3, quick 2)")
+    parser.add_argument("--long", type=int, default=None, help="events of the longer run (default 6000, quick 300)")
+    args = parser.parse_args(argv)
+    res = run(**common.sweep_options(args), n=args.n, seeds=args.seeds, long=args.long)
+    common.print_rows(res["rows"], 4)
+    common.print_done(res)
+    return res
 
 
 if __name__ == "__main__":

@@ -1,6 +1,10 @@
-"""Fast versions of the figure studies (studies/fig*_*.py --quick) with physics assertions.
+"""Quick modes of every figure study (studies/fig*_*.py --quick), with physics assertions.
 
-Tolerances come from the measured values in studies/RESULTS.md (N = 150 sheets here).
+Each quick run writes into ``RESULTS/quick/<script>/`` with ``RESULTS`` pointed at a
+temporary folder; the tests check its outputs and that the full-run folder
+``RESULTS/<script>/`` is not touched. Tolerances come from the measured values in
+studies/RESULTS.md (N = 150 sheets for Figs. 2-4) or from the quick runs themselves
+(N = 80-100 sheets, seconds of simulated time for Figs. 5-8), with margin.
 """
 
 from __future__ import annotations
@@ -11,25 +15,52 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "studies"))
+STUDIES = Path(__file__).resolve().parents[1] / "studies"
+sys.path.insert(0, str(STUDIES))
 
+import common  # noqa: E402
+import demo  # noqa: E402
 import fig2_uniaxial  # noqa: E402
 import fig3_shear  # noqa: E402
 import fig4_bending  # noqa: E402
+import fig5_relaxation  # noqa: E402
+import fig6_creep  # noqa: E402
+import fig7_convergent_extension  # noqa: E402
+import fig8_autocorrelation  # noqa: E402
+
+
+@pytest.fixture
+def results(tmp_path, monkeypatch) -> Path:
+    """A fresh results root for the studies' default folders."""
+    monkeypatch.setattr(common, "RESULTS", tmp_path)
+    return tmp_path
 
 
 def by(rows, **match):
     return [r for r in rows if all(r[k] == v for k, v in match.items())]
 
 
-def outputs_exist(out: Path, stem: str) -> None:
-    for ext in ("jsonl", "csv", "png"):
-        assert (out / f"{stem}_quick.{ext}").stat().st_size > 0
+def check_outputs(res: dict, results: Path, name: str, expected: tuple[str, ...]) -> None:
+    """Quick outputs exist, are non-empty, lie in the quick folder; the full-run folder is untouched."""
+    quick = results / "quick" / name
+    assert res["out"] == quick or res["out"].parent == quick
+    names = {p.name for p in res["files"]}
+    assert set(expected) | {f"{name}.png"} <= names
+    for p in res["files"]:
+        assert p.parent == res["out"] and p.stat().st_size > 0
+    assert not (results / name).exists()
 
 
-def test_fig2_quick(tmp_path):
-    res = fig2_uniaxial.run(quick=True, out=tmp_path, workers=2, quiet=True)
-    outputs_exist(tmp_path, "fig2_uniaxial")
+def test_quick_never_writes_the_full_run_folder(results):
+    assert common.output_dir("fig2_uniaxial", False) == results / "fig2_uniaxial"
+    assert common.output_dir("fig2_uniaxial", True) == results / "quick" / "fig2_uniaxial"
+    with pytest.raises(ValueError, match="overwrite"):
+        common.output_dir("fig5_relaxation", True, results / "fig5_relaxation")
+
+
+def test_fig2_quick(results):
+    res = fig2_uniaxial.run(quick=True, workers=2, quiet=True)
+    check_outputs(res, results, "fig2_uniaxial", ("runs.jsonl", "runs.csv", "summary.csv", "k2_check.csv"))
     rows = res["rows"]
     soft = by(rows, k1=1e-3)[0]
     assert soft["E2D_mean"] == pytest.approx(1.28, abs=0.1)  # paper says ~1; measured 1.28
@@ -42,9 +73,9 @@ def test_fig2_quick(tmp_path):
     assert check["solved_3d"] > 0 and check["max_dE2D"] < 1e-8 and check["max_dnu2D"] < 1e-8
 
 
-def test_fig3_quick(tmp_path):
-    res = fig3_shear.run(quick=True, out=tmp_path, workers=2, quiet=True)
-    outputs_exist(tmp_path, "fig3_shear")
+def test_fig3_quick(results):
+    res = fig3_shear.run(quick=True, workers=2, quiet=True)
+    check_outputs(res, results, "fig3_shear", ("runs.jsonl", "runs.csv", "summary.csv"))
     random = by(res["rows"], lattice="random")
     control = by(res["rows"], lattice="triangular")[0]
     for r in random:  # the mean shear strain across the middle: G = E/2(1+nu) within 25% at N = 150
@@ -54,9 +85,9 @@ def test_fig3_quick(tmp_path):
     assert soft["ratio_mean"] == pytest.approx(control["ratio_mean"], rel=0.15)
 
 
-def test_fig4_quick(tmp_path):
-    res = fig4_bending.run(quick=True, out=tmp_path, workers=2, quiet=True)
-    outputs_exist(tmp_path, "fig4_bending")
+def test_fig4_quick(results):
+    res = fig4_bending.run(quick=True, workers=2, quiet=True)
+    check_outputs(res, results, "fig4_bending", ("runs.jsonl", "runs.csv", "summary.csv", "exponents.csv"))
     rows = res["rows"]
     for r in rows:
         assert abs(r["nonlinearity_mean"]) < 1e-3 and r["r2_cubic_mean"] > 0.99
@@ -69,3 +100,67 @@ def test_fig4_quick(tmp_path):
     assert res["exponents"]["k2 >> k1 (k1/k2 <= 1e-3)"][0] == pytest.approx(1.0, abs=0.15)  # EI ~ k1
     w = by(rows, k1=0.01, k2=0.01)[0]["w_mean"]
     assert 0.3 < w < 0.7  # measured 0.46 cell sizes: not the paper's 3 (columnar 1:3)
+
+
+def held_at_end(series: list[dict], load: str, f_star: float) -> float:
+    return [r for r in series if r["load"] == load and r["f_star"] == f_star][-1]["held_mean"]
+
+
+def test_fig5_quick(results):
+    res = fig5_relaxation.run(quick=True, workers=2, quiet=True)
+    check_outputs(res, results, "fig5_relaxation", ("runs.jsonl", "runs.csv", "series.csv", "summary.csv"))
+    rows, series = res["rows"], res["series"]
+    assert all(r["runs"] == 2 and r["stopped"] == 0 for r in rows)
+    assert by(rows, load="link_F0")[0]["longitudinal_force"] == pytest.approx(1.0, abs=0.05)  # calibrated
+    held = {fs: held_at_end(series, "fig2", fs) for fs in fig5_relaxation.F_STARS}
+    # at 3.2 F0 the held force decays (measured to 0.29, 0.44, 0.55 of its start in 10 s), more slowly
+    # for a larger F* (removal rate A exp(F/F*)), and the link lengths become more isotropic
+    assert max(held.values()) < 0.8
+    assert held[0.2] < held[1 / 3] < held[0.5]
+    for r in by(rows, load="fig2"):
+        assert r["isotropy_end"] < r["isotropy_start"] - 0.03
+    for fs in fig5_relaxation.F_STARS:  # at link_F0 (25 F0 here) the sample tears within a second
+        assert held_at_end(series, "link_F0", fs) < held[fs] - 0.2
+
+
+def test_fig6_quick(results):
+    res = fig6_creep.run(quick=True, workers=2, quiet=True)
+    check_outputs(res, results, "fig6_creep", ("runs.jsonl", "runs.csv", "series.csv", "summary.csv"))
+    rows = res["rows"]
+    for r in rows:  # creep: the strain grows under the constant load
+        assert r["rate_early_mean"] > 0 and r["final_strain_mean"] > r["strain0"] + 0.05
+    for fs in fig6_creep.F_STARS:  # more strain under twice the load (measured 0.49-0.83 vs 0.24-0.28)
+        full, half = by(rows, load="fig2", f_star=fs)[0], by(rows, load="fig2_half", f_star=fs)[0]
+        assert full["final_strain_mean"] > half["final_strain_mean"] + 0.1
+    assert by(rows, load="fig2", f_star=0.2)[0]["ruptured"] >= 1  # measured: both runs tear by 7 s
+
+
+def test_fig7_quick(results):
+    res = fig7_convergent_extension.main(["--quick", "--workers", "2"])
+    check_outputs(res, results, "fig7_convergent_extension", ("runs.jsonl", "runs.csv", "summary.csv"))
+    short, long = sorted(res["rows"], key=lambda r: r["events"])
+    # convergent extension: contraction along p, extension across (measured -0.078 vs +0.056 after 300
+    # events), growing with the number of events, and links along p enriched
+    assert long["strain_along_p_mean"] < -0.03 and long["strain_along_p_mean"] < long["strain_across_p_mean"]
+    assert long["strain_along_p_mean"] < short["strain_along_p_mean"]
+    for r in res["rows"]:
+        assert r["links_along_fraction_end_mean"] > r["links_along_fraction_start_mean"]
+
+
+def test_fig8_quick(results):
+    res = fig8_autocorrelation.main(["--quick"])
+    assert res["out"] == results / "quick" / "fig8_autocorrelation" / "spread0.05"
+    check_outputs(res, results, "fig8_autocorrelation", ("ct.csv", "cr.csv", "summary.csv"))
+    assert (res["out"] / "run" / "samples.npz").exists() and (res["out"] / "checkpoint.npz").exists()
+    for r in res["rows"]:
+        assert r["centroid_speed"] < 1e-6 * r["speed_rms"]  # rigid drift removed
+        # correlation time of overlapping displacement windows: 0.64-0.66 Delta t measured
+        assert 0.3 * r["delta_t"] < r["tau_v"] < r["delta_t"]
+        # movements correlated over neighbours (measured C_r(v, r = 1) = 0.38-0.46), much less at r = 10
+        assert r["Cr_v_at_r1"] > 0.2 and abs(r["Cr_v_at_r10"]) < 0.5 * r["Cr_v_at_r1"]
+
+
+def test_demo(tmp_path):
+    out = tmp_path / "demo.png"
+    demo.main(["--n", "100", "--out", str(out)])
+    assert out.stat().st_size > 0
