@@ -167,6 +167,7 @@ def task(n: int, seed: int, f_star: float, load: str, until: float, interval: fl
 
 
 def decay(t, p, tau):
+    """Held force relative to t = 0: ``p + (1 - p) exp(-t / tau)`` (plateau ``p``, time ``tau`` in s)."""
     return p + (1 - p) * np.exp(-t / tau)
 
 

@@ -90,6 +90,7 @@ def task(n: int, seed: int, f_star: float, load: str, until: float, interval: fl
 
 
 def slope(t: np.ndarray, y: np.ndarray) -> float:
+    """Least-squares slope of ``y`` against ``t`` (strain rate in 1/s for a strain); NaN below 3 points."""
     return float(np.polyfit(t, y, 1)[0]) if len(t) >= 3 else float("nan")
 
 
@@ -104,6 +105,7 @@ def _rates(r: dict) -> dict:
 
 
 def _summary_row(load: str, fs: float, runs: list[dict]) -> dict:
+    """Summary row of one (load, F*): means and spreads of :func:`_rates` over the runs."""
     per_run = [_rates(r) for r in runs]
     col = lambda k: np.array([x[k] for x in per_run], float)  # noqa: E731
     acc = col("rate_late") / col("rate_early")
