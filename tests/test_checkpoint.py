@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -12,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from equitissue import Tissue
 from equitissue.io.checkpoint import CheckpointError, load_checkpoint, previous_path, save_checkpoint
 from equitissue.plasticity import Plasticity
 
@@ -19,7 +21,7 @@ HERE = Path(__file__).parent
 sys.path.insert(0, str(HERE))
 import plasticity_worker as worker  # noqa: E402
 
-TISSUE = ("positions", "orientations", "links", "t0", "n0", "rest_length", "k1", "k2", "k3", "f_star")
+TISSUE = Tissue.FIELDS
 
 
 def assert_same_run(a, b) -> None:
@@ -113,3 +115,39 @@ def test_sigkill_then_resume_is_bit_identical(tmp_path):
     assert (out / "samples.npz").exists()
     with np.load(out / "samples.npz") as saved:
         assert np.array_equal(saved["positions"], resumed.samples["positions"])
+
+
+# ------------------------------------------------------------ format versions
+def _as_format_1(path: Path) -> None:
+    """Rewrite a checkpoint in the layout of format 1 (tissue_<field>, loads_<field>,
+    the tissue's normal_rule and link_defaults in the metadata)."""
+    arrays, meta = load_checkpoint(path)
+    old = {}
+    for k, v in arrays.items():
+        if k == "tissue/meta":
+            meta.update(json.loads(str(v)))
+        elif k.startswith(("tissue/", "loads/")):
+            old[k.replace("/", "_", 1)] = v
+        else:
+            old[k] = v
+    meta["format"] = 1
+    save_checkpoint(path, old, meta)
+
+
+def test_format_1_checkpoint_still_resumes_bit_for_bit(tmp_path):
+    ck = tmp_path / "ck.npz"
+    worker.run(checkpoint=ck, events=30)
+    assert load_checkpoint(ck)[1]["format"] == 2 and "tissue/positions" in load_checkpoint(ck)[0]
+    _as_format_1(ck)
+    assert "tissue_positions" in load_checkpoint(ck)[0]
+    assert_same_run(worker.run(events=60), Plasticity.resume(ck, events=60))
+    assert load_checkpoint(ck)[1]["format"] == 2  # the resumed run writes the current format
+
+
+def test_unknown_checkpoint_format_names_the_version(tmp_path):
+    ck = tmp_path / "ck.npz"
+    worker.run(checkpoint=ck, events=2)
+    arrays, meta = load_checkpoint(ck)
+    save_checkpoint(ck, arrays, {**meta, "format": 7})
+    with pytest.raises(ValueError, match=r"checkpoint format 7; .* reads formats 1 and 2"):
+        Plasticity.resume(ck)

@@ -11,6 +11,8 @@ from scipy import stats
 
 import equitissue as et
 from equitissue.plasticity import (
+    EVENT_KINDS,
+    EventKind,
     Plasticity,
     PlasticityError,
     PlasticityParams,
@@ -136,6 +138,21 @@ def test_capped_waits_advance_rest_lengths_without_events():
     run = Plasticity(p).run(t, until=5.0, seed=0, observe=Observers(positions=False))
     assert run.n_events == 0 and (run.events["kind"] == 2).sum() == 4 and run.events["kind"][-1] == 3
     assert run.time == 5.0 and not np.array_equal(run.tissue.rest_length, t.rest_length)
+
+
+def test_event_kinds_are_stored_as_integers_and_the_final_tissue_in_the_save_format(tmp_path):
+    assert EVENT_KINDS == {0: "removal", 1: "insertion", 2: "capped_wait", 3: "final_advance"}
+    assert EVENT_KINDS == {int(k): k.label for k in EventKind}
+    t = et.triangular_sheet(4, 4)
+    run = Plasticity(PlasticityParams(removal_rate=1e-3)).run(t, until=3.0, seed=0, out=tmp_path,
+                                                               observe=Observers(positions=False))
+    assert run.events["kind"].dtype == np.int8
+    assert [EventKind(k) for k in run.events["kind"]] == [EventKind.CAPPED_WAIT] * 2 + [EventKind.FINAL_ADVANCE]
+    saved = et.io.load(tmp_path / "tissue.npz")
+    for k in et.Tissue.FIELDS:
+        assert np.array_equal(getattr(saved["tissue"], k), getattr(run.tissue, k)), k
+    assert np.array_equal(saved["loads"].free_translation, run.loads.free_translation)
+    assert saved["meta"]["seed"] == 0 and PlasticityParams.from_json(saved["meta"]["params"]) == run.params
 
 
 def test_same_seed_same_trajectory_other_seed_differs():

@@ -40,7 +40,8 @@ event), E rows:
 
 =================  ==========  ===============================================
 ``time``           (E,)        time after the step
-``kind``           (E,) int8   0 removal (eqs ``link_removal``/``link_removal2``),
+``kind``           (E,) int8   :class:`~equitissue.plasticity.events.EventKind`:
+                               0 removal (eqs ``link_removal``/``link_removal2``),
                                1 insertion (eqs ``link_insert``/``link_insert2``),
                                2 capped wait (no event, rest lengths advanced),
                                3 final advance to ``until``
@@ -55,9 +56,10 @@ event), E rows:
 ``wall``           (E,)        its wall time in seconds (not reproducible)
 =================  ==========  ===============================================
 
-``tissue.npz``: the final state, the :class:`~equitissue.Tissue` arrays
-(``positions``, ``orientations``, ``links``, ``t0``, ``n0``, ``rest_length``,
-``k1``, ``k2``, ``k3``, ``f_star``).
+``tissue.npz``: the final state and the loads in the save format of
+:func:`equitissue.io.save` (``tissue/<field>`` for every field of
+``Tissue.FIELDS``, ``loads/<field>``, ``meta`` with the parameters and the
+seed); read it with :func:`equitissue.io.load`.
 
 ``run.json``: parameters, seed, observer settings, final time, event count,
 stop reason and run statistics.
@@ -72,10 +74,9 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-__all__ = ["EVENT_KINDS", "Observers", "Recorder"]
+from .events import EVENT_KINDS
 
-#: Names of the ``kind`` codes of the event log.
-EVENT_KINDS = {0: "removal", 1: "insertion", 2: "capped_wait", 3: "final_advance"}
+__all__ = ["EVENT_KINDS", "Observers", "Recorder"]
 
 _AXIS = {"x": 0, "y": 1, "z": 2}
 _EVENT_INT = ("kind", "a", "b", "n_links", "iterations", "factorizations", "substeps")

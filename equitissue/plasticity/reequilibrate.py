@@ -1,0 +1,267 @@
+"""Re-equilibration after a plasticity step (paper, section "Plasticity":
+the tissue is relaxed after each event).
+
+After a link removal (eqs ``link_removal``, ``link_removal2``), insertion
+(eqs ``link_insert``, ``link_insert2``) or a rest-length advance (eq
+``linklength``), mechanical equilibrium is found again by
+:func:`equitissue.equilibrate`, warm started from the previous one, in
+three tiers:
+
+1. Newton directly on the step's target;
+2. if it stalls, up to ``ESCAPES`` rounds of a step along a negative
+   curvature direction (:func:`equitissue.solvers.stability.negative_curvature_step`)
+   and Newton;
+3. then continuation (:func:`equitissue.solvers.stepping.follow`, first step
+   1/4): the rest lengths of the old links are blended from their old to
+   their new values and a removed link's stiffnesses fade out, ``s`` from 0
+   (the last equilibrium) to 1 (the target).
+
+Every tier is deterministic, so runs stay reproducible. All solves share one
+:class:`~equitissue.Workspace`, whose sparsity pattern holds the links and
+all Delaunay pairs closer than ``d_max (1 + pattern_margin)`` (rebuilt only
+when an inserted pair is not in it) and which keeps the last factorisation
+for chord steps. Design notes: ``docs/design.md``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..build import delaunay_links
+from ..errors import NoEquilibriumError
+from ..loads import Loads
+from ..mechanics.law import STIFFNESSES
+from ..solvers import Equilibrium, Workspace, equilibrate
+from ..solvers.stability import negative_curvature_step
+from ..solvers.stepping import follow
+from ..tissue import Tissue, pair_keys
+from .params import PlasticityParams
+from .state import Counters
+
+__all__ = ["ESCAPES", "Reequilibrator", "StepCost", "blend", "sparsity_pattern"]
+
+#: Negative-curvature steps tried before continuation.
+ESCAPES = 6
+
+
+@dataclass
+class StepCost:
+    """What the re-equilibration of one step cost (the event log's columns).
+
+    Attributes
+    ----------
+    iterations : int
+        Newton iterations over all solves of the step.
+    factorizations : int
+        Numeric factorisations.
+    wall : float
+        Wall time, s (not reproducible).
+    """
+
+    iterations: int = 0
+    factorizations: int = 0
+    wall: float = 0.0
+
+
+def sparsity_pattern(tissue: Tissue, params: PlasticityParams) -> np.ndarray:
+    """Links plus Delaunay pairs closer than ``d_max (1 + pattern_margin)``.
+
+    Parameters
+    ----------
+    tissue : Tissue
+        The current state (positions in cell sizes).
+    params : PlasticityParams
+        Resolved parameters: ``d_max``, ``pattern_margin``, ``neighbour_dims``.
+
+    Returns
+    -------
+    ndarray (P, 2) of int64
+        Pairs ``i < j``, sorted by :func:`equitissue.tissue.pair_keys`, unique.
+    """
+    near = delaunay_links(tissue.positions, params.d_max * (1.0 + params.pattern_margin),
+                          dims=params.neighbour_dims)
+    own = np.sort(tissue.links, axis=1)
+    both = np.concatenate([own, near]) if len(own) else near
+    keys = np.unique(pair_keys(both, tissue.n_particles))
+    n = np.int64(tissue.n_particles)
+    return np.column_stack([keys // n, keys % n])
+
+
+def blend(target: Tissue, old_rest: np.ndarray, removed: int, s: float) -> Tissue:
+    """The step's target a fraction ``s`` of the way from the last equilibrium.
+
+    Rest lengths ``ell_old + s (ell_new - ell_old)`` on the links that
+    existed before, the removed link's stiffnesses (``k1``, ``k2``, ``k3``)
+    scaled by ``1 - s``; the particle state is ``target``'s.
+
+    Parameters
+    ----------
+    target : Tissue
+        The step's target, the removed link still in it (not modified).
+    old_rest : ndarray (L_old,)
+        Rest lengths at the last equilibrium, cell sizes.
+    removed : int
+        Index of the link being removed (-1: none).
+    s : float
+        Path parameter in [0, 1].
+
+    Returns
+    -------
+    Tissue
+        A new tissue.
+    """
+    t = target.copy()
+    n_old = len(old_rest)
+    t.rest_length = t.rest_length.copy()
+    t.rest_length[:n_old] = old_rest + s * (target.rest_length[:n_old] - old_rest)
+    if removed >= 0:
+        for name in STIFFNESSES:
+            value = getattr(t, name).copy()
+            value[removed] *= 1.0 - s
+            setattr(t, name, value)
+    return t
+
+
+class Reequilibrator:
+    """Equilibrium after each step, on one Workspace, with the run's statistics.
+
+    Parameters
+    ----------
+    params : PlasticityParams
+        Resolved parameters (``tol``, ``max_iter``, ``linear_solver``,
+        ``reuse_factor``, ``d_max``, ``pattern_margin``).
+    loads : Loads
+        The run's loads.
+    pattern : ndarray (P, 2) of int
+        The Workspace's pattern links (:func:`sparsity_pattern`).
+    counters : Counters
+        Run statistics, updated in place.
+
+    Attributes
+    ----------
+    cost : StepCost
+        Cost of the current step (reset by :meth:`relax`).
+    failure : str
+        Why the last solve found no equilibrium.
+    """
+
+    def __init__(self, params: PlasticityParams, loads: Loads, pattern: np.ndarray, counters: Counters) -> None:
+        self.params, self.loads, self.counters = params, loads, counters
+        self.cost = StepCost()
+        self.failure = ""
+        self._use(pattern)
+
+    def _use(self, pattern: np.ndarray) -> None:
+        self.pattern = pattern
+        self._keys = pair_keys(pattern, self.loads.n_particles)
+        self.workspace = Workspace(pattern_links=pattern, reuse_factor=self.params.reuse_factor)
+
+    @property
+    def analyses(self) -> int:
+        """CHOLMOD symbolic analyses of the current Workspace (not yet in :attr:`counters`)."""
+        return getattr(self.workspace.solver, "analyses", 0)
+
+    def ensure_pattern(self, tissue: Tissue, a: int, b: int) -> None:
+        """Rebuild the pattern (and Workspace) around ``tissue`` unless it holds the pair ``(a, b)``.
+
+        Parameters
+        ----------
+        tissue : Tissue
+            The state the new pattern is built from.
+        a, b : int
+            Particles of a link about to be inserted.
+        """
+        key = pair_keys(np.array([a, b]), self.loads.n_particles)[0]
+        at = np.searchsorted(self._keys, key)
+        if at < len(self._keys) and self._keys[at] == key:
+            return
+        self.counters.symbolic_analyses += self.analyses
+        self._use(sparsity_pattern(tissue, self.params))
+        self.counters.pattern_rebuilds += 1
+
+    def solve(self, tissue: Tissue) -> Equilibrium | None:
+        """Equilibrate ``tissue`` (warm start: its own state); None if no equilibrium exists.
+
+        Parameters
+        ----------
+        tissue : Tissue
+            The state to relax (not modified).
+
+        Returns
+        -------
+        Equilibrium or None
+            Newton's result (converged or not); None with :attr:`failure`
+            set when :class:`~equitissue.NoEquilibriumError` is raised.
+        """
+        p = self.params
+        t0 = time.perf_counter()
+        try:
+            eq = equilibrate(tissue, self.loads, tol=p.tol, max_iter=p.max_iter, linear_solver=p.linear_solver,
+                             workspace=self.workspace, validate=False)
+        except NoEquilibriumError as exc:
+            self.failure = str(exc)
+            return None
+        finally:
+            dt = time.perf_counter() - t0
+            self.counters.equilibrate_wall += dt
+            self.cost.wall += dt
+        factorizations = eq.stats.get("factorizations", 0)
+        self.counters.newton_iterations += eq.iterations
+        self.counters.factorizations += factorizations
+        self.cost.iterations += eq.iterations
+        self.cost.factorizations += factorizations
+        return eq
+
+    def relax(self, last: Tissue, work: Tissue, removed: int) -> tuple[Equilibrium | None, int]:
+        """Re-equilibrate after a step (the three tiers of the module docstring).
+
+        Parameters
+        ----------
+        last : Tissue
+            The last equilibrium.
+        work : Tissue
+            The step's target: new rest lengths, an inserted link, and a link
+            to remove still in it (not modified).
+        removed : int
+            Index of the link to remove (-1: none).
+
+        Returns
+        -------
+        eq : Equilibrium or None
+            Converged on success; else the last failed solve, or None if no
+            equilibrium exists.
+        substeps : int
+            Negative-curvature rounds or continuation solves (0: direct
+            Newton converged).
+        """
+        self.cost = StepCost()
+        target = work.copy()
+        if removed >= 0:
+            target.remove_links([removed])
+        eq = self.solve(target)
+        if eq is None or eq.converged:
+            return eq, 0
+        for attempt in range(1, ESCAPES + 1):
+            moved = negative_curvature_step(eq.tissue, self.loads)
+            if moved is None:
+                break
+            eq = self.solve(moved)
+            if eq is None or eq.converged:
+                return eq, attempt
+        return self._continuation(last, work, removed)
+
+    def _continuation(self, last: Tissue, work: Tissue, removed: int) -> tuple[Equilibrium | None, int]:
+        """Reach ``work`` through equilibria of :func:`blend` (first step 1/4, 1/256 smallest)."""
+
+        def solve(state: Tissue, s: float) -> Equilibrium | None:
+            trial = blend(work, last.rest_length, removed, s)
+            trial.positions, trial.orientations = state.positions, state.orientations
+            if s == 1.0 and removed >= 0:
+                trial.remove_links([removed])
+            return self.solve(trial)
+
+        path = follow(solve, last, first=0.25, max_step=0.5, min_step=1.0 / 256)
+        return path.result, path.steps

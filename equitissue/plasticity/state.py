@@ -1,0 +1,394 @@
+"""The state of a plasticity run and its checkpoint format.
+
+A run is the fixed :class:`Setup` (resolved parameters, loads, hardened
+particles, seed), the moving :class:`State` (the current equilibrium, time
+and counts), the random generator, the run statistics (:class:`Counters`),
+the solver's sparsity pattern and kept factorisation, and the recorded
+samples and events. A :class:`Snapshot` is all of it; :func:`write_checkpoint`
+and :func:`read_checkpoint` store it in a verified, atomic checkpoint file
+(:mod:`equitissue.io.checkpoint`), from which a run continues bit for bit.
+
+Checkpoint format 2 (``FORMAT``)
+--------------------------------
+Arrays: the tissue as :meth:`Tissue.to_arrays` writes it (``tissue/<field>``,
+``tissue/meta``), the loads as :meth:`Loads.to_arrays` (``loads/<field>``),
+the recorder's state (``sample_*``, ``event_*``, ``recorder_reference``:
+:meth:`Recorder.state_arrays`), ``pattern`` (the Workspace's pattern links),
+``hardened`` (N,) bool, ``reactions`` (N, 3) and the kept factorisation
+(``ws_factor_*``: :meth:`FactorMemory.state
+<equitissue.solvers.chord.FactorMemory.state>`). Metadata (JSON):
+``format``, ``params``, ``observers``, ``rng`` (PCG64 state), ``time``,
+``n_events``, ``n_steps``, ``potential``, ``seed``, ``base_f_star``,
+``counters``, ``targets`` and ``blas_threads``.
+
+Format 1 (before the shared serialisation) stored the tissue as
+``tissue_<field>`` and the loads as ``loads_<field>``, with the tissue's
+``normal_rule`` and ``link_defaults`` in the metadata; it is still read (the
+arrays are renamed, nothing else differs), so old checkpoints resume bit for
+bit. Any other version is refused with a message naming it.
+
+Units: time in s (``1/B = 1 s``), lengths in cell sizes, forces in
+``F0 = k3 d0``. Design notes: ``docs/design.md``.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ..io.checkpoint import load_checkpoint, save_checkpoint
+from ..loads import Loads
+from ..mechanics.law import STIFFNESSES
+from ..tissue import Tissue
+from .observers import Observers, Recorder
+from .params import PlasticityParams
+
+__all__ = ["FORMAT", "Counters", "Setup", "Snapshot", "State", "Targets", "read_checkpoint",
+           "write_checkpoint"]
+
+#: Checkpoint format written (format 1 is still read).
+FORMAT = 2
+
+
+@dataclass(frozen=True)
+class Setup:
+    """What stays fixed during a run.
+
+    Attributes
+    ----------
+    params : PlasticityParams
+        Resolved parameters (:meth:`PlasticityParams.resolved`).
+    loads : Loads
+        The loads the run is held under (eq ``fix1`` anchors, constraints, forces).
+    hardened : ndarray (N,) of bool
+        Particles whose links have ``F*`` multiplied by ``params.hardening``.
+    base_f_star : float
+        ``F*`` of new links before hardening, in ``F0``.
+    seed : int
+        Seed of the PCG64 generator.
+    blas_threads : int or None
+        BLAS/OpenMP threads during the run (None: the process setting).
+    """
+
+    params: PlasticityParams
+    loads: Loads
+    hardened: np.ndarray
+    base_f_star: float
+    seed: int
+    blas_threads: int | None = 1
+
+    @classmethod
+    def prepare(cls, params: PlasticityParams, tissue: Tissue, loads: Loads | None, hardened: ArrayLike | None, *,
+                seed: int, blas_threads: int | None) -> tuple[Setup, Tissue]:
+        """Check the inputs of a new run and apply ``params.f_star`` and hardening.
+
+        Parameters
+        ----------
+        params : PlasticityParams
+            As given (resolved here against ``tissue``).
+        tissue : Tissue
+            Initial state (not modified; validated).
+        loads : Loads or None
+            Loads (None: no loads), checked against ``tissue``.
+        hardened : array_like of int or bool mask, or None
+            Hardened particles.
+        seed : int
+            Seed of the generator.
+        blas_threads : int or None
+            Threads during the run.
+
+        Returns
+        -------
+        setup : Setup
+            The run's fixed part.
+        tissue : Tissue
+            A copy of ``tissue`` with the per-link ``f_star`` of the run.
+
+        Raises
+        ------
+        ValueError
+            The tissue has per-link ``k1``, ``k2``, ``k3`` (or ``f_star``
+            without ``params.f_star``), leaving new links without parameters.
+        InvalidTissueError, InvalidLoadsError
+            Malformed input.
+        """
+        tissue = tissue.copy()
+        tissue.validate()
+        loads = Loads(tissue) if loads is None else loads.copy()
+        loads.check(tissue)
+        for name in STIFFNESSES:
+            if tissue.link_defaults.get(name) is None:
+                raise ValueError(f"tissue has per-link {name}: new links need a default (tissue.link_defaults)")
+        resolved = params.resolved(tissue)
+        mask = _hardened_mask(hardened, tissue.n_particles)
+        base_f_star = params.f_star if params.f_star is not None else tissue.link_defaults.get("f_star")
+        if base_f_star is None:
+            raise ValueError("tissue has per-link f_star: set PlasticityParams.f_star for new links")
+        if params.f_star is not None:
+            tissue.f_star = np.full(tissue.n_links, float(params.f_star))
+        tissue.f_star = tissue.f_star * np.where(mask[tissue.links].any(axis=1), params.hardening, 1.0)
+        return cls(resolved, loads, mask, base_f_star, int(seed), blas_threads), tissue
+
+    def new_link_f_star(self, a: int, b: int) -> float:
+        """``F*`` of a new link between particles ``a`` and ``b`` (hardened if either is), in ``F0``.
+
+        Parameters
+        ----------
+        a, b : int
+            The link's particles.
+
+        Returns
+        -------
+        float
+            ``base_f_star``, times ``params.hardening`` if ``a`` or ``b`` is hardened.
+        """
+        return self.base_f_star * (self.params.hardening if (self.hardened[a] or self.hardened[b]) else 1.0)
+
+
+def _hardened_mask(hardened: ArrayLike | None, n: int) -> np.ndarray:
+    """(N,) bool mask of the hardened particles (given as indices or a mask; None: none)."""
+    mask = np.zeros(n, dtype=bool)
+    if hardened is not None:
+        h = np.asarray(hardened)
+        mask[np.flatnonzero(h) if h.dtype == bool else h.astype(np.int64)] = True
+    return mask
+
+
+@dataclass
+class State:
+    """The moving part of a run: the current equilibrium, the time and the counts.
+
+    Attributes
+    ----------
+    tissue : Tissue
+        The current equilibrium.
+    reactions : ndarray (N, 3)
+        Forces the anchors/constraints exert on the particles (eq ``fix1``), in ``F0``.
+    potential : float
+        ``Pi`` of the equilibrium, in ``F0 d0``.
+    time : float
+        Simulated time, s.
+    n_events, n_steps : int
+        Link events, and steps including capped waits and the final advance.
+    """
+
+    tissue: Tissue
+    reactions: np.ndarray
+    potential: float
+    time: float = 0.0
+    n_events: int = 0
+    n_steps: int = 0
+
+
+@dataclass
+class Targets:
+    """When a run stops and how it is checkpointed (kept in checkpoints for resuming).
+
+    Attributes
+    ----------
+    events : int or None
+        Stop after this many link events.
+    until : float or None
+        Stop at this time, s.
+    checkpoint_every : int
+        Steps between checkpoints.
+    checkpoint_seconds : float
+        Wall-clock seconds between checkpoints.
+    out : str or None
+        Directory the results are saved to at the end.
+    """
+
+    events: int | None
+    until: float | None
+    checkpoint_every: int = 1000
+    checkpoint_seconds: float = 300.0
+    out: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.out is not None:
+            self.out = str(self.out)
+
+    def to_json(self) -> dict:
+        """The targets as a JSON-serialisable dict (``Targets(**d)`` rebuilds them).
+
+        Returns
+        -------
+        dict
+            One entry per field.
+        """
+        return asdict(self)
+
+
+@dataclass
+class Counters:
+    """Run statistics accumulated over the whole run (also across resumes).
+
+    Attributes
+    ----------
+    newton_iterations, factorizations : int
+        Newton iterations and numeric factorisations of all re-equilibrations.
+    pattern_rebuilds, symbolic_analyses : int
+        Workspace pattern rebuilds and CHOLMOD symbolic analyses.
+    equilibrate_wall, rates_wall : float
+        Wall time in re-equilibration and in rate computation, s.
+    wall_before : float
+        Wall time of the run before the current loop started, s.
+    """
+
+    newton_iterations: int = 0
+    factorizations: int = 0
+    pattern_rebuilds: int = 0
+    symbolic_analyses: int = 0
+    equilibrate_wall: float = 0.0
+    rates_wall: float = 0.0
+    wall_before: float = 0.0
+
+    def stats(self, n_events: int, n_steps: int, pattern_links: int) -> dict:
+        """The ``stats`` of :class:`~equitissue.plasticity.PlasticRun`.
+
+        Parameters
+        ----------
+        n_events, n_steps : int
+            Link events and steps of the run.
+        pattern_links : int
+            Pairs in the Workspace's sparsity pattern now.
+
+        Returns
+        -------
+        dict
+            Wall time (s), events per second, Newton iterations,
+            factorisations and wall times per step, pattern rebuilds,
+            symbolic analyses, pattern size.
+        """
+        steps = max(n_steps, 1)
+        wall = self.wall_before
+        return dict(wall_time=wall, events_per_second=n_events / wall if wall else float("nan"),
+                    newton_iterations_per_step=self.newton_iterations / steps,
+                    factorizations_per_step=self.factorizations / steps,
+                    equilibrate_wall_per_step=self.equilibrate_wall / steps,
+                    rates_wall_per_step=self.rates_wall / steps,
+                    pattern_rebuilds=self.pattern_rebuilds, symbolic_analyses=self.symbolic_analyses,
+                    pattern_links=pattern_links)
+
+
+@dataclass
+class Snapshot:
+    """Everything a run continues from (the contents of a checkpoint).
+
+    Attributes
+    ----------
+    setup : Setup
+        The fixed part.
+    state : State
+        The current equilibrium, time and counts.
+    rng : numpy.random.Generator
+        The PCG64 generator, in its current state.
+    counters : Counters
+        Run statistics up to now.
+    pattern : ndarray (P, 2) of int
+        The Workspace's pattern links.
+    memory : dict of ndarray
+        The kept factorisation (:meth:`FactorMemory.state
+        <equitissue.solvers.chord.FactorMemory.state>`; empty if none).
+    recorder : Recorder
+        Samples and events recorded so far.
+    targets : Targets
+        Stop targets and checkpoint schedule.
+    """
+
+    setup: Setup
+    state: State
+    rng: np.random.Generator
+    counters: Counters
+    pattern: np.ndarray
+    memory: dict
+    recorder: Recorder
+    targets: Targets
+
+
+def write_checkpoint(path: str | Path, snap: Snapshot) -> Path:
+    """Store ``snap`` in the checkpoint file ``path`` (format 2, atomic, verified).
+
+    Parameters
+    ----------
+    path : path
+        Checkpoint file (the previous one is kept as ``<stem>.prev.npz``).
+    snap : Snapshot
+        The run's state.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+    """
+    setup, state = snap.setup, snap.state
+    arrays = state.tissue.to_arrays("tissue/")
+    arrays.update(setup.loads.to_arrays("loads/"))
+    arrays.update(snap.recorder.state_arrays())
+    arrays.update(pattern=snap.pattern, hardened=setup.hardened, reactions=state.reactions)
+    arrays.update({f"ws_{k}": v for k, v in snap.memory.items()})
+    meta = dict(format=FORMAT, params=setup.params.to_json(), observers=snap.recorder.config.to_json(),
+                rng=snap.rng.bit_generator.state, time=state.time, n_events=state.n_events,
+                n_steps=state.n_steps, potential=state.potential, seed=setup.seed, base_f_star=setup.base_f_star,
+                counters=asdict(snap.counters), targets=snap.targets.to_json(), blas_threads=setup.blas_threads)
+    return save_checkpoint(path, arrays, meta)
+
+
+def read_checkpoint(path: str | Path) -> Snapshot:
+    """The snapshot stored by :func:`write_checkpoint` (or a format-1 checkpoint).
+
+    Parameters
+    ----------
+    path : path
+        Checkpoint file.
+
+    Returns
+    -------
+    Snapshot
+        The run's state, bit for bit as written.
+
+    Raises
+    ------
+    CheckpointError
+        Missing, truncated or corrupt file.
+    ValueError
+        A format other than 1 or 2 (the message names it).
+    InvalidTissueError, InvalidLoadsError
+        The stored tissue or loads are invalid.
+    """
+    arrays, meta = load_checkpoint(path)
+    version = meta.get("format")
+    if version == 1:
+        arrays = _from_format_1(arrays, meta)
+    elif version != FORMAT:
+        raise ValueError(f"{path}: checkpoint format {version!r}; this version of equitissue reads "
+                         f"formats 1 and {FORMAT}")
+    tissue = Tissue.from_arrays(arrays, "tissue/")
+    setup = Setup(PlasticityParams.from_json(meta["params"]), Loads.from_arrays(tissue, arrays, "loads/"),
+                  arrays["hardened"], meta["base_f_star"], meta["seed"], meta["blas_threads"])
+    state = State(tissue, arrays["reactions"], meta["potential"], meta["time"], meta["n_events"], meta["n_steps"])
+    rng = np.random.Generator(np.random.PCG64())
+    rng.bit_generator.state = meta["rng"]
+    memory = {k[3:]: v for k, v in arrays.items() if k.startswith("ws_")}
+    recorder = Recorder.from_state(Observers(**meta["observers"]), arrays)
+    return Snapshot(setup, state, rng, Counters(**meta["counters"]), arrays["pattern"], memory, recorder,
+                    Targets(**meta["targets"]))
+
+
+def _from_format_1(arrays: dict[str, np.ndarray], meta: dict) -> dict[str, np.ndarray]:
+    """Format-1 arrays renamed to format 2 (``tissue_k`` -> ``tissue/k``, ``loads_k`` -> ``loads/k``)."""
+    out = {}
+    for k, v in arrays.items():
+        for old, new in (("tissue_", "tissue/"), ("loads_", "loads/")):
+            if k.startswith(old):
+                k = new + k[len(old):]
+                break
+        out[k] = v
+    out["tissue/meta"] = np.array(json.dumps({"normal_rule": meta["normal_rule"],
+                                              "link_defaults": meta["link_defaults"]}))
+    return out
+
