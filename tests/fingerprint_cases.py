@@ -62,6 +62,15 @@ def _newton_cases() -> dict:
     return out
 
 
+def _hard_steps():
+    """A creep run whose re-equilibrations need negative-curvature escapes and continuation."""
+    s = et.random_sheet(100, seed=2, k1=0.01, k2=0.01)
+    loads = et.scenes.uniaxial(s, force=2.5 * et.force_unit(s))
+    start = et.equilibrate(s, loads).tissue
+    return et.Plasticity(et.PlasticityParams(max_iter=6)).run(start, loads, events=80, seed=3, progress=False,
+                                                             observe=et.Observers(interval=0.5))
+
+
 def _plastic_cases() -> dict:
     s = et.random_sheet(120, seed=5, k1=0.01, k2=0.01)
     stretched = et.equilibrate(s, et.scenes.uniaxial(s, force=1.5 * et.force_unit(s))).tissue
@@ -71,6 +80,7 @@ def _plastic_cases() -> dict:
             observe=et.Observers(interval=0.5)),
         "free_intercalation": et.Plasticity(et.PlasticityParams(alpha=1.0)).run(
             s, None, events=150, seed=4, progress=False),
+        "hard_steps": _hard_steps(),
     }
     out = {}
     for name, run in runs.items():

@@ -24,8 +24,7 @@ The saddle escape and the rigid-body gauge are solver tools:
 Usage::
 
     import equitissue as et
-    from equitissue.plasticity import Plasticity, PlasticityParams
-    from equitissue.plasticity import Observers
+    from equitissue.plasticity import Observers, Plasticity, PlasticityParams
 
     run = Plasticity(PlasticityParams()).run(tissue, loads, until=100.0, seed=1,
                                              observe=Observers(interval=1.0),

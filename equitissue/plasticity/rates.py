@@ -260,7 +260,7 @@ def advance_rest_lengths(ell: np.ndarray, tau: float, d0: float, C: float, sigma
     return np.maximum(d0 + (ell - d0) * decay + math.sqrt(var) * noise, 0.0)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Rates:
     """The rate of every possible event of one Gillespie step.
 

@@ -54,7 +54,7 @@ __all__ = ["FORMAT", "Counters", "Setup", "Snapshot", "State", "Targets", "read_
 FORMAT = 2
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Setup:
     """What stays fixed during a run.
 
@@ -158,7 +158,7 @@ def _hardened_mask(hardened: ArrayLike | None, n: int) -> np.ndarray:
     return mask
 
 
-@dataclass
+@dataclass(eq=False)
 class State:
     """The moving part of a run: the current equilibrium, the time and the counts.
 
@@ -275,7 +275,7 @@ class Counters:
                     pattern_links=pattern_links)
 
 
-@dataclass
+@dataclass(eq=False)
 class Snapshot:
     """Everything a run continues from (the contents of a checkpoint).
 

@@ -5,9 +5,9 @@ about to buckle: the exact Hessian is indefinite, and the PSD-projected one
 that Newton factorises hides the unstable direction). A step along the
 eigenvector of the lowest, negative, eigenvalue of the stiffness matrix,
 signed and sized to lower ``Pi``, puts the state on the downhill side, from
-where Newton converges. The plasticity layer tries it before continuation
+where Newton can make progress again. The plasticity layer tries it before continuation
 when a re-equilibration after an event stalls
-(:mod:`equitissue.plasticity.equilibria`). The step is deterministic
+(:mod:`equitissue.plasticity.reequilibrate`). The step is deterministic
 (Lanczos from a fixed start vector), so runs stay bit-reproducible. Design
 notes: ``docs/design.md``.
 """
