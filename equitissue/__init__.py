@@ -31,6 +31,7 @@ from .mechanics import energy, forces, link_energies, link_forces
 from .plasticity import Observers, Plasticity, PlasticityError, PlasticityParams, PlasticRun, observers
 from .scenes import force_unit
 from .solvers import Equilibrium, Reason, Workspace, equilibrate, linsolve, stiffness_matrix
+from .solvers.gauge import remove_rigid_motion
 from .tissue import Tissue
 
 __version__ = "0.1.0"
@@ -71,6 +72,7 @@ __all__ = [
     "plot",
     "progress",
     "random_ball",
+    "remove_rigid_motion",
     "random_sheet",
     "random_slab",
     "scenes",

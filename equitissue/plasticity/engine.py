@@ -239,7 +239,12 @@ class Engine:
         work.add_links(np.array([[a, b]]), k1=d["k1"], k2=d["k2"], k3=d["k3"], f_star=self.setup.new_link_f_star(a, b))
 
     def _commit(self, eq: Equilibrium) -> None:
-        """Make ``eq`` the current equilibrium (rigid motion of free parts removed, if set)."""
+        """Make ``eq`` the current equilibrium (rigid motion of free parts removed, if set).
+
+        The re-equilibration runs ungauged (``equilibrate(gauge=False)``): the
+        gauge is fixed here once, relative to the previous equilibrium, also
+        after a continuation through intermediate states.
+        """
         tissue = eq.tissue
         if self.setup.params.remove_rigid_motion:
             tissue = remove_rigid_motion(self.state.tissue, tissue, self.setup.loads)

@@ -200,7 +200,7 @@ class Reequilibrator:
         t0 = time.perf_counter()
         try:
             eq = equilibrate(tissue, self.loads, tol=p.tol, max_iter=p.max_iter, linear_solver=p.linear_solver,
-                             workspace=self.workspace, validate=False)
+                             workspace=self.workspace, validate=False, gauge=False)
         except NoEquilibriumError as exc:
             self.failure = str(exc)
             return None

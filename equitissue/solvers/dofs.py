@@ -29,7 +29,8 @@ from scipy.sparse.csgraph import connected_components
 from ..errors import NoEquilibriumError
 from .assembly import POSITION, ROTATION
 
-__all__ = ["SoftRotation", "free_unknowns", "is_planar", "rigid_modes", "rotation_stiffness", "zero_mode_pins"]
+__all__ = ["SoftRotation", "free_unknowns", "gauge_motions", "is_planar", "rigid_modes", "rotation_stiffness",
+           "zero_mode_pins"]
 
 _PLANAR_TOL = 1e-12
 
@@ -212,6 +213,86 @@ def zero_mode_pins(tissue, loads, planar: bool, free: np.ndarray) -> tuple[np.nd
                 axes = np.array([[0.0], [0.0], [1.0]]) if planar else _rotation_axes(modes, V, mask, p)
                 soft.append(SoftRotation(members, members[chosen // b] * b + chosen % b, axes))
     return pins, soft
+
+
+def gauge_motions(tissue, loads, planar: bool) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The rigid motions of each connected component that are zero modes of ``Pi``.
+
+    A component's rigid motion (translation ``t``, rotation ``omega`` about its
+    centroid) is a zero mode when the constraints allow it (no anchor, no fixed
+    translation or rotation it would move) and the loads do no work along it
+    to any order: every translation of a balanced component, and the
+    rotations about axes parallel to every external force (all rotations of
+    an unloaded component). Rotations the loads stiffen (or destabilise) are
+    not: their amount is part of the equilibrium.
+
+    Parameters
+    ----------
+    tissue : Tissue
+        The state (links decide the components; positions the centroids).
+    loads : Loads or None
+        Forces, torques, anchors and constraints.
+    planar : bool
+        Rigid coordinates ``(t_x, t_y, omega_z)`` if True, else ``(t, omega)``.
+
+    Returns
+    -------
+    list of (members, T)
+        Particle indices of a component and an orthonormal basis ``T``
+        (k, j) of its zero-mode motions in the coordinates of
+        :func:`rigid_modes` (k = 3 planar, 6 otherwise); components without
+        any are left out.
+    """
+    n = tissue.n_particles
+    free = free_unknowns(loads, n, planar)
+    b = free.shape[1]
+    p = len(POSITION[b])
+    floppy = _floppy_rotations(tissue, None, free, p)
+    forces = np.zeros((n, 3)) if loads is None else loads.forces
+    torques = np.zeros((n, 3)) if loads is None else loads.torques
+    anchored = np.zeros(n, bool) if loads is None else loads.anchor_stiffness > 0
+    out = []
+    for members in _components(tissue):
+        V = rigid_modes(tissue.positions[members], planar)
+        mask = free[members] & ~floppy[members]
+        mask[:, :p] &= ~anchored[members, None]
+        C = _zero_work(forces[members], torques[members], p, V.shape[2])
+        _, modes = _pin_modes(V @ C, mask) if C.shape[1] else (None, None)
+        if modes is None:
+            continue
+        coeff, *_ = np.linalg.lstsq((V * mask[:, :, None]).reshape(-1, V.shape[2]), modes, rcond=None)
+        q, _ = np.linalg.qr(coeff)
+        out.append((members, q))
+    return out
+
+
+def _components(tissue) -> list[np.ndarray]:
+    """Particle indices of each connected component (by links)."""
+    n = tissue.n_particles
+    adjacency = sp.coo_matrix((np.ones(tissue.n_links), (tissue.links[:, 0], tissue.links[:, 1])), shape=(n, n))
+    n_comp, label = connected_components(adjacency, directed=False)
+    order = np.argsort(label, kind="stable")
+    bounds = np.searchsorted(label[order], np.arange(n_comp + 1))
+    return [order[bounds[c]:bounds[c + 1]] for c in range(n_comp)]
+
+
+def _zero_work(forces: np.ndarray, torques: np.ndarray, p: int, k: int) -> np.ndarray:
+    """Rigid motions (columns, in :func:`rigid_modes` coordinates) along which the
+    dead loads do no work: translations (balanced loads), and rotations about axes
+    parallel to every force when nothing carries a torque."""
+    C = np.zeros((k, p))
+    C[:p, :p] = np.eye(p)
+    if torques.any():
+        return C
+    if p == 2:  # planar: rotation about z works against any in-plane force
+        return C if forces.any() else np.eye(k)
+    f2 = np.einsum("ni,ni->n", forces, forces)
+    gram = f2.sum() * np.eye(3) - forces.T @ forces
+    w, vecs = np.linalg.eigh(gram)
+    axes = vecs[:, w <= 1e-12 * max(f2.sum(), 1e-300)]
+    R = np.zeros((k, axes.shape[1]))
+    R[p:, :] = axes
+    return np.concatenate([C, R], axis=1)
 
 
 def _pin_modes(V: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:

@@ -7,7 +7,7 @@ from ..loads import Loads
 from . import dofs
 from .newton import newton
 from .relax import rk4
-from .result import Equilibrium
+from .result import Equilibrium, regauged
 from .stepping import follow
 from .threads import for_unknowns, limited
 
@@ -27,6 +27,7 @@ def equilibrate(
     continuation: bool | str = "auto",
     validate: bool = True,
     threads: int | str | None = "auto",
+    gauge: bool = True,
     **options,
 ) -> Equilibrium:
     """Find the mechanical equilibrium of ``tissue`` under ``loads``.
@@ -77,6 +78,13 @@ def equilibrate(
         ``threads.SINGLE_THREAD_BELOW`` unknowns, where waking a second one
         costs more than it saves (measured, ``studies/BENCHMARKS.md``), the
         process's setting above; an int: that many; None: leave the setting.
+    gauge : bool, default True
+        Return the state in the rigid-motion gauge of ``tissue``
+        (:func:`equitissue.remove_rigid_motion`): on every connected component
+        free to move, the displacement from ``tissue`` has no part along the
+        rigid motions that leave ``Pi`` unchanged (net translation; rotations
+        about axes the loads do no work on). Solvers, planar or full unknowns
+        and load stepping then agree on the state without alignment.
     **options
         Newton: ``planar`` (None = detect, False = force the 6N solve),
         ``hessian`` ("exact" or "projected"), ``max_rotation`` (rad per
@@ -111,7 +119,8 @@ def equilibrate(
     planar_guess = dofs.is_planar(tissue, loads) if options.get("planar") is None else options["planar"]
     unknowns = tissue.n_particles * (3 if planar_guess else 6)
     with limited(for_unknowns(unknowns, threads)):
-        result = _solve(tissue, loads, method, tol, linear_solver, max_iter, callback, continuation, options)
+        result = _solve(tissue, loads, method, tol, linear_solver, max_iter, callback, continuation,
+                        {**options, "gauge": gauge})
     if raise_on_failure and not result.converged:
         raise ConvergenceError(f"{method} did not converge: {result.message}", result)
     return result
@@ -163,7 +172,7 @@ def _load_stepping(tissue, loads: Loads | None, direct: Equilibrium | None, kwar
     last.stats["load_step_iterations"] = path.iterations
     if last.converged:
         last.message += f" (after load stepping in {path.steps} increments)"
-    return last
+    return regauged(last, tissue, loads) if kwargs.get("gauge", True) else last
 
 
 def stiffness_matrix(tissue, loads: Loads | None = None, *, planar: bool | None = None,

@@ -1,89 +1,104 @@
-"""The rigid-body gauge of parts free to move.
+"""The rigid-motion gauge: an equilibrium carries no arbitrary rigid motion.
 
-The equilibrium of a connected component without anchors or fixed
-translations is defined only up to a rigid motion: Newton pins its zero
-modes somewhere, so successive equilibria of a free sheet would drift by a
-random walk. :func:`remove_rigid_motion` puts a new equilibrium in the gauge
-of the paper's overdamped relaxation (eqs ``relaxF``, ``relaxM``), under
-which internal forces move neither the centroid nor, to first order, the
-orientation: ``sum dr = 0`` and ``sum (r - rbar) x dr + sum dtheta = 0``. The
-plasticity layer applies it after every step
-(``PlasticityParams.remove_rigid_motion``). Design notes: ``docs/design.md``.
+A connected component that is free to move has rigid motions along which
+``Pi`` does not change at all: every translation (its loads are balanced, or
+there is no equilibrium), and the rotations about axes parallel to every
+external force (all rotations when it is unloaded). Newton pins such modes
+somewhere, the overdamped RK4 relaxation drifts along none of them; the
+equilibrium is only defined up to them (:func:`~.dofs.gauge_motions`).
+:func:`remove_rigid_motion` fixes the gauge: the displacement of each such
+component from the start is made orthogonal to its zero-mode rigid motions
+(zero net translation and rotation, least squares over the particles'
+translations and rotations), applied as an exact rigid motion, so the state
+stays the same equilibrium. Rotations the loads stiffen are not gauge
+freedoms: how far a loaded sample turns is part of its equilibrium.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
-from ..loads import Loads
 from ..mechanics.geometry import expmap
-from ..tissue import Tissue
+from . import dofs
+from .assembly import POSITION, ROTATION
 
-__all__ = ["remove_rigid_motion"]
+__all__ = ["remove_rigid_motion", "rotation_vectors"]
 
 
-def remove_rigid_motion(before: Tissue, after: Tissue, loads: Loads) -> Tissue:
-    """``after`` with the rigid part of its displacement from ``before`` removed.
-
-    Applied on every connected component free to move (module docstring).
-
-    A component with an anchor or a fixed translation is left alone; one
-    carrying external forces or torques loses its mean translation only
-    (its rotations are stiffened by the loads); an unloaded one also loses
-    the rotation ``omega`` solving ``sum (r - rbar) x dr + sum dtheta =
-    (sum |rho|^2 I - rho rho^T + n I) omega`` (``rho = r - rbar``), applied as
-    an exact rigid rotation about the centroid. Rigid motions keep a free
-    component in equilibrium, so the result is the same equilibrium.
+def rotation_vectors(R: np.ndarray) -> np.ndarray:
+    """Rotation vectors ``theta`` with ``exp([theta]x) = R`` (logarithm map), (K, 3, 3) -> (K, 3).
 
     Parameters
     ----------
-    before : Tissue
-        The previous equilibrium (same particles).
-    after : Tissue
-        The new equilibrium (not modified); its links define the components.
-    loads : Loads
-        Anchors and fixed translations hold a component; forces, torques and
-        locked rotations keep its rotation.
+    R : ndarray (K, 3, 3)
+        Rotation matrices (angles below pi).
+
+    Returns
+    -------
+    ndarray (K, 3)
+        Axis times angle, in radians.
+    """
+    axial = 0.5 * np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], axis=1)
+    s = np.linalg.norm(axial, axis=1)
+    c = np.clip(0.5 * (np.trace(R, axis1=1, axis2=2) - 1.0), -1.0, 1.0)
+    angle = np.arctan2(s, c)
+    scale = np.where(s > 1e-12, angle / np.where(s > 1e-12, s, 1.0), 1.0)
+    return axial * scale[:, None]
+
+
+def _displacement(start, state, members: np.ndarray, planar: bool) -> np.ndarray:
+    """Per-particle blocks ``(dr, dtheta)`` of ``state`` from ``start`` on ``members``, flattened."""
+    b = 3 if planar else 6
+    dr = state.positions[members] - start.positions[members]
+    dth = rotation_vectors(state.orientations[members] @ np.swapaxes(start.orientations[members], 1, 2))
+    return np.concatenate([dr[:, POSITION[b]], dth[:, ROTATION[b]]], axis=1).ravel()
+
+
+def remove_rigid_motion(start, state, loads=None, *, planar: bool | None = None, sweeps: int = 10):
+    """``state`` with its zero-mode rigid motion relative to ``start`` removed.
+
+    Parameters
+    ----------
+    start : Tissue
+        The reference state (e.g. the tissue a solve started from).
+    state : Tissue
+        The state to gauge (same particles and links; not modified).
+    loads : Loads, optional
+        Decide which rigid motions are zero modes (:func:`~.dofs.gauge_motions`).
+    planar : bool, optional
+        Use the planar rigid motions ``(t_x, t_y, omega_z)``; default: planar
+        when both states and the loads are.
+    sweeps : int, default 10
+        Most least-squares corrections applied in turn (each is applied as an
+        exact rigid motion, so what remains is second order in the last one);
+        they stop once the correction is at rounding level.
 
     Returns
     -------
     Tissue
-        A copy of ``after`` in the gauge of the overdamped relaxation
-        (positions in cell sizes).
+        A copy of ``state``; on every component free to move, its
+        displacement from ``start`` has no component along that component's
+        zero-mode rigid motions (positions in cell sizes).
     """
-    n = after.n_particles
-    graph = coo_matrix((np.ones(after.n_links), (after.links[:, 0], after.links[:, 1])), shape=(n, n))
-    n_comp, label = connected_components(graph, directed=False)
-    held = (loads.anchor_stiffness > 0) | ~loads.free_translation.all(axis=1)
-    loaded = np.any(loads.forces != 0, axis=1) | np.any(loads.torques != 0, axis=1)
-    locked = ~loads.free_rotation.all(axis=1)
-    comp_held = np.bincount(label, held, n_comp) > 0
-    comp_loaded = np.bincount(label, loaded | locked, n_comp) > 0
-    out = after.copy()
-    planar = np.ptp(after.positions[:, 2]) == 0.0 and np.ptp(before.positions[:, 2]) == 0.0
-    for c in np.flatnonzero(~comp_held):
-        idx = np.flatnonzero(label == c)
-        dr = after.positions[idx] - before.positions[idx]
-        shift = dr.mean(axis=0)
-        pos = after.positions[idx] - shift
-        if not comp_loaded[c] and len(idx) > 1:
-            centre = pos.mean(axis=0)
-            rho = pos - centre
-            dtheta = _rotation_vectors(after.orientations[idx] @ np.swapaxes(before.orientations[idx], 1, 2))
-            moment = np.cross(rho, dr - shift).sum(axis=0) + dtheta.sum(axis=0)
-            inertia = (np.einsum("ij,ij->", rho, rho) + len(idx)) * np.eye(3) - rho.T @ rho
-            omega = np.linalg.solve(inertia, moment)
-            if planar:
-                omega[:2] = 0.0
-            undo = expmap(-omega)
-            pos = centre + rho @ undo.T
-            out.orientations[idx] = undo @ after.orientations[idx]
-        out.positions[idx] = pos
+    if planar is None:
+        planar = dofs.is_planar(start, loads) and dofs.is_planar(state, loads)
+    b = 3 if planar else 6
+    p = len(POSITION[b])
+    out = state.copy()
+    for members, T in dofs.gauge_motions(start, loads, planar):
+        centre = start.positions[members].mean(axis=0)
+        A = dofs.rigid_modes(start.positions[members], planar, centre).reshape(-1, T.shape[0]) @ T
+        extent = 1.0 + float(np.abs(start.positions[members] - centre).max())
+        for _ in range(sweeps):
+            coef, *_ = np.linalg.lstsq(A, _displacement(start, out, members, planar), rcond=None)
+            beta = T @ coef
+            t, omega = np.zeros(3), np.zeros(3)
+            t[POSITION[b]] = beta[:p]
+            omega[ROTATION[b]] = beta[p:]
+            if np.abs(t).max() + np.abs(omega).max() * extent <= 1e-15 * extent:
+                break
+            Q = expmap(omega)
+            # the motion X -> c + t + Q (X - c) is undone by x -> c + Q^T (x - c - t)
+            out.positions[members] = centre + (out.positions[members] - centre - t) @ Q
+            out.orientations[members] = Q.T @ out.orientations[members]
     return out
-
-
-def _rotation_vectors(R: np.ndarray) -> np.ndarray:
-    """Rotation vectors of (near-identity) rotation matrices (K, 3, 3), first order."""
-    return 0.5 * np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], axis=1)

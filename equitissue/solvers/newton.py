@@ -58,6 +58,7 @@ def newton(
     max_time: float | None = None,
     callback=None,
     workspace: Workspace | None = None,
+    gauge: bool = True,
 ) -> Equilibrium:
     """Minimise ``Pi`` by Newton's method; see :func:`equitissue.equilibrate`.
 
@@ -97,6 +98,8 @@ def newton(
     workspace : Workspace, optional
         Pattern, symbolic analysis and (with ``reuse_factor``) factorisation
         kept between calls.
+    gauge : bool, default True
+        Remove the zero-mode rigid motion relative to ``tissue`` (:mod:`.gauge`).
 
     Returns
     -------
@@ -121,7 +124,7 @@ def newton(
     options = NewtonOptions(tol=tol, linear_solver=linear_solver, max_iter=max_iter, planar=planar,
                             hessian=hessian, max_rotation=max_rotation, max_link_change=max_link_change,
                             max_time=max_time, callback=callback,
-                            workspace=Workspace() if workspace is None else workspace)
+                            workspace=Workspace() if workspace is None else workspace, gauge=gauge)
     return Newton(tissue, loads, options).solve()
 
 
@@ -330,4 +333,4 @@ class Newton:
         return equilibrium(self.start, self.work, self.loads, stop, dict(
             dofs=prob.layout.n_free - len(prob.pin_index), energy=prob.potential(float(self.terms.energy.sum())),
             timings=dict(self.record.timings), method="newton", linear_solver=prob.solver.name,
-            planar=prob.planar, stats=stats, started=self.record.started))
+            planar=prob.planar, stats=stats, started=self.record.started), gauge=self.options.gauge)

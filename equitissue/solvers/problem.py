@@ -56,6 +56,8 @@ class NewtonOptions:
         ``callback(iteration, residual, tissue) -> bool``; True stops.
     workspace : Workspace
         Kept pattern, solver and factorisation.
+    gauge : bool
+        Put the result in the rigid-motion gauge of the start (:mod:`.gauge`).
     """
 
     tol: float = 1e-10
@@ -68,6 +70,7 @@ class NewtonOptions:
     max_time: float | None = None
     callback: Callable | None = None
     workspace: Workspace = field(default_factory=Workspace)
+    gauge: bool = True
 
 
 @dataclass

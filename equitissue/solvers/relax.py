@@ -72,6 +72,7 @@ def rk4(
     max_time: float | None = None,
     record_every: int = 100,
     callback=None,
+    gauge: bool = True,
 ) -> Equilibrium:
     """Relax to equilibrium with the paper's RK4 scheme (see module docstring).
 
@@ -80,6 +81,8 @@ def rk4(
     dt : float, optional
         Time step (model time units); default :func:`stable_step`.
     max_steps, max_time : bound the run (steps, wall seconds).
+    gauge : bool, default True
+        Remove the zero-mode rigid motion relative to ``tissue`` (:mod:`.gauge`).
     record_every : int
         Store the residual in ``history`` every this many steps.
     """
@@ -121,4 +124,4 @@ def rk4(
     return equilibrium(tissue, work, loads, Stop(reason, message, step, history, tol), dict(
         dofs=int(loads.free_translation.sum() + loads.free_rotation.sum()), energy=total_energy(work, loads),
         timings={"forces": time.perf_counter() - t_start}, method="rk4", linear_solver=None, planar=False,
-        stats={"dt": h, "steps": step}, started=t_start))
+        stats={"dt": h, "steps": step}, started=t_start), gauge=gauge)

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Equilibrium", "Reason", "Stop", "StopRule", "equilibrium"]
+__all__ = ["Equilibrium", "Reason", "Stop", "StopRule", "equilibrium", "measured", "regauged"]
 
 
 class Reason(enum.Enum):
@@ -219,7 +219,7 @@ class StopRule:
         return None
 
 
-def equilibrium(start, work, loads, stop: Stop, info: dict) -> Equilibrium:
+def equilibrium(start, work, loads, stop: Stop, info: dict, gauge: bool = True) -> Equilibrium:
     """The result of a solve, built the same way for every method.
 
     The residual is recomputed at the final state with the hand-written
@@ -227,7 +227,9 @@ def equilibrium(start, work, loads, stop: Stop, info: dict) -> Equilibrium:
     ``Fpara``, ``torq_balance``) after the constraints; a solver that
     believed it converged but fails that check is reported as
     ``DIVERGED_STAGNATION``. Reactions are what the constraints and anchors
-    (eq ``fix1``) exert.
+    (eq ``fix1``) exert. With ``gauge`` the final state is first put in the
+    rigid-motion gauge of :func:`~.gauge.remove_rigid_motion` relative to
+    ``start`` (an exact rigid motion along zero modes: the same equilibrium).
 
     Parameters
     ----------
@@ -243,18 +245,18 @@ def equilibrium(start, work, loads, stop: Stop, info: dict) -> Equilibrium:
         The remaining :class:`Equilibrium` fields: ``dofs``, ``energy``,
         ``timings``, ``method``, ``linear_solver``, ``planar``, ``stats``,
         ``started`` (``time.perf_counter()`` at the start).
+    gauge : bool, default True
+        Remove the zero-mode rigid motion relative to ``start``.
 
     Returns
     -------
     Equilibrium
     """
-    from ..mechanics.paper_form import forces as paper_forces
+    from .gauge import remove_rigid_motion
 
-    F_net, M_net = paper_forces(work, loads, constrained=False)
-    F_c = F_net * loads.free_translation
-    M_c = M_net * loads.free_rotation
-    residual = float(max(np.linalg.norm(F_c, axis=1).max(initial=0.0),
-                         np.linalg.norm(M_c, axis=1).max(initial=0.0)))
+    if gauge:
+        work = remove_rigid_motion(start, work, loads)
+    residual, reactions, reaction_torques = measured(work, loads)
     reason, message = stop.reason, stop.message
     if reason.converged and not residual <= stop.tol:
         reason = Reason.DIVERGED_STAGNATION
@@ -266,6 +268,57 @@ def equilibrium(start, work, loads, stop: Stop, info: dict) -> Equilibrium:
     started = info.pop("started")
     return Equilibrium(
         tissue=final, converged=reason.converged, reason=reason, message=message, iterations=stop.iterations,
-        residual=residual, history=np.array(stop.history),
-        reactions=loads.anchor_forces(work.positions) - F_net * ~loads.free_translation,
-        reaction_torques=-M_net * ~loads.free_rotation, wall_time=time.perf_counter() - started, **info)
+        residual=residual, history=np.array(stop.history), reactions=reactions, reaction_torques=reaction_torques,
+        wall_time=time.perf_counter() - started, **info)
+
+
+def measured(state, loads) -> tuple[float, np.ndarray, np.ndarray]:
+    """Residual, reactions and reaction torques of a state, from the paper-form forces.
+
+    Parameters
+    ----------
+    state : Tissue
+        The state.
+    loads : Loads
+        Loads and constraints.
+
+    Returns
+    -------
+    residual : float
+        Max over particles of ``|F_i|`` and ``|M_i|`` after the constraints (``F0``).
+    reactions : ndarray (N, 3)
+        Forces the anchors (eq ``fix1``) and fixed translations exert (``F0``).
+    reaction_torques : ndarray (N, 3)
+        Torques the locked rotations exert (``F0 d0``).
+    """
+    from ..mechanics.paper_form import forces as paper_forces
+
+    F_net, M_net = paper_forces(state, loads, constrained=False)
+    residual = float(max(np.linalg.norm(F_net * loads.free_translation, axis=1).max(initial=0.0),
+                         np.linalg.norm(M_net * loads.free_rotation, axis=1).max(initial=0.0)))
+    reactions = loads.anchor_forces(state.positions) - F_net * ~loads.free_translation
+    return residual, reactions, -M_net * ~loads.free_rotation
+
+
+def regauged(result: Equilibrium, start, loads) -> Equilibrium:
+    """``result`` with its state put in the gauge of ``start`` (residual and reactions measured again).
+
+    Parameters
+    ----------
+    result : Equilibrium
+        A result whose state may carry a zero-mode rigid motion relative to ``start``.
+    start : Tissue
+        The reference state.
+    loads : Loads
+        Decide which rigid motions are zero modes.
+
+    Returns
+    -------
+    Equilibrium
+        The same object, updated in place.
+    """
+    from .gauge import remove_rigid_motion
+
+    result.tissue = remove_rigid_motion(start, result.tissue, loads)
+    result.residual, result.reactions, result.reaction_torques = measured(result.tissue, loads)
+    return result

@@ -1,0 +1,75 @@
+"""The rigid-motion gauge: results carry no arbitrary rigid motion (zero modes of Pi)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import equitissue as et
+from equitissue.mechanics.geometry import expmap
+
+
+@pytest.fixture(scope="module")
+def soft_sheet():
+    return et.random_sheet(300, seed=2, k1=0.05, k2=0.05)
+
+
+def test_planar_and_full_solves_agree_without_alignment(soft_sheet):
+    loads = et.scenes.uniaxial(soft_sheet, force=et.force_unit(soft_sheet))
+    planar = et.equilibrate(soft_sheet, loads, tol=1e-10)
+    full = et.equilibrate(soft_sheet, loads, tol=1e-10, planar=False)
+    assert planar.converged and full.converged and planar.planar and not full.planar
+    assert np.abs(planar.tissue.positions - full.tissue.positions).max() < 1e-8  # 2e-12 measured
+    for r in (planar, full):  # symmetric tension: no net translation of the free sheet
+        assert np.abs((r.tissue.positions - soft_sheet.positions).mean(axis=0)).max() < 1e-12
+
+
+def test_newton_and_rk4_agree_without_alignment():
+    sheet = et.random_sheet(60, seed=1, k1=0.05, k2=0.05)
+    loads = et.scenes.uniaxial(sheet, force=et.force_unit(sheet))
+    newton = et.equilibrate(sheet, loads, tol=1e-11)
+    rk4 = et.equilibrate(sheet, loads, method="rk4", tol=1e-9)
+    assert newton.converged and rk4.converged
+    # RK4 stops at |F| <= 1e-9; the softest mode of this sheet turns that into ~1e-7 of position
+    assert np.abs(newton.tissue.positions - rk4.tissue.positions).max() < 1e-6
+
+
+def test_an_unloaded_rigid_motion_is_removed_exactly(soft_sheet):
+    moved = soft_sheet.copy()
+    Q = expmap(np.array([0.1, -0.2, 0.3]))
+    moved.positions = (moved.positions - 5.0) @ Q.T + [1.0, 2.0, 3.0]
+    moved.orientations = Q @ moved.orientations
+    back = et.remove_rigid_motion(soft_sheet, moved)
+    assert np.abs(back.positions - soft_sheet.positions).max() < 1e-12
+    assert np.abs(back.orientations - soft_sheet.orientations).max() < 1e-12
+
+
+def test_rotations_the_loads_stiffen_and_held_samples_are_left_alone(soft_sheet):
+    loads = et.scenes.uniaxial(soft_sheet, force=et.force_unit(soft_sheet))
+    turned = soft_sheet.copy()
+    Q = expmap(np.array([0.0, 0.0, 0.05]))  # about z: works against the x forces
+    turned.positions = turned.positions @ Q.T + [0.5, 0.0, 0.0]
+    out = et.remove_rigid_motion(soft_sheet, turned, loads)
+    np.testing.assert_allclose((out.positions - soft_sheet.positions).mean(axis=0), 0.0, atol=1e-12)
+    assert np.abs(out.positions - (turned.positions - [0.5, 0.0, 0.0])).max() > 1e-3  # rotation kept
+    clamp = et.scenes.clamp(soft_sheet)
+    shifted = soft_sheet.copy()
+    shifted.positions = shifted.positions + 0.3
+    assert np.array_equal(et.remove_rigid_motion(soft_sheet, shifted, clamp).positions, shifted.positions)
+
+
+def test_gauge_false_keeps_the_solver_output(soft_sheet):
+    loads = et.scenes.uniaxial(soft_sheet, force=et.force_unit(soft_sheet))
+    raw = et.equilibrate(soft_sheet, loads, planar=False, gauge=False)
+    gauged = et.equilibrate(soft_sheet, loads, planar=False)
+    assert np.abs(raw.tissue.positions - gauged.tissue.positions).max() > 1e-3  # Newton pins somewhere
+    np.testing.assert_allclose(et.remove_rigid_motion(soft_sheet, raw.tissue, loads).positions,
+                               gauged.tissue.positions, atol=1e-10)
+
+
+def test_load_stepping_is_gauged_against_the_original_start(soft_sheet):
+    loads = et.scenes.uniaxial(soft_sheet, force=et.force_unit(soft_sheet))
+    stepped = et.equilibrate(soft_sheet, loads, continuation=True)
+    direct = et.equilibrate(soft_sheet, loads, continuation=False)
+    assert stepped.stats["load_steps"] > 1
+    assert np.abs(stepped.tissue.positions - direct.tissue.positions).max() < 1e-8
