@@ -37,7 +37,7 @@ def test_registered_backend_is_used_by_equilibrate(sheet):
     linsolve.register("counting-lu", CountingLU, replace=True)
     loads = et.scenes.uniaxial(sheet, et.force_unit(sheet))
     ws = et.Workspace()
-    r = et.equilibrate(sheet, loads, linear_solver="counting-lu", workspace=ws)
+    r = et.equilibrate(sheet, loads, linear_solver="counting-lu", workspace=ws, stability=False)
     ref = et.equilibrate(sheet, loads, linear_solver="superlu")
     assert r.converged and r.linear_solver == "counting-lu" and ws.solver.calls == r.stats["factorizations"] > 0
     np.testing.assert_allclose(r.tissue.positions, ref.tissue.positions, atol=1e-9)

@@ -230,7 +230,7 @@ def test_workspace_reuses_pattern_across_link_edits():
     edited = again.tissue.copy()
     edited.add_links([removed])
     third = et.equilibrate(edited, loads, workspace=ws)
-    assert third.converged and ws.builds == 1 and ws.reuses == 2
+    assert third.converged and ws.builds == 1 and ws.reuses == 5  # 2 later solves + 3 stability checks
     if HAVE_CHOLMOD:
         assert ws.solver.analyses == 1
     assert third.iterations <= 3  # warm start after a single-link change

@@ -198,9 +198,12 @@ class Reequilibrator:
         """
         p = self.params
         t0 = time.perf_counter()
+        # gauge: fixed once per committed step (Engine._commit); no stability report per event (it
+        # would cost a factorisation each); descent on Pi with the escapes below, as the runs were defined
         try:
             eq = equilibrate(tissue, self.loads, tol=p.tol, max_iter=p.max_iter, linear_solver=p.linear_solver,
-                             workspace=self.workspace, validate=False, gauge=False)
+                             workspace=self.workspace, validate=False, gauge=False, stability=False,
+                             follow_saddles=False)
         except NoEquilibriumError as exc:
             self.failure = str(exc)
             return None

@@ -1,6 +1,12 @@
 """The Newton direction, with guaranteed-descent fallbacks.
 
-The exact Hessian of ``Pi`` is tried first. Where it is indefinite
+The exact Hessian of ``Pi`` is tried first. Where it is indefinite and
+the solve follows saddles (``NewtonOptions.follow_saddles``, the default:
+the equilibrium connected to the start may be a saddle, e.g. a free body
+under dead compression), the exact Newton step of the indefinite system is
+returned as mode ``"indefinite"`` (CHOLMOD's LDL' or an LU), to be accepted
+by a line search on the residual (:func:`~.linesearch.residual_line_search`).
+Otherwise, and where that fails, where it is indefinite
 (compressed or buckling links) or its factorisation fails, the direction
 falls back to the Hessian with every link's local block projected onto the
 positive semidefinite cone, then to Levenberg-Marquardt damping
@@ -27,7 +33,7 @@ _DAMPING = (1e-10, 1e-8, 1e-6, 1e-4, 1e-2)
 
 
 def descent_direction(prob: Problem, H: np.ndarray, g: np.ndarray, rtol: float, start: str,
-                      clamp: np.ndarray) -> tuple[np.ndarray, str]:
+                      clamp: np.ndarray, saddles: bool = False) -> tuple[np.ndarray, str]:
     """The Newton direction ``-K^-1 g``, down the fallback ladder from ``start``.
 
     Parameters
@@ -44,6 +50,9 @@ def descent_direction(prob: Problem, H: np.ndarray, g: np.ndarray, rtol: float, 
         First rung of :data:`LADDER`.
     clamp : ndarray of int
         Free-unknown indices held fixed (zero-mode pins, soft rotations).
+    saddles : bool, default False
+        Where the exact Hessian is indefinite, return its exact Newton step
+        (mode ``"indefinite"``) instead of descending.
 
     Returns
     -------
@@ -76,6 +85,11 @@ def descent_direction(prob: Problem, H: np.ndarray, g: np.ndarray, rtol: float, 
                 if mode != "exact":
                     record.stats[f"{mode}_steps"] += 1
                 return step, mode
+        if mode == "exact" and saddles:
+            step = _indefinite(prob, K, g, step)
+            if step is not None:
+                record.stats["indefinite_steps"] += 1
+                return step, "indefinite"
     raise FactorizationError("no descent direction: factorisation failed even with damping")
 
 
@@ -94,6 +108,26 @@ def _solve(prob: Problem, K, shift: float, g: np.ndarray, rtol: float, clamp: np
         record.stats["failed_factorizations"] += 1
         prob.workspace.memory.forget()
         return None
+
+
+def _indefinite(prob: Problem, K, g: np.ndarray, step: np.ndarray | None) -> np.ndarray | None:
+    """The exact Newton step ``-K^-1 g`` of an indefinite ``K``: the one already
+    solved (an LU that gave a non-descent step), or by the backend's
+    ``factor_indefinite``; None if neither works."""
+    if step is not None:
+        return step if np.all(np.isfinite(step)) else None
+    factor = getattr(prob.solver, "factor_indefinite", None)
+    if factor is None:
+        return None
+    try:
+        with prob.record.phase("factorization"):
+            solve, _ = factor(K, pattern=prob.layout)
+        prob.record.stats["indefinite_factorizations"] += 1
+        with prob.record.phase("solve"):
+            step = np.asarray(solve(-g)).ravel()
+    except FactorizationError:
+        return None
+    return step if np.all(np.isfinite(step)) else None
 
 
 def soft_rotation_step(step: np.ndarray, g: np.ndarray, soft) -> np.ndarray:

@@ -10,6 +10,7 @@ from .relax import rk4
 from .result import Equilibrium, regauged
 from .stepping import follow
 from .threads import for_unknowns, limited
+from .workspace import Workspace
 
 __all__ = ["equilibrate", "stiffness_matrix"]
 
@@ -28,6 +29,8 @@ def equilibrate(
     validate: bool = True,
     threads: int | str | None = "auto",
     gauge: bool = True,
+    stability: bool = True,
+    stable: bool = False,
     **options,
 ) -> Equilibrium:
     """Find the mechanical equilibrium of ``tissue`` under ``loads``.
@@ -85,6 +88,17 @@ def equilibrate(
         rigid motions that leave ``Pi`` unchanged (net translation; rotations
         about axes the loads do no work on). Solvers, planar or full unknowns
         and load stepping then agree on the state without alignment.
+    stability : bool, default True
+        Assess a converged result (``result.stable``, ``result.stability``:
+        :func:`equitissue.check_stability`, one factorisation at the final
+        state, on the unknowns solved: in-plane only for a planar solve).
+    stable : bool, default False
+        Return a minimum of ``Pi``. By default Newton returns the equilibrium
+        next to the start, which may be a saddle (reported, not hidden); with
+        ``stable=True`` it steps off a saddle along its unstable mode (both
+        signs, the lower ``Pi`` kept), re-solves descending on ``Pi`` and
+        repeats until the result is stable or ``max_escapes`` (option,
+        default 5) steps did not get there.
     **options
         Newton: ``planar`` (None = detect, False = force the 6N solve),
         ``hessian`` ("exact" or "projected"), ``max_rotation`` (rad per
@@ -119,8 +133,17 @@ def equilibrate(
     planar_guess = dofs.is_planar(tissue, loads) if options.get("planar") is None else options["planar"]
     unknowns = tissue.n_particles * (3 if planar_guess else 6)
     with limited(for_unknowns(unknowns, threads)):
-        result = _solve(tissue, loads, method, tol, linear_solver, max_iter, callback, continuation,
-                        {**options, "gauge": gauge})
+        args = (method, tol, linear_solver, max_iter, callback, continuation)
+        escapes = options.pop("max_escapes", 5)
+        if method == "newton" and (stability or stable):
+            options.setdefault("workspace", Workspace())
+        if method == "newton" and stable:
+            options["follow_saddles"] = False
+        result = _solve(tissue, loads, *args, {**options, "gauge": gauge})
+        if result.converged and (stability or stable):
+            _assess(result, loads, options.get("workspace"))
+        if stable:
+            result = _to_minimum(result, tissue, loads, args, {**options, "gauge": gauge}, escapes)
     if raise_on_failure and not result.converged:
         raise ConvergenceError(f"{method} did not converge: {result.message}", result)
     return result
@@ -139,6 +162,45 @@ def _solve(tissue, loads, method, tol, linear_solver, max_iter, callback, contin
         result = rk4(tissue, loads, tol=tol, callback=callback, **options)
     else:
         raise ValueError(f"method must be 'newton' or 'rk4', not {method!r}")
+    return result
+
+
+def _assess(result: Equilibrium, loads, workspace) -> None:
+    """Attach the stability report to a converged result (its time counted in ``timings``)."""
+    import time
+
+    from .stability import check_stability
+
+    t0 = time.perf_counter()
+    solver = result.linear_solver or "auto"
+    result.stability = check_stability(result.tissue, loads, planar=result.planar,
+                                       workspace=workspace if result.method == "newton" else None,
+                                       linear_solver=solver)
+    result.timings["stability"] = time.perf_counter() - t0
+
+
+def _to_minimum(result: Equilibrium, start, loads, args, options: dict, escapes: int) -> Equilibrium:
+    """From a saddle, step along the unstable mode and re-solve until stable (``stable=True``)."""
+    from .stability import escape_step
+
+    for attempt in range(escapes):
+        if not result.converged or result.stable:
+            break
+        moved = escape_step(result.tissue, loads, result.stability.mode, planar=result.planar)
+        if moved is None:
+            result.message += "; no step along the unstable mode lowers Pi"
+            break
+        nxt = _solve(moved, loads, *args, options)
+        if not nxt.converged:
+            result.message += f"; re-solve after escape {attempt + 1} failed: {nxt.message}"
+            break
+        if options.get("gauge", True):
+            regauged(nxt, start, loads)
+        _assess(nxt, loads, options.get("workspace"))
+        nxt.stats["escapes"] = attempt + 1
+        result = nxt
+    if result.converged and result.stable is False:
+        result.message += f" (still a saddle after {result.stats.get('escapes', 0)} escape steps)"
     return result
 
 

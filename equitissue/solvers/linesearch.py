@@ -14,7 +14,7 @@ import numpy as np
 
 from .problem import Point, Problem
 
-__all__ = ["armijo", "line_search", "pi_noise"]
+__all__ = ["armijo", "line_search", "pi_noise", "residual_line_search"]
 
 _EPS = np.finfo(float).eps
 #: Armijo's sufficient-decrease constant.
@@ -96,5 +96,43 @@ def line_search(prob: Problem, start: Point, step: np.ndarray, slope: float, max
             if verdict or (verdict is None and prob.residual(prob.gradient(terms.g)) < start.residual):
                 return alpha, terms
             alpha *= 0.5
+    prob.move(start.positions, start.orientations, step, 0.0)
+    return 0.0, None
+
+
+def residual_line_search(prob: Problem, start: Point, step: np.ndarray, contraction: float = 0.5):
+    """Accept the full exact Newton step of an indefinite system if it contracts the residual.
+
+    The step ``-K^-1 g`` need not lower ``Pi`` (at a saddle it must not). It
+    is trusted only where Newton converges on its own, i.e. in the basin of
+    the stationary point next to the current state: the full step must
+    multiply the residual by at most ``contraction``. Otherwise (far from
+    it, where the exact step of an indefinite system can wander) Newton
+    descends on ``Pi`` instead.
+
+    Parameters
+    ----------
+    prob : Problem
+        The solve (moves its working state).
+    start : Point
+        The state the step starts from.
+    step : ndarray (N, b)
+        The step per particle block.
+    contraction : float, default 0.5
+        Largest accepted ratio of the new to the old residual.
+
+    Returns
+    -------
+    alpha : float
+        1.0 if accepted, else 0.0.
+    terms : LinkTerms or None
+        Link energy and gradient there; None (state restored) if rejected.
+    """
+    with prob.record.phase("line_search"):
+        terms, pi = prob.trial(start.positions, start.orientations, step, 1.0, prob.torque_work(step))
+        prob.record.stats["line_search_trials"] += 1
+        res = prob.residual(prob.gradient(terms.g))
+    if np.isfinite(pi) and res <= contraction * start.residual:
+        return 1.0, terms
     prob.move(start.positions, start.orientations, step, 0.0)
     return 0.0, None

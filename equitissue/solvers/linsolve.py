@@ -15,7 +15,13 @@ may reuse), ``analyses`` (symbolic analyses so far);
 ``solve(rhs, rtol)``
     Return ``x`` with ``(K + shift I) x = rhs``.
 Optional: ``set_rigid_modes(V)`` (near-null-space vectors for iterative
-solvers) and ``report() -> dict`` (counters for ``result.stats``).
+solvers), ``report() -> dict`` (counters for ``result.stats``) and
+``factor_indefinite(K, pattern) -> (solve, negative)``: a factorisation
+that also works when ``K`` is indefinite, with the number of its negative
+eigenvalues if the backend can tell (CHOLMOD's simplicial LDL', whose ``D``
+has the inertia of ``K`` by Sylvester's law; SuperLU's LU, which cannot
+tell: None). Newton uses it to follow a saddle and the stability report to
+count unstable modes.
 
 Built in: :class:`Cholmod` (supernodal CHOLMOD via scikit-sparse; the
 symbolic analysis is kept while the sparsity pattern is unchanged),
@@ -131,7 +137,44 @@ class Cholmod:
             raise EquitissueError(f"CHOLMOD is not available (scikit-sparse: {_CHOLMOD_ERROR})")
         self._factor = None
         self._pattern = None
+        self._ldl = None
+        self._ldl_pattern = None
         self.analyses = 0
+
+    def factor_indefinite(self, K: sp.csc_matrix, pattern: object = None):
+        """Simplicial LDL' of ``K`` (indefinite allowed; analysis kept per ``pattern``).
+
+        Parameters
+        ----------
+        K : scipy.sparse.csc_matrix
+            Lower triangle of a symmetric matrix.
+        pattern : object, optional
+            The layout (keeps the analysis while it is the same object).
+
+        Returns
+        -------
+        solve : callable
+            ``solve(rhs)``: ``K^-1 rhs``.
+        negative : int
+            Negative entries of ``D``: the number of negative eigenvalues of ``K``.
+
+        Raises
+        ------
+        FactorizationError
+            A zero pivot (``K`` singular).
+        """
+        if self._ldl is None or pattern is None or pattern is not self._ldl_pattern:
+            self._ldl = _cholmod.analyze(K, mode="simplicial")
+            self._ldl_pattern = pattern
+            self.analyses += 1
+        try:
+            self._ldl.cholesky_inplace(K)
+        except _cholmod.CholmodError as exc:
+            raise FactorizationError(f"CHOLMOD LDL': {exc}") from None
+        D = self._ldl.D()
+        if not np.all(np.isfinite(D)) or np.any(D == 0):
+            raise FactorizationError("CHOLMOD LDL': zero pivot (singular matrix)")
+        return self._ldl, int((D < 0).sum())
 
     def factor(self, K: sp.csc_matrix, shift: float = 0.0, pattern: object = None) -> None:
         """Numeric Cholesky factorisation of ``K + shift I`` (symbolic analysis kept per ``pattern``).
@@ -188,6 +231,31 @@ class SuperLU:
     def __init__(self) -> None:
         self._lu = None
         self.analyses = 0
+
+    def factor_indefinite(self, K: sp.csc_matrix, pattern: object = None):
+        """LU of ``K`` (works when indefinite; cannot count negative eigenvalues).
+
+        Parameters
+        ----------
+        K : scipy.sparse.csc_matrix
+            The whole symmetric matrix.
+        pattern : object, optional
+            Unused.
+
+        Returns
+        -------
+        solve : callable
+            ``solve(rhs)``: ``K^-1 rhs``.
+        negative : None
+            LU does not reveal the inertia.
+
+        Raises
+        ------
+        FactorizationError
+            The matrix is singular.
+        """
+        self.factor(K, 0.0, pattern)
+        return self.solve, None
 
     def factor(self, K: sp.csc_matrix, shift: float = 0.0, pattern: object = None) -> None:
         """LU factorisation of ``K + shift I`` (symmetric mode, minimum-degree ordering).

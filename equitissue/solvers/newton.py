@@ -32,7 +32,7 @@ from ..mechanics.terms import link_terms
 from . import dofs
 from .chord import chord_step
 from .direction import descent_direction, soft_rotation_step
-from .linesearch import line_search
+from .linesearch import line_search, residual_line_search
 from .linsolve import FactorizationError
 from .problem import NewtonOptions, Point, Problem, Record
 from .result import Equilibrium, Reason, Stop, StopRule, equilibrium
@@ -59,6 +59,7 @@ def newton(
     callback=None,
     workspace: Workspace | None = None,
     gauge: bool = True,
+    follow_saddles: bool = True,
 ) -> Equilibrium:
     """Minimise ``Pi`` by Newton's method; see :func:`equitissue.equilibrate`.
 
@@ -100,6 +101,9 @@ def newton(
         kept between calls.
     gauge : bool, default True
         Remove the zero-mode rigid motion relative to ``tissue`` (:mod:`.gauge`).
+    follow_saddles : bool, default True
+        Where the Hessian is indefinite, try the exact Newton step first
+        (:class:`~.problem.NewtonOptions`).
 
     Returns
     -------
@@ -124,7 +128,8 @@ def newton(
     options = NewtonOptions(tol=tol, linear_solver=linear_solver, max_iter=max_iter, planar=planar,
                             hessian=hessian, max_rotation=max_rotation, max_link_change=max_link_change,
                             max_time=max_time, callback=callback,
-                            workspace=Workspace() if workspace is None else workspace, gauge=gauge)
+                            workspace=Workspace() if workspace is None else workspace, gauge=gauge,
+                            follow_saddles=follow_saddles)
     return Newton(tissue, loads, options).solve()
 
 
@@ -163,6 +168,7 @@ class Newton:
         self.res0: float | None = None
         self.chord, self.chord_ok, self.newton_res, self.secant_steps = None, True, None, []
         self.terms = None
+        self.saddles = options.follow_saddles
 
     # ------------------------------------------------------------------ loop
     def solve(self) -> Equilibrium:
@@ -288,12 +294,18 @@ class Newton:
         hessian = self.options.hessian
         for rung in ([hessian] if hessian == "projected" else ["exact", "projected"]):
             try:
-                step, _ = descent_direction(prob, self.terms.H, g, rtol, rung, clamp)
+                step, mode = descent_direction(prob, self.terms.H, g, rtol, rung, clamp,
+                                               saddles=self.saddles and not soft)
             except FactorizationError as exc:
                 return Reason.DIVERGED_LINEAR_SOLVE, str(exc)
             step = soft_rotation_step(step, g_true, soft)
             blocks, full = self.limited(prob.layout.expand(step))
-            alpha, trial = line_search(prob, start, blocks, float(g_true @ prob.layout.restrict(blocks)))
+            if mode == "indefinite":
+                alpha, trial = residual_line_search(prob, start, blocks)
+                if trial is None:  # outside the saddle's basin: descend for the rest of the solve
+                    self.saddles = False
+            else:
+                alpha, trial = line_search(prob, start, blocks, float(g_true @ prob.layout.restrict(blocks)))
             if trial is not None:
                 if full and alpha == 1.0 and prob.reuse and not soft:
                     self.secant_steps = [step]  # a full Newton step starts the secant sequence

@@ -27,7 +27,8 @@ from .workspace import Workspace
 __all__ = ["NewtonOptions", "Point", "Problem", "Record"]
 
 _COUNTERS = ("factorizations", "failed_factorizations", "projected_steps", "damped_steps", "line_search_trials",
-             "soft_rotation_clamps", "limited_steps", "chord_steps", "chord_rejections")
+             "soft_rotation_clamps", "limited_steps", "chord_steps", "chord_rejections", "indefinite_steps",
+             "indefinite_factorizations")
 
 
 @dataclass
@@ -58,6 +59,11 @@ class NewtonOptions:
         Kept pattern, solver and factorisation.
     gauge : bool
         Put the result in the rigid-motion gauge of the start (:mod:`.gauge`).
+    follow_saddles : bool
+        Where the Hessian is indefinite, first try its exact Newton step with
+        a residual line search (converges to the equilibrium next to the
+        start, saddle or not) before descending on ``Pi`` (which may slide
+        to another equilibrium).
     """
 
     tol: float = 1e-10
@@ -71,6 +77,7 @@ class NewtonOptions:
     callback: Callable | None = None
     workspace: Workspace = field(default_factory=Workspace)
     gauge: bool = True
+    follow_saddles: bool = True
 
 
 @dataclass

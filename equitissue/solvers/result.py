@@ -89,6 +89,10 @@ class Equilibrium:
         Whether the planar reduction (x, y, theta_z) was used.
     stats : dict
         Counters: factorisations, descent fallbacks, line-search trials, ...
+    stability : Stability or None
+        Whether the equilibrium is a minimum of ``Pi`` and how it fails to be
+        (:class:`equitissue.solvers.stability.Stability`); None when not
+        assessed (``equilibrate(stability=False)``, or not converged).
     """
 
     tissue: object
@@ -108,6 +112,12 @@ class Equilibrium:
     linear_solver: str | None = None
     planar: bool = False
     stats: dict = field(default_factory=dict)
+    stability: object = None
+
+    @property
+    def stable(self) -> bool | None:
+        """True: a stable equilibrium (minimum of ``Pi``); False: not (saddle); None: not assessed."""
+        return None if self.stability is None else self.stability.stable
 
     def __repr__(self) -> str:
         solver = f", linear_solver={self.linear_solver!r}" if self.linear_solver else ""

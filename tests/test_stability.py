@@ -1,0 +1,86 @@
+"""The stability report of every result, checked against dense eigenvalues; saddles
+are reported, not slid off; stable=True returns a minimum."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import equitissue as et
+from equitissue.solvers.stability import check_stability
+
+
+def dense_spectrum(tissue, loads, planar):
+    K, _ = et.stiffness_matrix(tissue, loads, planar=planar)
+    w = np.linalg.eigvalsh(K.toarray())
+    tiny = 1e-8 * np.abs(w).max()
+    return w, int((w < -tiny).sum()), int((np.abs(w) <= tiny).sum())
+
+
+def cases():
+    sheet = et.random_sheet(80, seed=4, k1=0.01, k2=0.01)
+    F0 = et.force_unit(sheet)
+    soft = et.random_sheet(80, seed=4, k1=1e-3, k2=1e-3)
+    return {
+        "planar free tension": (sheet, et.scenes.uniaxial(sheet, force=F0), True),
+        "planar free compression": (sheet, et.scenes.uniaxial(sheet, force=-0.3 * F0), True),
+        "6N free tension, soft (wrinkling)": (soft, et.scenes.uniaxial(soft, force=2 * et.force_unit(soft)), False),
+        "6N clamped": (sheet, et.scenes.clamp(sheet), False),
+        "6N bending": (sheet, et.scenes.plate_bending(sheet, force=0.01 * F0), False),
+    }
+
+
+@pytest.mark.parametrize("name", list(cases()))
+def test_report_matches_dense_eigenvalues(name):
+    tissue, loads, planar = cases()[name]
+    r = et.equilibrate(tissue, loads, planar=planar, tol=1e-11)
+    assert r.converged and r.stability is not None
+    w, negative, zero = dense_spectrum(r.tissue, loads, planar)
+    s = r.stability
+    assert s.negative_modes == negative, (name, s.negative_modes, negative, w[:4])
+    assert s.zero_modes == zero, (name, s.zero_modes, zero)
+    assert r.stable == (negative == 0)
+    if negative:  # the reported lowest eigenvalue and mode are those of the dense matrix
+        assert s.lowest_eigenvalue == pytest.approx(w[0], rel=1e-6)
+        K, free = et.stiffness_matrix(r.tissue, loads, planar=planar)
+        v = s.mode.reshape(-1)[free.reshape(-1)]
+        np.testing.assert_allclose(K @ v, w[0] * v, atol=1e-6 * np.abs(w).max())
+
+
+def test_dead_compression_of_a_free_sheet_stays_compressed_and_is_reported():
+    t = et.random_sheet(400, seed=1, k1=0.01, k2=0.01)
+    r = et.equilibrate(t, et.scenes.uniaxial(t, force=-0.5 * et.force_unit(t)))
+    left = t.positions[:, 0] < 0.1 * np.sqrt(400)
+    right = t.positions[:, 0] > 0.9 * np.sqrt(400)
+    x = r.tissue.positions[:, 0]
+    assert r.converged and r.iterations < 15  # 4 measured; it used to take 74 and turn around
+    assert x[left].mean() > t.positions[left, 0].mean() and x[right].mean() < t.positions[right, 0].mean()
+    assert r.stable is False and r.stability.negative_modes >= 1
+    assert "dead compressive loads on a free body" in r.stability.message
+    assert "scenes.stretch" in r.stability.message and "stable=True" in r.stability.message
+    assert min(np.linalg.eigvalsh(S).min() for S in r.stability.rotation_stiffness) < 0
+
+
+def test_stable_true_returns_a_minimum():
+    t = et.random_sheet(200, seed=3, k1=0.01, k2=0.01)
+    loads = et.scenes.uniaxial(t, force=-0.3 * et.force_unit(t))
+    r = et.equilibrate(t, loads, stable=True)
+    assert r.converged and r.stable is True
+    _, negative, _ = dense_spectrum(r.tissue, loads, True)
+    assert negative == 0
+
+
+def test_stability_can_be_skipped_and_is_none_when_not_converged():
+    t = et.random_sheet(60, seed=1)
+    loads = et.scenes.uniaxial(t, force=et.force_unit(t))
+    assert et.equilibrate(t, loads, stability=False).stable is None
+    assert et.equilibrate(t, loads, max_iter=1).stability is None
+
+
+def test_check_stability_on_its_own_and_tension_is_stable():
+    t = et.random_sheet(100, seed=2, k1=0.02, k2=0.02)
+    loads = et.scenes.uniaxial(t, force=et.force_unit(t))
+    r = et.equilibrate(t, loads, stability=False)
+    s = check_stability(r.tissue, loads)
+    assert s.stable and s.method == "cholesky" and s.lowest_eigenvalue > 0
+    assert all(np.linalg.eigvalsh(S).min() > 0 for S in s.rotation_stiffness)  # tension stiffens rotation
