@@ -44,6 +44,11 @@ class Loads:
     free_translation, free_rotation : array_like (N, 3) of bool, optional
         Which lab-frame translations and rotations may move (the diagonal of
         ``P_i`` and ``Q_i``); default all free.
+    targets : array_like (N, 3), optional
+        Prescribed positions of fixed translations (displacement control):
+        a fixed coordinate with a finite target is moved there before the
+        solve (and in increments by load stepping); NaN (default): held
+        where it is.
 
     Raises
     ------
@@ -53,7 +58,7 @@ class Loads:
 
     #: Every array field, in the order they are stored.
     FIELDS: tuple[str, ...] = ("forces", "torques", "anchor_stiffness", "anchor_points",
-                               "free_translation", "free_rotation")
+                               "free_translation", "free_rotation", "targets")
 
     def __init__(
         self,
@@ -64,6 +69,7 @@ class Loads:
         anchor_points=None,
         free_translation=None,
         free_rotation=None,
+        targets=None,
     ) -> None:
         n = tissue.n_particles
         self.n_particles = n
@@ -80,6 +86,9 @@ class Loads:
         self.anchor_points = _checked("anchor_points", np.array(points, float), (n, 3))
         self.free_translation = _mask("free_translation", free_translation, n)
         self.free_rotation = _mask("free_rotation", free_rotation, n)
+        self.targets = np.full((n, 3), np.nan) if targets is None else np.array(targets, dtype=float)
+        if self.targets.shape != (n, 3) or np.isinf(self.targets).any():
+            raise InvalidLoadsError("targets", f"must be finite or NaN with shape {(n, 3)}")
 
     # --------------------------------------------------------------- builders
     def _particles(self, particles) -> np.ndarray:
@@ -95,6 +104,62 @@ class Loads:
             i = int(np.flatnonzero(bad)[0])
             raise InvalidLoadsError("particles", f"particle {idx[i]} does not exist (N = {self.n_particles})", i)
         return idx.astype(np.int64)
+
+    def prescribe(self, particles, positions, axes: str = "xyz") -> Loads:
+        """Displacement control: fix ``particles`` along ``axes`` at prescribed ``positions``.
+
+        Parameters
+        ----------
+        particles : int, array_like of int, or boolean mask (N,)
+            The particles to move and hold.
+        positions : array_like (K, 3)
+            Their prescribed positions (cell sizes); only ``axes`` are used.
+        axes : str, default "xyz"
+            Lab-frame axes to prescribe.
+
+        Returns
+        -------
+        Loads
+            ``self`` (modified in place), for chaining.
+
+        Raises
+        ------
+        InvalidLoadsError
+            Bad particles or axes, or ``positions`` of the wrong shape or not finite.
+        """
+        idx, ax = self._particles(particles), _axes(axes)
+        pos = np.asarray(positions, dtype=float).reshape(len(idx), 3) if np.size(positions) == 3 * len(idx) \
+            else None
+        if pos is None or not np.isfinite(pos).all():
+            raise InvalidLoadsError("positions", f"must be finite with shape ({len(idx)}, 3)")
+        self.free_translation[np.ix_(idx, ax)] = False
+        self.targets[np.ix_(idx, ax)] = pos[:, ax]
+        return self
+
+    def prescribed(self, positions: np.ndarray, fraction: float = 1.0) -> np.ndarray:
+        """``positions`` with the prescribed coordinates moved ``fraction`` of the way to their targets.
+
+        Parameters
+        ----------
+        positions : ndarray (N, 3)
+            Current positions (cell sizes).
+        fraction : float, default 1
+            0: unchanged; 1: at the targets (load stepping uses the fractions in between).
+
+        Returns
+        -------
+        ndarray (N, 3)
+            A new array.
+        """
+        out = np.array(positions, dtype=float)
+        on = ~np.isnan(self.targets) & ~self.free_translation
+        out[on] = positions[on] + fraction * (self.targets[on] - positions[on])
+        return out
+
+    @property
+    def has_targets(self) -> bool:
+        """True if some fixed coordinate has a prescribed target (displacement control)."""
+        return bool((~np.isnan(self.targets) & ~self.free_translation).any())
 
     def fix(self, particles, axes: str = "xyz") -> Loads:
         """Fix the translations of ``particles`` along ``axes`` (eq ``relaxF``).
@@ -281,10 +346,10 @@ class Loads:
         InvalidLoadsError
             A field is missing, or the arrays do not fit ``tissue``.
         """
-        missing = [k for k in cls.FIELDS if prefix + k not in arrays]
+        missing = [k for k in cls.FIELDS if prefix + k not in arrays and k != "targets"]  # targets: newer
         if missing:
             raise InvalidLoadsError(missing[0], "is missing from the stored arrays")
-        return cls(tissue, **{k: np.array(arrays[prefix + k]) for k in cls.FIELDS})
+        return cls(tissue, **{k: np.array(arrays[prefix + k]) for k in cls.FIELDS if prefix + k in arrays})
 
     # ---------------------------------------------------------------- queries
     def copy(self) -> Loads:

@@ -13,7 +13,7 @@ import numpy as np
 
 from .loads import Loads
 
-__all__ = ["clamp", "force_unit", "plate_bending", "shear", "stripes", "uniaxial"]
+__all__ = ["clamp", "force_unit", "plate_bending", "shear", "shear_displacement", "stretch", "stripes", "uniaxial"]
 
 _AXIS = {"x": 0, "y": 1, "z": 2}
 
@@ -210,3 +210,90 @@ def clamp(tissue, fraction: float = 0.1, k0: float | None = None) -> Loads:
     low, high = stripes(tissue, "x", fraction)
     k0 = 10.0 * float(np.mean(tissue.k3)) if k0 is None else float(k0)
     return Loads(tissue).anchor(np.concatenate([low, high]), k0)
+
+
+def stretch(tissue, strain: float, fraction: float = 0.1, lock_rotation: bool = True) -> Loads:
+    """Displacement-controlled uniaxial strain: the x-stripes held at prescribed positions.
+
+    The stripes of eq ``uniax`` (``x < 0.1 L``, ``x > 0.9 L``) are fixed in
+    x, y and z, their x coordinates scaled about the sample's centre so
+    the distance between the stripes' centroids changes by ``strain``
+    (``strain < 0`` compresses). The force needed is read from the result's
+    ``reactions`` (sum over a stripe). Unlike dead loads, this holds a
+    compressed sample: it cannot turn around, and beyond its buckling
+    strain a 3D sheet (``planar=False``) is a saddle that ``stable=True``
+    turns into the buckled minimum.
+
+    Parameters
+    ----------
+    tissue : Tissue
+        The sample; its current positions are the reference.
+    strain : float
+        Engineering strain between the stripes (dimensionless), > -1.
+    fraction : float, default 0.1
+        Stripe width as a fraction of the x extent.
+    lock_rotation : bool, default True
+        Also lock the stripes' particle rotations (clamped ends); False
+        leaves them free (the stripes still cannot tilt as a whole).
+
+    Returns
+    -------
+    Loads
+        Prescribed positions (``Loads.targets``) on both stripes.
+
+    Raises
+    ------
+    ValueError
+        ``fraction`` not in (0, 0.5), ``strain <= -1``, or an empty stripe.
+    """
+    if not strain > -1:
+        raise ValueError(f"strain must be > -1, got {strain}")
+    low, high = stripes(tissue, "x", fraction)
+    if len(low) == 0 or len(high) == 0:
+        raise ValueError("a held stripe is empty: sample too small for this fraction")
+    held = np.concatenate([low, high])
+    centre = 0.5 * (tissue.positions[low, 0].mean() + tissue.positions[high, 0].mean())
+    target = tissue.positions[held].copy()
+    target[:, 0] = centre + (1.0 + strain) * (target[:, 0] - centre)
+    loads = Loads(tissue).prescribe(held, target)
+    return loads.lock_rotation(held) if lock_rotation else loads
+
+
+def shear_displacement(tissue, strain: float, fraction: float = 0.1, lock_rotation: bool = True) -> Loads:
+    """Displacement-controlled simple shear: the low y-stripe held, the high one moved along x.
+
+    The stripes of the paper's in-plane shear (``y < 0.1 L``, ``y > 0.9 L``)
+    are fixed in x, y and z; the high stripe is displaced by ``strain * H``
+    along x, ``H`` the distance between the stripes' centroids. The shear
+    force is read from the result's ``reactions``.
+
+    Parameters
+    ----------
+    tissue : Tissue
+        The sample; its current positions are the reference.
+    strain : float
+        Engineering shear strain (dimensionless).
+    fraction : float, default 0.1
+        Stripe width as a fraction of the y extent.
+    lock_rotation : bool, default True
+        Also lock the stripes' particle rotations.
+
+    Returns
+    -------
+    Loads
+        Prescribed positions on both stripes.
+
+    Raises
+    ------
+    ValueError
+        ``fraction`` not in (0, 0.5) or an empty stripe.
+    """
+    low, high = stripes(tissue, "y", fraction)
+    if len(low) == 0 or len(high) == 0:
+        raise ValueError("a held stripe is empty: sample too small for this fraction")
+    height = tissue.positions[high, 1].mean() - tissue.positions[low, 1].mean()
+    target = tissue.positions[high].copy()
+    target[:, 0] += strain * height
+    loads = Loads(tissue).prescribe(low, tissue.positions[low]).prescribe(high, target)
+    both = np.concatenate([low, high])
+    return loads.lock_rotation(both) if lock_rotation else loads

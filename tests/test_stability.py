@@ -84,3 +84,48 @@ def test_check_stability_on_its_own_and_tension_is_stable():
     s = check_stability(r.tissue, loads)
     assert s.stable and s.method == "cholesky" and s.lowest_eigenvalue > 0
     assert all(np.linalg.eigvalsh(S).min() > 0 for S in s.rotation_stiffness)  # tension stiffens rotation
+
+
+# ------------------------------------------------------------ displacement control
+def test_stretch_prescribes_the_strain_and_reads_the_force():
+    t = et.random_sheet(200, seed=5, k1=0.01, k2=0.01)
+    low, high = et.scenes.stripes(t, "x")
+    r = et.equilibrate(t, et.scenes.stretch(t, 0.04))
+    gap0 = t.positions[high, 0].mean() - t.positions[low, 0].mean()
+    gap = r.tissue.positions[high, 0].mean() - r.tissue.positions[low, 0].mean()
+    assert r.converged and r.stable and gap == pytest.approx(1.04 * gap0, rel=1e-12)
+    pull = r.reactions[high, 0].sum()
+    assert pull > 0 and pull == pytest.approx(-r.reactions[low, 0].sum(), rel=1e-8)  # balanced
+    dead = et.equilibrate(t, et.scenes.uniaxial(t, force=pull))  # the same force as a dead load
+    assert r.tissue.positions[:, 0].std() == pytest.approx(dead.tissue.positions[:, 0].std(), rel=0.05)
+
+
+def test_compressed_3d_sheet_is_a_saddle_and_stable_true_buckles_it():
+    t = et.random_sheet(300, seed=1, k1=0.01, k2=0.01)
+    loads = et.scenes.stretch(t, -0.02)
+    flat = et.equilibrate(t, loads, planar=False)
+    assert flat.converged and np.abs(flat.tissue.positions[:, 2]).max() < 1e-9
+    assert flat.stable is False and flat.stability.negative_modes >= 1
+    buckled = et.equilibrate(t, loads, planar=False, stable=True)
+    assert buckled.converged and buckled.stable is True
+    assert np.abs(buckled.tissue.positions[:, 2]).max() > 0.3  # 1.2 cell sizes measured
+    low, high = et.scenes.stripes(t, "x")
+    assert abs(buckled.reactions[high, 0].sum()) < 0.5 * abs(flat.reactions[high, 0].sum())  # post-buckling
+
+
+def test_shear_displacement_moves_the_top_stripe():
+    t = et.random_sheet(150, seed=2, k1=0.01, k2=0.01)
+    low, high = et.scenes.stripes(t, "y")
+    r = et.equilibrate(t, et.scenes.shear_displacement(t, 0.1))
+    height = t.positions[high, 1].mean() - t.positions[low, 1].mean()
+    shift = (r.tissue.positions[high, 0] - t.positions[high, 0]).mean()
+    assert r.converged and shift == pytest.approx(0.1 * height, rel=1e-12)
+    assert r.reactions[high, 0].sum() > 0 and np.array_equal(r.tissue.positions[low], t.positions[low])
+
+
+def test_prescribe_rejects_bad_positions():
+    t = et.random_sheet(30, seed=1)
+    with pytest.raises(et.InvalidLoadsError, match="positions"):
+        et.Loads(t).prescribe([0, 1], [[0.0, 0.0, np.nan], [1.0, 1.0, 0.0]])
+    with pytest.raises(ValueError, match="strain"):
+        et.scenes.stretch(t, -1.5)

@@ -69,6 +69,8 @@ def is_planar(tissue, loads) -> bool:
         anchored = loads.anchor_stiffness > 0
         if anchored.any() and np.abs(loads.anchor_points[anchored, 2]).max() > _PLANAR_TOL:
             return False
+        if np.nanmax(np.abs(loads.targets[:, 2]), initial=0.0) > _PLANAR_TOL:
+            return False
     return True
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from ..errors import ConvergenceError
 from ..loads import Loads
 from . import dofs
@@ -211,18 +213,21 @@ def _worth_stepping(result: Equilibrium) -> bool:
                              Reason.DIVERGED_LINEAR_SOLVE, Reason.DIVERGED_NAN)
 
 
-def _scaled(loads: Loads, s: float) -> Loads:
+def _scaled(loads: Loads, s: float, base: np.ndarray) -> Loads:
+    """The loads a fraction ``s`` of the way: dead loads times ``s``, targets of prescribed
+    coordinates ``s`` of the way from ``base`` (the start's positions)."""
     out = loads.copy()
     out.forces = loads.forces * s
     out.torques = loads.torques * s
+    out.targets = base + s * (loads.targets - base)
     return out
 
 
 def _load_stepping(tissue, loads: Loads | None, direct: Equilibrium | None, kwargs: dict) -> Equilibrium:
     """Apply the dead loads in adaptive increments (see ``continuation``; :func:`.stepping.follow`)."""
-    if loads is None or not (loads.forces.any() or loads.torques.any()):
+    if loads is None or not (loads.forces.any() or loads.torques.any() or loads.has_targets):
         return direct if direct is not None else newton(tissue, loads, **kwargs)
-    path = follow(lambda state, s: newton(state, _scaled(loads, s), **kwargs), tissue)
+    path = follow(lambda state, s: newton(state, _scaled(loads, s, tissue.positions), **kwargs), tissue)
     last = path.result
     if not path.converged:
         # report the last state reached against the full loads, not the partial ones

@@ -160,6 +160,8 @@ class Newton:
         if options.planar and not detected:
             raise EquitissueError("planar=True but the scene is not planar (z, t_z, n or loads out of plane)")
         self.work = tissue.copy()
+        if loads.has_targets:  # displacement control: prescribed coordinates start at their targets
+            self.work.positions = loads.prescribed(self.work.positions)
         self.prob = Problem(self.work, loads, detected if options.planar is None else bool(options.planar),
                             options, self.record)
         self.stop = StopRule(options.tol, options.max_iter, "max_iter", Reason.DIVERGED_MAX_ITER,

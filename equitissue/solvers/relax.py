@@ -91,6 +91,8 @@ def rk4(
     loads.check(tissue)
     h = stable_step(tissue, loads) if dt is None else float(dt)
     work = tissue.copy()
+    if loads.has_targets:  # displacement control: prescribed coordinates start at their targets
+        work.positions = loads.prescribed(work.positions)
     history: list[float] = []
 
     def rates(P, R0, phi):
