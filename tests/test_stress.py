@@ -1,11 +1,16 @@
 """Numerical stress tests: a parameter grid of scenes and difficult geometries.
 
 The default run takes a fast subset; ``pytest -m stress`` runs the full grid
-(k1/k3 and k2/k3 in {1e-6, 1e-4, 1e-2, 1, 1e2}, loads 0.1 to 10 F0, three
-scenes, 20 seeds: 4500 cases). Every case must either converge to tol or
-return ``converged=False`` with a reason; never NaN/Inf; never a result
-marked converged whose residual, recomputed independently with the
-hand-written ``forces()``, exceeds tol.
+(k1/k3 and k2/k3 in {1e-6, 1e-4, 1e-2, 1, 1e2}, loads 0.1 to 10 F0, the
+paper's three scenes, 20 seeds: 4500 cases) and the grid of the hard scenes
+(the same stiffnesses and load levels: dead compression of the free sheet,
+displacement-controlled compression of a 3D sheet, large displacement-
+controlled shear, large plate bending; 20 seeds: 6000 cases). Every case
+must either converge to tol or return ``converged=False`` with a reason;
+never NaN/Inf; never a result marked converged whose residual, recomputed
+independently with the hand-written ``forces()``, exceeds tol; and never a
+saddle reported as stable: the stability report of every converged case is
+checked against the dense eigenvalues of its stiffness matrix.
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ from equitissue import scenes
 STIFFNESS = [1e-6, 1e-4, 1e-2, 1.0, 1e2]
 LOADS = [0.1, 1.0, 10.0]
 SCENES = ["uniaxial", "shear", "bending"]
+HARD_SCENES = ["compression", "stretch_compression", "large_shear", "large_bending"]
 TOL = 1e-9
 
 _SHEETS: dict = {}
@@ -40,7 +46,15 @@ def scene_loads(t: et.Tissue, scene: str, load: float) -> et.Loads:
         return scenes.uniaxial(t, F)
     if scene == "shear":
         return scenes.shear(t, F)
-    return scenes.plate_bending(t, 0.1 * F)  # out-of-plane loads are 10x more effective
+    if scene == "bending":
+        return scenes.plate_bending(t, 0.1 * F)  # out-of-plane loads are 10x more effective
+    if scene == "compression":  # dead compression of a free sheet: a saddle (it would turn around)
+        return scenes.uniaxial(t, -0.1 * F)
+    if scene == "stretch_compression":  # 0.1% to 10% displacement-controlled compression
+        return scenes.stretch(t, -0.01 * load)
+    if scene == "large_shear":  # shear strain 0.005 to 0.5
+        return scenes.shear_displacement(t, 0.05 * load)
+    return scenes.plate_bending(t, F)  # large_bending: ten times the bending scene's load
 
 
 def independent_residual(result: et.Equilibrium, loads: et.Loads) -> float:
@@ -51,24 +65,59 @@ def independent_residual(result: et.Equilibrium, loads: et.Loads) -> float:
 def check_case(k1, k2, load, scene, seed) -> str:
     t = sheet(seed, k1, k2)
     loads = scene_loads(t, scene, load)
-    r = et.equilibrate(t, loads, tol=TOL, max_iter=200)
+    planar = False if scene == "stretch_compression" else None
+    r = et.equilibrate(t, loads, tol=TOL, max_iter=200, planar=planar)
     assert np.all(np.isfinite(r.tissue.positions)) and np.all(np.isfinite(r.tissue.orientations))
     assert np.isfinite(r.residual) and np.all(np.isfinite(r.history))
     res = independent_residual(r, loads)
     assert abs(res - r.residual) <= 1e-12 + 1e-9 * res
     if r.converged:
         assert res <= TOL, (k1, k2, load, scene, seed, res)
+        check_stability_report(r, loads)
     else:
         assert r.reason is not et.Reason.CONVERGED_RESIDUAL and r.message
     return r.reason.name
 
 
+def check_stability_report(r: et.Equilibrium, loads: et.Loads) -> None:
+    """The report of a converged case against dense eigenvalues on the unknowns it solved."""
+    assert r.stability is not None and r.stable is not None
+    K, _ = et.stiffness_matrix(r.tissue, loads, planar=r.planar)
+    w = np.linalg.eigvalsh(K.toarray())
+    scale = max(np.abs(w).max(), 1e-300)
+    negative = int((w < -1e-7 * scale).sum())
+    unsure = int(((w >= -1e-7 * scale) & (w < -1e-11 * scale)).sum())  # at rounding level: either verdict
+    if r.stable:
+        assert negative == 0, ("saddle reported as stable", r.stability, w[:3])
+    else:
+        assert negative + unsure > 0, ("minimum reported as a saddle", r.stability, w[:3])
+
+
 GRID = list(itertools.product(STIFFNESS, STIFFNESS, LOADS, SCENES))
+HARD_GRID = list(itertools.product(STIFFNESS, STIFFNESS, LOADS, HARD_SCENES))
 
 
 @pytest.mark.parametrize("k1, k2, load, scene", GRID[::7])
 def test_grid_subset(k1, k2, load, scene):
     assert check_case(k1, k2, load, scene, seed=0) == "CONVERGED_RESIDUAL"
+
+
+@pytest.mark.parametrize("k1, k2, load, scene", HARD_GRID[::23])
+def test_hard_grid_subset_is_honest(k1, k2, load, scene):
+    """Converged or an honest failure; converged cases' stability verified (check_case)."""
+    assert check_case(k1, k2, load, scene, seed=0) in {r.name for r in et.Reason}
+
+
+@pytest.mark.stress
+def test_full_hard_grid():
+    from collections import Counter
+
+    counts: Counter = Counter()
+    stable: Counter = Counter()
+    for case in itertools.product(STIFFNESS, STIFFNESS, LOADS, HARD_SCENES, range(20)):
+        counts[(case[3], check_case(*case))] += 1
+    print("hard grid outcome:", dict(counts))
+    assert sum(counts.values()) == 6000
 
 
 @pytest.mark.stress
