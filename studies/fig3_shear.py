@@ -9,6 +9,12 @@ the middle of the sample (exact for an isotropic material whatever the
 stress distribution), and an exactly isotropic control, the triangular
 lattice (six-fold symmetry makes 2D linear elasticity isotropic), which shows
 how much of any deviation from G = E/2(1+nu) the test geometry itself causes.
+These are secant values over the paper's load range (shear strain up to 0.5 at
+k1/k3 = 1e-3). Beside them, suffix ``_lin``: the tangent (zero-load) values
+from the exact linear response, one solve with the stress-free stiffness
+matrix per load case (:func:`equitissue.analysis.tangent_shear_modulus`,
+:func:`equitissue.analysis.tangent_uniaxial_moduli`), with the same gauges
+and with an affine gauge over the central band (``G2D_affine``).
 
 Run: ``python studies/fig3_shear.py [--quick] [--scheduler ADDR] [--workers N] [--out DIR]``
 Writes ``results/fig3_shear/`` (``--quick``: ``results/quick/fig3_shear/``):
@@ -25,14 +31,17 @@ from pathlib import Path
 import numpy as np
 
 import equitissue as et
-from equitissue.analysis import shear_modulus, uniaxial_moduli
+from equitissue.analysis import shear_modulus, tangent_shear_modulus, tangent_uniaxial_moduli, uniaxial_moduli
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import common  # noqa: E402
 
 NAME = "fig3_shear"
 VALUES = ("G2D", "G2D_middle", "E2D", "nu2D", "E2D_middle", "nu2D_middle", "iso", "iso_middle", "ratio",
-          "ratio_middle", "max_shear")
+          "ratio_middle", "max_shear", "G2D_lin", "G2D_middle_lin", "G2D_affine", "iso_lin", "iso_middle_lin",
+          "iso_affine", "ratio_lin", "ratio_middle_lin", "ratio_affine", "G2D_middle_secant_over_tangent")
+#: Exact shear modulus of the triangular lattice with central springs (units of k3).
+LATTICE_G2D = np.sqrt(3) / 4
 
 
 def make_sheet(lattice: str, n: int, seed: int, k1: float, k2: float):
@@ -50,10 +59,27 @@ def task(n: int, seed: int, k1: float, k2: float = 0.01, lattice: str = "random"
     u = uniaxial_moduli(sheet)
     iso = u["E2D"] / (2 * (1 + u["nu2D"]))
     iso_mid = u["E2D_middle"] / (2 * (1 + u["nu2D_middle"]))
+    lin = tangent(sheet)
     return dict(G2D=g["G2D"], G2D_middle=g["G2D_middle"], r2=g["r2"], max_shear=g["max_shear"], E2D=u["E2D"],
                 nu2D=u["nu2D"], E2D_middle=u["E2D_middle"], nu2D_middle=u["nu2D_middle"], iso=iso,
                 iso_middle=iso_mid, ratio=g["G2D"] / iso, ratio_middle=g["G2D_middle"] / iso_mid,
+                **lin, G2D_middle_secant_over_tangent=g["G2D_middle"] / lin["G2D_middle_lin"],
                 n_particles=sheet.n_particles, n_links=sheet.n_links, wall_time=time.perf_counter() - t0)
+
+
+def tangent(sheet) -> dict:
+    """Tangent G2D per gauge, the isotropic estimates E2D / 2(1 + nu2D) from the tangent uniaxial moduli
+    of the matching gauge (stripes, middle, affine) and their ratios."""
+    g = tangent_shear_modulus(sheet)
+    u = tangent_uniaxial_moduli(sheet)
+    out = {}
+    for suffix, gkey, ukey in (("_lin", "G2D", ""), ("_middle_lin", "G2D_middle", "_middle"),
+                               ("_affine", "G2D_affine", "_affine")):
+        iso = u[f"E2D{ukey}"] / (2 * (1 + u[f"nu2D{ukey}"]))
+        out[f"G2D{suffix}"] = g[gkey]
+        out[f"iso{suffix}"] = iso
+        out[f"ratio{suffix}"] = g[gkey] / iso
+    return out
 
 
 def grid(quick: bool) -> list[dict]:
@@ -80,45 +106,65 @@ def inset(ax, n: int = 400, k1: float = 0.01) -> None:
     ax.set_ylabel("")
 
 
+def _panel(ax, rows: list[dict], suffix: str, filled: bool):
+    """G2D against E2D / 2(1 + nu2D) for one gauge (``suffix``), one marker style per sheet kind and N."""
+    sc = None
+    for (lattice, n), style in zip(sorted({(r["lattice"], r["n"]) for r in rows}), ("o", "s", "D", "^"),
+                                   strict=False):
+        sel = [r for r in rows if (r["lattice"], r["n"]) == (lattice, n)]
+        x = [r[f"iso{suffix}_mean"] for r in sel]
+        y = [r[f"G2D{suffix}_mean"] for r in sel]
+        kind = "secant" if filled else "tangent"
+        label = f"random N = {n} ({sel[0]['count']} seeds), {kind}" if lattice == "random" else \
+            f"triangular lattice N ~ {n}, {kind}"
+        edge = "k" if lattice == "random" else "r"
+        colours = np.log10([r["k1"] for r in sel])
+        if filled:
+            sc = ax.scatter(x, y, c=colours, cmap="viridis", marker=style, s=22, vmin=-3, vmax=2, label=label,
+                            edgecolors=edge, linewidths=0.3 if lattice == "random" else 1.0)
+        else:
+            ax.scatter(x, y, facecolors="none", edgecolors=edge, marker=style, s=30, linewidths=0.8, label=label)
+        ax.errorbar(x, y, xerr=[r[f"iso{suffix}_std"] for r in sel], yerr=[r[f"G2D{suffix}_std"] for r in sel],
+                    fmt="none", ecolor="0.6", lw=0.6, zorder=0)
+    return sc
+
+
 def figure(rows: list[dict]):
-    """The figure (returned, not saved)."""
+    """The figure (returned, not saved): per gauge, secant (filled, colour k1/k3) and tangent (open)."""
     plt = common.pyplot()
 
-    fig, axes = plt.subplots(1, 2, figsize=(12, 5.2), layout="constrained")
-    for ax, suffix, title in ((axes[0], "", "a  paper's measure: mean x of the loaded stripes"),
-                              (axes[1], "_middle", "b  mean shear strain across the middle")):
-        for (lattice, n), style in zip(sorted({(r["lattice"], r["n"]) for r in rows}), ("o", "s", "D", "^"),
-                                       strict=False):
-            sel = [r for r in rows if (r["lattice"], r["n"]) == (lattice, n)]
-            x = [r[f"iso{suffix}_mean"] for r in sel]
-            y = [r[f"G2D{suffix}_mean"] for r in sel]
-            label = f"random sheet N = {n} ({sel[0]['count']} seeds)" if lattice == "random" else \
-                f"triangular lattice N ~ {n} (isotropic control)"
-            sc = ax.scatter(x, y, c=np.log10([r["k1"] for r in sel]), cmap="viridis", marker=style, s=22,
-                            vmin=-3, vmax=2, label=label, edgecolors="k" if lattice == "random" else "r",
-                            linewidths=0.3 if lattice == "random" else 1.0)
-            ax.errorbar(x, y, xerr=[r[f"iso{suffix}_std"] for r in sel], yerr=[r[f"G2D{suffix}_std"] for r in sel],
-                        fmt="none", ecolor="0.6", lw=0.6, zorder=0)
-        lim = np.array([0.2, 1.5 * max(r[f"iso{suffix}_mean"] for r in rows)])
+    fig, axes = plt.subplots(1, 3, figsize=(16, 5.4), layout="constrained")
+    panels = ((axes[0], ("", "_lin"), "a  paper's measure (loaded stripes): secant and tangent"),
+              (axes[1], ("_middle", "_middle_lin"), "b  mean shear strain across the middle: secant and tangent"),
+              (axes[2], ("_affine",), "c  tangent, affine gauge over the central band"))
+    for ax, suffixes, title in panels:
+        sc = None
+        for suffix in suffixes:
+            sc = _panel(ax, rows, suffix, filled=not (suffix.endswith("_lin") or suffix == "_affine")) or sc
+        top = max(r[f"iso{sfx}_mean"] for r in rows for sfx in suffixes)
+        lim = np.array([0.2, 1.5 * top])
         ax.plot(lim, lim, color="tab:green", lw=1.2, label="G = E / 2(1 + nu)")
         ax.set_xscale("log")
         ax.set_yscale("log")
-        ax.set_xlabel("E2D / 2(1 + nu2D)  (units of k3)")
+        ax.set_xlabel("E2D / 2(1 + nu2D), same gauge  (units of k3)")
         ax.set_ylabel("G2D  (2D shear modulus, units of k3)")
         ax.set_title(title, fontsize=9)
-        ax.legend(fontsize=7, loc="lower right" if suffix == "" else "upper left")
-    fig.colorbar(sc, ax=axes, label="log10 k1/k3", shrink=0.8, fraction=0.04)
-    inset(axes[0].inset_axes([0.03, 0.55, 0.4, 0.42]))
+        ax.legend(fontsize=6, loc="upper left")
+    fig.colorbar(sc, ax=axes, label="log10 k1/k3 (filled markers)", shrink=0.8, fraction=0.03)
+    inset(axes[0].inset_axes([0.55, 0.04, 0.43, 0.4]))
     return fig
 
 
 def table(rows: list[dict]) -> str:
     lines = [f"{'sheet':>10} {'N':>5} {'k1/k3':>8} {'G2D':>17} {'E/2(1+nu)':>10} {'ratio':>15} "
-             f"{'G2D_mid':>8} {'ratio_mid':>15}"]
+             f"{'G2D_mid':>8} {'ratio_mid':>15} {'G_lin':>7} {'r_lin':>6} {'Gmid_lin':>8} {'rmid_lin':>8}"
+             f" {'G_aff':>7} {'r_aff':>6}"]
     for r in rows:
         lines.append(f"{r['lattice']:>10} {r['n']:>5} {r['k1']:>8.3g} {r['G2D_mean']:>8.4f} +- {r['G2D_std']:.4f}"
                      f" {r['iso_mean']:>10.4f} {r['ratio_mean']:>6.3f} +- {r['ratio_std']:.3f}"
-                     f" {r['G2D_middle_mean']:>8.4f} {r['ratio_middle_mean']:>6.3f} +- {r['ratio_middle_std']:.3f}")
+                     f" {r['G2D_middle_mean']:>8.4f} {r['ratio_middle_mean']:>6.3f} +- {r['ratio_middle_std']:.3f}"
+                     f" {r['G2D_lin_mean']:>7.4f} {r['ratio_lin_mean']:>6.3f} {r['G2D_middle_lin_mean']:>8.4f}"
+                     f" {r['ratio_middle_lin_mean']:>8.3f} {r['G2D_affine_mean']:>7.4f} {r['ratio_affine_mean']:>6.3f}")
     return "\n".join(lines)
 
 

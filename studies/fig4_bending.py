@@ -6,8 +6,13 @@ force on the rightmost 10% (``scenes.plate_bending``), small deflections
 linear in F); EI from eq ``flex`` z = F L^3 / (3 EI), the deflection
 profile checked against a cubic, and the effective thickness
 w = sqrt(12 EI / (E2D W)) (the paper's w = 2 L sqrt(F / (E2D z)) with L the
-lever arm and width), E2D from uniaxial tension of the same sheet. Also
-w_paper: the paper's formula with L the side length of the sample.
+lever arm and width), E2D from uniaxial tension of the same sheet (the
+secant value over 0 < F/F0 <= 3.2, as in Fig. 2). Also w_paper: the paper's
+formula with L the side length of the sample. Tangent values: ``EI_linear``
+(exact linear response of the clamped sheet) and ``w_linear``, from
+``EI_linear`` and the tangent E2D of the same gauge
+(:func:`equitissue.analysis.tangent_uniaxial_moduli`); ``w_affine`` with the
+affine-gauge E2D.
 
 Run: ``python studies/fig4_bending.py [--quick] [--scheduler ADDR] [--workers N] [--out DIR]``
 Writes ``results/fig4_bending/`` (``--quick``: ``results/quick/fig4_bending/``):
@@ -24,14 +29,14 @@ from pathlib import Path
 import numpy as np
 
 import equitissue as et
-from equitissue.analysis import bending_modulus, effective_thickness, uniaxial_moduli
+from equitissue.analysis import bending_modulus, effective_thickness, tangent_uniaxial_moduli, uniaxial_moduli
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import common  # noqa: E402
 
 NAME = "fig4_bending"
-VALUES = ("EI", "EI_linear", "w", "w_paper", "E2D", "nonlinearity", "r2_cubic", "r2_quadratic", "r2_clamped",
-          "load_point_ratio")
+VALUES = ("EI", "EI_linear", "w", "w_linear", "w_affine", "w_paper", "E2D", "E2D_lin", "E2D_affine", "nonlinearity",
+          "r2_cubic", "r2_quadratic", "r2_clamped", "load_point_ratio")
 K2S = (1e-3, 1e-2, 1e-1, 1.0, 1e1)
 
 
@@ -41,11 +46,15 @@ def task(n: int, seed: int, k1: float, k2: float) -> dict:
     sheet = et.random_sheet(n, seed=seed, k1=k1, k2=k2, k3=1.0)
     b = bending_modulus(sheet)
     E2D = uniaxial_moduli(sheet)["E2D"]
+    lin = tangent_uniaxial_moduli(sheet)
     w = effective_thickness(b["EI"], E2D, b["width"])
     w_paper = 2 * b["length"] * np.sqrt(3 * b["EI"] / (b["lever"] ** 3 * E2D))  # z/F = lever^3 / (3 EI)
     keep = {k: b[k] for k in ("EI", "EI_linear", "nonlinearity", "r2", "r2_cubic", "r2_quadratic", "r2_clamped",
                               "lever", "width", "length", "max_deflection", "iterations")}
-    return dict(keep, E2D=E2D, w=w, w_paper=float(w_paper), load_point_ratio=b["load_point"] / b["lever"],
+    return dict(keep, E2D=E2D, w=w, w_paper=float(w_paper), E2D_lin=lin["E2D"], E2D_affine=lin["E2D_affine"],
+                w_linear=effective_thickness(b["EI_linear"], lin["E2D"], b["width"]),
+                w_affine=effective_thickness(b["EI_linear"], lin["E2D_affine"], b["width"]),
+                load_point_ratio=b["load_point"] / b["lever"],
                 n_particles=sheet.n_particles, n_links=sheet.n_links, wall_time=time.perf_counter() - t0)
 
 
@@ -87,33 +96,37 @@ def exponents(records: list[dict], n: int = 400) -> dict:
             for name, v in per_seed.items() if v}
 
 
-def inset(ax, n: int = 400, k1: float = 0.01, k2: float = 0.01) -> None:
-    """Side view (x, z) of a bent sheet, links coloured by strain; z exaggerated."""
-    from matplotlib.collections import LineCollection
-
+def side_view(ax, n: int = 400, k1: float = 0.01, k2: float = 0.01) -> None:
+    """Panel c: side view (x, z) of a bent sheet at a tip deflection of 1% of the lever arm, with the
+    clamped Euler-Bernoulli cantilever fit z = A s^2 + B s^3 over the unloaded span."""
     from equitissue.analysis import continuation
-    from equitissue.io.plot import link_colors
 
     sheet = et.random_sheet(n, seed=0, k1=k1, k2=k2)
-    eq = continuation(sheet, et.scenes.plate_bending, [3e-4], tol=1e-13)[-1].tissue
-    seg = eq.positions[eq.links][:, :, [0, 2]]
-    strain = eq.link_lengths() / eq.rest_length - 1.0
-    ax.add_collection(LineCollection(seg, colors=link_colors(strain), linewidths=0.4))
+    b = bending_modulus(sheet)
+    force = b["forces"][-1]
+    eq = continuation(sheet, et.scenes.plate_bending, [force], tol=1e-13)[-1].tissue
     low, high = et.scenes.stripes(sheet)
-    ax.plot(eq.positions[low, 0], eq.positions[low, 2], "s", ms=1.5, color="k")
-    ax.quiver(eq.positions[high, 0], eq.positions[high, 2], 0, 1, color="k", scale=25, width=0.004)
-    ax.autoscale_view()
-    ax.set_title(f"side view, k1 = k2 = {k1} k3 (z exaggerated; squares clamped)", fontsize=6)
-    ax.tick_params(labelsize=5)
-    ax.set_xlabel("x (cell sizes)", fontsize=5, labelpad=1)
-    ax.set_ylabel("z (cell sizes)", fontsize=5, labelpad=1)
+    x, z = sheet.positions[:, 0], eq.positions[:, 2]
+    edge = float(x[low].max())
+    span = (x > edge) & (x < x[high].min())
+    s = x[span] - edge
+    (A, B), *_ = np.linalg.lstsq(np.column_stack([s**2, s**3]), z[span], rcond=None)
+    ss = np.linspace(0, s.max(), 100)
+    ax.axvspan(x.min(), edge, color="0.85", label="clamped 10%")
+    ax.plot(x, z, ".", ms=2.5, color="tab:blue", label="particles (all y)")
+    ax.plot(x[high], z[high], ".", ms=3, color="tab:red", label=f"loaded 10% (F = {force:.2g} F0, +z)")
+    ax.plot(edge + ss, A * ss**2 + B * ss**3, "k-", lw=1, label="cantilever fit z = A s^2 + B s^3")
+    ax.set_xlabel("x (cell sizes)")
+    ax.set_ylabel("z deflection (cell sizes; 1% of the lever arm at the tip)")
+    ax.set_title(f"c  side view, N = {n}, k1 = k2 = {k1} k3 (z axis stretched)", fontsize=9)
+    ax.legend(fontsize=7, loc="upper left")
 
 
 def figure(rows: list[dict]):
     """The figure (returned, not saved)."""
     plt = common.pyplot()
 
-    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.6))
+    fig, (a, b, c) = plt.subplots(1, 3, figsize=(16, 4.8))
     k2s = sorted({r["k2"] for r in rows})
     red, green = np.array([0.85, 0.1, 0.05]), np.array([0.05, 0.55, 0.1])
     colours = [tuple((1 - x) * red + x * green) for x in np.linspace(0.0, 1.0, len(k2s))]
@@ -125,10 +138,12 @@ def figure(rows: list[dict]):
                    capsize=2, label=f"k2/k3 = {k2:g}")
         b.errorbar(k, [r["w_mean"] for r in sel], yerr=[r["w_std"] for r in sel], color=colour, fmt="o-", ms=3,
                    capsize=2, label=f"k2/k3 = {k2:g}")
-    for r in rows:
-        if r["n"] != n_main:
-            b.errorbar([r["k1"]], [r["w_mean"]], yerr=[r["w_std"]], fmt="k*", ms=8,
-                       label=f"N = {r['n']}, k1 = {r['k1']:g}, k2 = {r['k2']:g}")
+        b.plot(k, [r["w_linear_mean"] for r in sel], "--", color=colour, lw=0.8)
+    b.plot([], [], "k--", lw=0.8, label="tangent E2D (F -> 0)")
+    others = [r for r in rows if r["n"] != n_main]
+    for r, marker in zip(others, "*PXdv^<>", strict=False):
+        b.errorbar([r["k1"]], [r["w_mean"]], yerr=[r["w_std"]], fmt=marker, color="k", ms=7,
+                   label=f"N = {r['n']}, k1 = {r['k1']:g}, k2 = {r['k2']:g}")
     b.axhline(3.0, color="0.4", ls="--", lw=1, label="w = 3 cell sizes (columnar 1:3, paper)")
     b.axhline(1 / 3, color="0.4", ls=":", lw=1, label="w = 1/3 cell size (squamous 3:1)")
     kk = np.array([1e-3, 1e1])
@@ -141,18 +156,19 @@ def figure(rows: list[dict]):
     a.set_ylabel("EI / k3  (effective bending modulus, cell size^3)")
     b.set_ylabel("w  (effective thickness, cell sizes)")
     a.set_title(f"a  bending modulus, N = {n_main}, mean +- std over seeds", fontsize=9)
-    b.set_title("b  thickness of the plate with the same EI and E2D", fontsize=9)
-    inset(a.inset_axes([0.62, 0.07, 0.36, 0.26]))
+    b.set_title("b  thickness of the plate with the same EI and E2D (solid: secant E2D)", fontsize=9)
+    side_view(c)
     fig.tight_layout()
     return fig
 
 
 def table(rows: list[dict]) -> str:
-    lines = [f"{'N':>5} {'k1/k3':>8} {'k2/k3':>7} {'EI/k3':>18} {'w':>16} {'w_paper':>7} {'E2D':>6} "
-             f"{'nonlin':>8} {'r2cub':>7} {'r2quad':>7} {'r2EB':>7}"]
+    lines = [f"{'N':>5} {'k1/k3':>8} {'k2/k3':>7} {'EI/k3':>18} {'w':>16} {'w_lin':>7} {'w_paper':>7} {'E2D':>6} "
+             f"{'E2D_lin':>7} {'nonlin':>8} {'r2cub':>7} {'r2quad':>7} {'r2EB':>7}"]
     for r in rows:
         lines.append(f"{r['n']:>5} {r['k1']:>8.3g} {r['k2']:>7.3g} {r['EI_mean']:>9.4g} +- {r['EI_std']:<6.2g}"
-                     f" {r['w_mean']:>7.4f} +- {r['w_std']:.4f} {r['w_paper_mean']:>7.4f} {r['E2D_mean']:>6.3f}"
+                     f" {r['w_mean']:>7.4f} +- {r['w_std']:.4f} {r['w_linear_mean']:>7.4f} {r['w_paper_mean']:>7.4f}"
+                     f" {r['E2D_mean']:>6.3f} {r['E2D_lin_mean']:>7.3f}"
                      f" {r['nonlinearity_mean']:>8.1e} {r['r2_cubic_mean']:>7.5f} {r['r2_quadratic_mean']:>7.5f}"
                      f" {r['r2_clamped_mean']:>7.4f}")
     return "\n".join(lines)

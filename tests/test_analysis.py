@@ -11,6 +11,7 @@ import pytest
 
 import equitissue as et
 from equitissue import analysis
+from equitissue.solvers.linsolve import FactorizationError
 
 
 @pytest.fixture(scope="module")
@@ -97,3 +98,59 @@ def test_sensitivity_planar_k2_is_zero_and_rigid_modes_pinned():
     sens = analysis.equilibrium_sensitivity(eq.tissue, loads)
     assert np.abs(sens["k2"][0]).max() == 0.0
     assert np.abs(sens["k1"][0]).max() > 0.0
+
+
+def test_tangent_moduli_are_the_small_load_limit_of_the_secant_ones(lattice):
+    # one linear solve per load case = the limit of the continuation's gauges as F -> 0
+    # (measured: stripe gauge equal to 3e-5, middle gauge to 2e-4 at F <= 0.03 F0: the loads' nonlinearity)
+    lin = analysis.tangent_uniaxial_moduli(lattice)
+    sec = analysis.uniaxial_moduli(lattice, [0.01, 0.02, 0.03])
+    for key in ("E2D", "nu2D", "E2D_middle", "nu2D_middle"):
+        assert lin[key] == pytest.approx(sec[key], rel=2e-3), key
+    g_lin = analysis.tangent_shear_modulus(lattice)
+    g_sec = analysis.shear_modulus(lattice, [0.01, 0.02, 0.03])
+    for key in ("G2D", "G2D_middle"):
+        assert g_lin[key] == pytest.approx(g_sec[key], rel=2e-3), key
+
+
+def test_affine_gauge_bias_on_the_isotropic_lattice(lattice):
+    # The affine gauge's only bias in tension is the width convention: stress F / (y-extent) with
+    # 17 row spacings of extent for 18 rows. Measured: E2D_affine = 1.0595 x exact, rows/(rows-1) = 1.0588;
+    # nu2D_affine = 0.3316. In shear the free ends make the stress non-uniform: measured 0.856 G (affine),
+    # 0.926 G (middle), 0.741 G (stripes), the same at 288, 598 and 1292 particles.
+    u = analysis.tangent_uniaxial_moduli(lattice)
+    assert u["E2D_affine"] == pytest.approx(2 / np.sqrt(3) * 18 / 17, rel=3e-3)
+    assert u["nu2D_affine"] == pytest.approx(1 / 3, abs=5e-3)
+    g = analysis.tangent_shear_modulus(lattice)
+    G = np.sqrt(3) / 4
+    assert 0.82 * G < g["G2D_affine"] < 0.89 * G
+    assert g["G2D"] < g["G2D_affine"] < g["G2D_middle"]
+
+
+def test_affine_strain_recovers_an_affine_field():
+    ref = np.random.default_rng(0).uniform(size=(30, 3))
+    A = np.array([[0.01, 0.003], [-0.002, -0.004]])
+    dr = np.zeros_like(ref)
+    dr[:, :2] = ref[:, :2] @ A.T + [0.5, -0.2]
+    eps = analysis.affine_strain(dr, ref, np.arange(30))
+    assert eps == pytest.approx(0.5 * (A + A.T), abs=1e-14)
+
+
+def test_pinned_linear_response_of_a_free_sheet_is_an_equilibrium_without_rigid_motion():
+    sheet = et.random_sheet(100, seed=4, k1=0.01)
+    loads = et.scenes.uniaxial(sheet, 1.0)
+    dr, _ = analysis.linear_response(sheet, loads, pin_rigid=True)
+    x = sheet.positions[:, :2] - sheet.positions[:, :2].mean(axis=0)
+    assert np.abs(dr.mean(axis=0)).max() < 1e-12  # no rigid translation left
+    assert abs(np.mean(x[:, 0] * dr[:, 1] - x[:, 1] * dr[:, 0])) < 1e-12  # nor rotation
+    with pytest.raises(FactorizationError):
+        analysis.linear_response(sheet, loads)  # free sample: K singular without pinning
+
+
+def test_secant_moduli_exceed_tangent_ones_on_a_soft_sheet():
+    # the paper's load range is not small strain: strain stiffening of a soft sheet (measured at N = 150,
+    # k1/k3 = 1e-3: secant / tangent = 1.14 for the stripe gauge)
+    sheet = et.random_sheet(150, seed=0, k1=1e-3)
+    sec = analysis.uniaxial_moduli(sheet)
+    lin = analysis.tangent_uniaxial_moduli(sheet)
+    assert sec["E2D"] > 1.05 * lin["E2D"]

@@ -13,6 +13,7 @@
 from .calibrate import Calibration, CalibrationError, calibrate
 from .moduli import (
     FIT_MAX_LOAD,
+    affine_strain,
     bending_modulus,
     continuation,
     cubic_profile,
@@ -20,6 +21,8 @@ from .moduli import (
     linear_fit,
     load_steps,
     shear_modulus,
+    tangent_shear_modulus,
+    tangent_uniaxial_moduli,
     uniaxial_moduli,
 )
 from .sensitivity import PARAMETERS, equilibrium_sensitivity, linear_response, sensitivity_series
@@ -29,6 +32,7 @@ __all__ = [
     "PARAMETERS",
     "Calibration",
     "CalibrationError",
+    "affine_strain",
     "bending_modulus",
     "calibrate",
     "continuation",
@@ -40,5 +44,7 @@ __all__ = [
     "load_steps",
     "sensitivity_series",
     "shear_modulus",
+    "tangent_shear_modulus",
+    "tangent_uniaxial_moduli",
     "uniaxial_moduli",
 ]

@@ -68,7 +68,10 @@ __all__ = [
     "effective_thickness",
     "linear_fit",
     "load_steps",
+    "affine_strain",
     "shear_modulus",
+    "tangent_shear_modulus",
+    "tangent_uniaxial_moduli",
     "uniaxial_moduli",
 ]
 
@@ -339,6 +342,89 @@ def uniaxial_moduli(tissue, forces: Sequence[float] | None = None, *, equilibria
     return out
 
 
+def affine_strain(dr: np.ndarray, ref: np.ndarray, region: np.ndarray) -> np.ndarray:
+    """In-plane strain of the affine displacement field closest to ``dr`` over ``region``.
+
+    Least squares ``dr_i = A (r_i - r_c) + c`` over the particles of
+    ``region`` (x, y components), strain ``(A + A^T) / 2``. Linear in
+    ``dr``, so it also applies to derivatives of displacements.
+
+    Parameters
+    ----------
+    dr : ndarray (N, 3)
+        Displacements, in cell sizes.
+    ref : ndarray (N, 3)
+        Reference positions, in cell sizes.
+    region : ndarray of int
+        Particles of the gauge region (at least three, not collinear).
+
+    Returns
+    -------
+    ndarray (2, 2)
+        Symmetric strain tensor ``eps_xx, eps_xy; eps_xy, eps_yy``, dimensionless.
+    """
+    X = ref[region, :2] - ref[region, :2].mean(axis=0)
+    M = np.column_stack([X, np.ones(len(region))])
+    coef, *_ = np.linalg.lstsq(M, dr[region, :2], rcond=None)
+    A = coef[:2].T  # A[i, j] = d u_i / d x_j
+    return 0.5 * (A + A.T)
+
+
+def _tangent_response(tissue, loads: Loads) -> np.ndarray:
+    """Displacements per unit of the load of ``loads`` at the stress-free state (rigid modes removed)."""
+    dr, _ = linear_response(tissue, loads, pin_rigid=True)
+    return dr
+
+
+def tangent_uniaxial_moduli(tissue, fraction: float = 0.1, region: tuple[float, float] = (0.25, 0.75)) -> dict:
+    """Zero-load (tangent) ``E2D``, ``nu2D`` from the exact linear response (eqs ``uniax``, ``extforce``).
+
+    One solve with the stress-free stiffness matrix, ``dr = K^-1 f`` for the
+    forces of :func:`equitissue.scenes.uniaxial` (rigid modes removed,
+    :func:`~equitissue.analysis.sensitivity.linear_response`), no load
+    stepping. The strains per unit stress ``sigma = F / W_s`` are read with
+    the gauges of :func:`uniaxial_moduli` (loaded stripes, middle bands: the
+    limits of its secant values as ``F -> 0``) and with an affine gauge
+    (:func:`affine_strain`) over the band ``region`` of the x-extent, full
+    height, across which the mean axial stress is ``F / W`` by force balance.
+
+    Parameters
+    ----------
+    tissue : Tissue
+        Stress-free reference sample.
+    fraction : float, default 0.1
+        Width of the loaded stripes.
+    region : (float, float), default (0.25, 0.75)
+        The affine gauge's band, as fractions of the x-extent.
+
+    Returns
+    -------
+    dict
+        ``E2D``, ``nu2D`` (stripe gauge), ``E2D_middle``, ``nu2D_middle``
+        (middle gauge), ``E2D_affine``, ``nu2D_affine`` (affine gauge),
+        ``width`` (``W_s``, cell sizes). ``E2D`` in units of ``k3`` (force
+        per length), ``nu2D`` dimensionless.
+
+    Raises
+    ------
+    ValueError
+        A stripe is empty.
+    FactorizationError
+        The stiffness matrix has a zero mode that is not a rigid motion.
+    """
+    gauge = UniaxialGauge.of(tissue, fraction)
+    F = scenes.force_unit(tissue)
+    dr = _tangent_response(tissue, scenes.uniaxial(tissue, F, fraction))
+    ref = gauge.lengths(tissue.positions)
+    sigma = F / gauge.width
+    strain = np.array([_gap(dr, gauge.low, gauge.high, 0), _gap(dr, gauge.bottom, gauge.top, 1),
+                       _gap(dr, gauge.mid_low, gauge.mid_high, 0)]) / ref
+    eps = affine_strain(dr, tissue.positions, _band(tissue, 0, *region))
+    return dict(E2D=sigma / strain[0], nu2D=-strain[1] / strain[0], E2D_middle=sigma / strain[2],
+                nu2D_middle=-strain[1] / strain[2], E2D_affine=sigma / eps[0, 0],
+                nu2D_affine=-eps[1, 1] / eps[0, 0], width=gauge.width)
+
+
 # --------------------------------------------------------------------------
 # In-plane shear (Fig. 3)
 # --------------------------------------------------------------------------
@@ -475,6 +561,50 @@ def shear_modulus(tissue, forces: Sequence[float] | None = None, *, equilibria: 
         for name in sensitivities:
             out[f"dG2D_d{name}"] = -float(wts @ dg[name]) / c**2
     return out
+
+
+def tangent_shear_modulus(tissue, fraction: float = 0.1, region: tuple[float, float] = (0.3, 0.7)) -> dict:
+    """Zero-load (tangent) ``G2D`` from the exact linear response (section "In-plane shear").
+
+    One solve with the stress-free stiffness matrix for the loads of
+    :func:`equitissue.scenes.shear` (rigid x-translation removed), no load
+    stepping. The shear strain per unit ``tau = F / L_s`` is read with the
+    gauges of :func:`shear_modulus` (``G2D``: loaded stripes; ``G2D_middle``)
+    and with an affine gauge (:func:`affine_strain`, ``gamma = 2 eps_xy``)
+    over the full-width band ``region`` of the y-extent, across which the
+    mean shear stress is ``F / L_s`` by force balance.
+
+    Parameters
+    ----------
+    tissue : Tissue
+        Stress-free reference sample.
+    fraction : float, default 0.1
+        Width of the loaded stripes (along y).
+    region : (float, float), default (0.3, 0.7)
+        The affine gauge's band, as fractions of the y-extent.
+
+    Returns
+    -------
+    dict
+        ``G2D``, ``G2D_middle``, ``G2D_affine`` (units of ``k3``) and
+        ``length`` (``L_s``, cell sizes).
+
+    Raises
+    ------
+    ValueError
+        A stripe is empty.
+    FactorizationError
+        The stiffness matrix has a zero mode that is not a rigid motion.
+    """
+    gauge = ShearGauge.of(tissue, fraction)
+    F = scenes.force_unit(tissue)
+    ref = tissue.positions
+    dr = _tangent_response(tissue, scenes.shear(tissue, F, fraction))
+    tau = F / gauge.length
+    gamma = gauge.shears(dr, ref)
+    eps = affine_strain(dr, ref, _band(tissue, 1, *region))
+    return dict(G2D=tau / gamma[0], G2D_middle=tau / gamma[1], G2D_affine=tau / (2 * eps[0, 1]),
+                length=gauge.length)
 
 
 # --------------------------------------------------------------------------

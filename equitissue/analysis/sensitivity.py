@@ -78,15 +78,62 @@ def _split(layout: DofLayout, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return dr, dth
 
 
-def linear_response(tissue, loads: Loads) -> tuple[np.ndarray, np.ndarray]:
+def _rigid_modes(tissue, layout: DofLayout) -> np.ndarray:
+    """Rigid translations and rotations (about the centroid) as free-unknown vectors, columns."""
+    b = layout.b
+    p = len(POSITION[b])
+    r = tissue.positions - tissue.positions.mean(axis=0)
+    modes = []
+    for axis in (POSITION[b] if b == 3 else range(3)):
+        pos = np.zeros_like(r)
+        pos[:, axis] = 1.0
+        modes.append((pos, np.zeros_like(r)))
+    for axis in ROTATION[b]:
+        a = np.zeros(3)
+        a[axis] = 1.0
+        modes.append((np.cross(a, r), np.tile(a, (tissue.n_particles, 1))))
+    cols = []
+    for pos, rot in modes:
+        blocks = np.zeros((tissue.n_particles, b))
+        blocks[:, :p] = pos[:, POSITION[b]]
+        blocks[:, p:] = rot[:, ROTATION[b]]
+        cols.append(layout.restrict(blocks))
+    return np.column_stack(cols)
+
+
+def _zero_modes(K, modes: np.ndarray, rtol: float = 1e-9) -> np.ndarray:
+    """Orthonormal basis of the rigid modes that ``K`` does not resist (``|K v|`` below ``rtol |K| |v|``)."""
+    scale = float(abs(K).max()) if K.nnz else 1.0
+    keep = [v for v in modes.T if np.linalg.norm(v) > 0
+            and np.linalg.norm(K @ v) <= rtol * scale * np.linalg.norm(v)]
+    if not keep:
+        return np.zeros((modes.shape[0], 0))
+    q, _ = np.linalg.qr(np.column_stack(keep))
+    return q
+
+
+def linear_response(tissue, loads: Loads, *, pin_rigid: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """First-order response ``dx = K^-1 f`` to the external forces of ``loads``.
 
     ``K`` is the Hessian of ``Pi`` at the current state of ``tissue``
     (:func:`equitissue.stiffness_matrix`, eq ``fix1`` anchors included) and
     ``f`` the dead forces of ``loads`` (eq ``extforce``; torques are not
-    applied). No zero mode is pinned: the loads' constraints or anchors must
+    applied). At a stress-free state this is the exact linear-elastic
+    response: the tangent (zero-load) stiffness of the sample.
+
+    By default no zero mode is pinned: the loads' constraints or anchors must
     hold the sample (e.g. the clamp of :func:`equitissue.scenes.plate_bending`).
-    At a stress-free state this is the exact linear-elastic response.
+    With ``pin_rigid=True`` a free (or sliding) sample is allowed: the
+    rigid motions ``K`` does not resist are found among the translations and
+    the rotations about the centroid, the part of ``f`` along them is removed
+    (a self-equilibrated load such as eq ``uniax``'s has none, up to the
+    small net torque of stripes whose mean y differ, which the nonlinear
+    equilibrium balances by a rigid rotation), the unknowns the Newton solver
+    pins (:func:`equitissue.dofs.zero_mode_pins`) are held at 0, and the
+    full system is checked. The result is exact up to a rigid motion; the
+    rigid motion that best fits the displacements (least squares) is then
+    subtracted, so that gauges comparing particle sets of different mean
+    position see no rigid rotation.
 
     Parameters
     ----------
@@ -94,6 +141,8 @@ def linear_response(tissue, loads: Loads) -> tuple[np.ndarray, np.ndarray]:
         The state the response is taken at (not modified).
     loads : Loads
         Forces (model units, ``F0 = k3 d0``), constraints and anchors.
+    pin_rigid : bool, default False
+        Remove the rigid-body zero modes (see above).
 
     Returns
     -------
@@ -105,12 +154,42 @@ def linear_response(tissue, loads: Loads) -> tuple[np.ndarray, np.ndarray]:
     Raises
     ------
     FactorizationError
-        ``K`` is singular (a rigid motion is not held by the loads).
+        ``K`` is singular (a rigid motion is not held by the loads and
+        ``pin_rigid`` is False), or the pinned solve does not satisfy the
+        full system.
     """
     K, free, layout = stiffness_matrix(tissue, loads, return_layout=True)
     rhs = np.zeros((tissue.n_particles, layout.b))
     rhs[:, : len(POSITION[layout.b])] = loads.forces[:, POSITION[layout.b]]
-    return _split(layout, _solve_pinned(K, layout.restrict(rhs), np.zeros(0, np.int64)))
+    f = layout.restrict(rhs)
+    if not pin_rigid:
+        return _split(layout, _checked(K, f, _solve_pinned(K, f, np.zeros(0, np.int64))))
+    q = _zero_modes(K, _rigid_modes(tissue, layout))
+    f = f - q @ (q.T @ f)
+    pins, _ = dofs.zero_mode_pins(tissue, loads, layout.planar, free)
+    x = _checked(K, f, _solve_pinned(K, f, layout.index[np.flatnonzero(pins.ravel())]))
+    return _split(layout, _without_rigid_motion(layout, x, q))
+
+
+def _checked(K, f: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``x`` if it solves ``K x = f`` to 1e-6 of ``max |f|``, else FactorizationError (singular ``K``)."""
+    scale = max(float(np.abs(f).max()), 1e-300)
+    if not np.all(np.isfinite(x)) or float(np.abs(K @ x - f).max()) > 1e-6 * scale:
+        raise FactorizationError("linear response: the solve does not satisfy K x = f (K singular: a rigid "
+                                 "motion not held by the loads, or a zero mode that is not a rigid motion)")
+    return x
+
+
+def _without_rigid_motion(layout: DofLayout, x: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """``x`` minus the combination of the zero modes ``q`` that best fits its displacements (least squares)."""
+    if q.shape[1] == 0:
+        return x
+    b = layout.b
+    mask = np.zeros((layout.n_particles, b), bool)
+    mask[:, : len(POSITION[b])] = True
+    pos = layout.restrict(mask)
+    coef, *_ = np.linalg.lstsq(q[pos], x[pos], rcond=None)
+    return x - q @ coef
 
 
 def equilibrium_sensitivity(tissue, loads: Loads | None = None,
