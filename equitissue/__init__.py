@@ -16,7 +16,7 @@ The rooms (``docs/design.md`` draws the map): the domain model at the top
 from __future__ import annotations
 
 from . import analysis, io, mechanics, plasticity, scenes, solvers, sweep
-from .analysis import Calibration, CalibrationError, calibrate
+from .analysis import Calibration, CalibrationError, CalibrationWarning, calibrate
 from .build import random_ball, random_sheet, random_slab, triangular_sheet
 from .errors import (
     ConvergenceError,
@@ -38,6 +38,7 @@ __version__ = "0.1.0"
 __all__ = [
     "Calibration",
     "CalibrationError",
+    "CalibrationWarning",
     "ConvergenceError",
     "Equilibrium",
     "EquitissueError",

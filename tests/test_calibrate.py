@@ -71,3 +71,31 @@ def test_errors():
     with pytest.raises(CalibrationError, match="-1, 1"):
         calibrate(nu2D=1.2, sheet=t)
     assert np.isfinite(calibrate(nu2D=0.0, sheet=t).k1_over_k3)
+
+
+def test_uncertainty_of_k3_is_the_spread_of_E2D_between_sheets():
+    # E2D fixes k3 in closed form: the predicted factor must be exp(std log E2D/k3) over the sheets
+    t = et.random_sheet(80, seed=0)
+    c = calibrate(E2D=2.0, sheet=t, seed=0, spread_sheets=3)
+    E = [analysis.uniaxial_moduli(s)["E2D"] for s in [t] + [et.random_sheet(80, seed=j) for j in (1, 2, 3)]]
+    assert c.uncertainty["k3"] == pytest.approx(np.exp(np.std(np.log(E), ddof=1)), rel=1e-9)
+    assert c.spread["sheets"] == 4 and c.identified and c.gain["k3"]["E2D"] == pytest.approx(1.0)
+    assert "x/" in c.table()
+
+
+def test_poorly_determined_k1_is_flagged():
+    # nu2D near its k1 -> 0 limit: k1/k3 moves by a factor ~2 between N = 400 sheets (measured 2.1,
+    # studies/RESULTS.md); on these small sheets the factor is larger still. A tight max_factor must warn.
+    t = et.random_sheet(80, seed=0)
+    with pytest.warns(et.CalibrationWarning, match="determined only to a factor"):
+        c = calibrate(nu2D=0.29, sheet=t, spread_sheets=3, max_factor=1.05)
+    assert c.converged and not c.identified and not c.identifiable["k1_over_k3"]
+    assert c.uncertainty["k1_over_k3"] > 1.05 and "NOT identifiable" in c.message and c.warnings
+    assert c.condition == pytest.approx(1.0)  # one free ratio
+    assert c.gain["k1_over_k3"]["nu2D"] < 0  # nu2D falls with k1
+
+
+def test_no_spread_sheets_means_no_uncertainty():
+    t = et.random_sheet(80, seed=0)
+    c = calibrate(nu2D=0.1, sheet=t, spread_sheets=0)
+    assert c.uncertainty == {} and c.identified and np.isfinite(c.condition)

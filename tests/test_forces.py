@@ -59,3 +59,22 @@ def test_link_energies_nonnegative_and_zero_at_rest(state3d):
 
     fresh = Tissue(rest.positions, rest.links)
     assert np.abs(link_energies(fresh)).max() < 1e-14
+
+
+def test_reference_twist_rule_changes_torques_not_forces(state3d):
+    """The authors' code's twist torque (normals projected perpendicular to the link) against ours.
+
+    Measured on this state (k2 = 0.3, general normals): per-particle torques differ by 0.39 (median,
+    up to 0.73) for |M| = 1.24 (median); forces agree to rounding (the twist torques cancel in M_A + M_B).
+    """
+    from equitissue.mechanics import paper_form
+
+    F, M = forces(state3d)
+    F_ref, M_ref = paper_form.forces(state3d, twist_rule="reference")
+    np.testing.assert_allclose(F_ref, F, atol=1e-12)
+    diff = np.median(np.linalg.norm(M_ref - M, axis=1))
+    assert diff > 0.1 * np.median(np.linalg.norm(M, axis=1))
+    no_twist = state3d.copy()
+    no_twist.k2 = np.zeros(no_twist.n_links)
+    np.testing.assert_allclose(paper_form.forces(no_twist, twist_rule="reference")[1], forces(no_twist)[1],
+                               atol=1e-12)  # only the twist term differs

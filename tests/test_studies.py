@@ -18,6 +18,7 @@ import pytest
 STUDIES = Path(__file__).resolve().parents[1] / "studies"
 sys.path.insert(0, str(STUDIES))
 
+import calibration_seeds  # noqa: E402
 import common  # noqa: E402
 import demo  # noqa: E402
 import fig2_uniaxial  # noqa: E402
@@ -60,9 +61,16 @@ def test_quick_never_writes_the_full_run_folder(results):
 
 def test_fig2_quick(results):
     res = fig2_uniaxial.run(quick=True, workers=2, quiet=True)
-    check_outputs(res, results, "fig2_uniaxial", ("runs.jsonl", "runs.csv", "summary.csv", "k2_check.csv"))
+    check_outputs(res, results, "fig2_uniaxial", ("runs.jsonl", "runs.csv", "summary.csv", "k2_check.csv",
+                                                  "lattice.csv", "size.csv"))
     rows = res["rows"]
     soft = by(rows, k1=1e-3)[0]
+    # the paper's load range strains a soft sheet beyond the linear regime: secant above tangent
+    # (measured 1.14 at N = 150, 1.077 at N = 400, 1.050 at N = 1100)
+    assert soft["secant_over_tangent_mean"] > 1.05
+    lattice = res["lattice"][0]  # the affine gauge's bias on the lattice is the width convention
+    assert lattice["E2D_affine_bias"] == pytest.approx(lattice["width_convention"] - 1, abs=3e-3)
+    assert abs(lattice["nu2D_affine_minus_exact"]) < 5e-3
     assert soft["E2D_mean"] == pytest.approx(1.28, abs=0.1)  # paper says ~1; measured 1.28
     assert soft["nu2D_mean"] == pytest.approx(0.29, abs=0.05)  # measured 0.315
     nus = [r["nu2D_mean"] for r in sorted(rows, key=lambda r: r["k1"])]
@@ -81,6 +89,10 @@ def test_fig3_quick(results):
     for r in random:  # the mean shear strain across the middle: G = E/2(1+nu) within 25% at N = 150
         assert r["ratio_middle_mean"] == pytest.approx(1.0, abs=0.25)
     soft = by(random, k1=1e-3)[0]
+    # tangent values: the affine gauge reads 0.85 of E/2(1+nu) on random sheets and the lattice alike
+    # (measured 0.855 and 0.793 at N = 150; free ends make the shear stress non-uniform)
+    assert soft["ratio_affine_mean"] == pytest.approx(control["ratio_affine_mean"], rel=0.15)
+    assert soft["G2D_middle_secant_over_tangent_mean"] > 1.1  # secant stiffer: shear strain up to 0.5
     # the paper's stripe measure is low by the same factor as on the isotropic lattice (0.84 vs 0.77)
     assert soft["ratio_mean"] == pytest.approx(control["ratio_mean"], rel=0.15)
 
@@ -100,6 +112,20 @@ def test_fig4_quick(results):
     assert res["exponents"]["k2 >> k1 (k1/k2 <= 1e-3)"][0] == pytest.approx(1.0, abs=0.15)  # EI ~ k1
     w = by(rows, k1=0.01, k2=0.01)[0]["w_mean"]
     assert 0.3 < w < 0.7  # measured 0.46 cell sizes: not the paper's 3 (columnar 1:3)
+    for r in rows:  # the tangent E2D is smaller, so w from it larger (measured by 2-8% at N = 150)
+        assert r["w_linear_mean"] > r["w_mean"]
+
+
+def test_calibration_seeds_quick(results):
+    res = calibration_seeds.run(quick=True, workers=2, quiet=True)
+    check_outputs(res, results, "calibration_seeds", ("runs.jsonl", "runs.csv", "summary.csv"))
+    for r in res["rows"]:
+        assert r["converged"]
+        for key in calibration_seeds.PARAMETERS:
+            if f"{key}_measured_factor" in r:  # predicted and measured spread agree within a factor 3 in
+                # (factor - 1); measured at N = 120, 3 seeds: 1.387 vs 1.679 (k1/k3), 1.041 vs 1.038 (k3)
+                m, p = r[f"{key}_measured_factor"] - 1, r[f"{key}_predicted_factor"] - 1
+                assert p / 3 < m < 3 * p
 
 
 def held_at_end(series: list[dict], load: str, f_star: float) -> float:

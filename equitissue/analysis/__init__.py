@@ -10,7 +10,7 @@
   measured tissue properties.
 """
 
-from .calibrate import Calibration, CalibrationError, calibrate
+from .calibrate import Calibration, CalibrationError, CalibrationWarning, calibrate
 from .moduli import (
     FIT_MAX_LOAD,
     affine_strain,
@@ -32,6 +32,7 @@ __all__ = [
     "PARAMETERS",
     "Calibration",
     "CalibrationError",
+    "CalibrationWarning",
     "affine_strain",
     "bending_modulus",
     "calibrate",

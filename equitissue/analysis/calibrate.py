@@ -32,12 +32,35 @@ in metres. Returned ``k3`` in N/m, ``k1``, ``k2`` in N m, ``F0 = k3 d0`` in N
 ``d0 ~ 10 um``).
 
 Measured quantities are those of :mod:`equitissue.analysis` (uniaxial
-``E2D``, ``nu2D`` with the loaded-stripe gauge over ``0 < F/F0 <= 3.2``;
-``w = sqrt(12 EI / (E2D W))`` from small-deflection plate bending).
+``E2D``, ``nu2D`` with the loaded-stripe gauge over ``0 < F/F0 <= 3.2``: the
+paper's secant values; ``w = sqrt(12 EI / (E2D W))`` from small-deflection
+plate bending).
+
+How well the answer is known
+----------------------------
+A random sheet is one sample of a disordered network: at the calibrated
+ratios the measured ``nu2D``, ``w`` and ``E2D / k3`` differ from sheet to
+sheet. :func:`calibrate` measures them on further sheets of the same size
+(``spread_sheets``, default 4 more seeds) and maps each sheet's deviation to
+the parameters through the exact sensitivities at the solution (first order,
+``d log p = -J^-1 d(residuals)``, ``J`` the Jacobian of the residuals
+``(nu2D, log w)`` with respect to ``log(k1/k3), log(k2/k3)``; ``log k3``
+follows from ``log(E2D/k3)``). The standard deviation over the sheets of
+each ``log p`` is reported as a factor (``Calibration.uncertainty``: the
+parameter is known to ``x/ exp(std)``), with the 2-norm condition number of
+``J`` and its inverse (``gain``: change of ``log p`` per unit change of a target).
+A parameter whose factor exceeds ``max_factor`` is flagged
+(``Calibration.identifiable``) and a :class:`CalibrationWarning` is issued.
+nu2D flattens towards its ``k1 -> 0`` limit (about 0.31), so ``k1/k3`` from
+``nu2D`` is poorly determined for ``k1/k3 <~ 0.03``; the numbers measured at
+N = 400 are in ``studies/RESULTS.md`` ("Calibration").
 """
 
 from __future__ import annotations
 
+import math
+import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -46,11 +69,15 @@ from ..build import random_sheet
 from ..errors import EquitissueError
 from . import moduli
 
-__all__ = ["Calibration", "CalibrationError", "calibrate"]
+__all__ = ["Calibration", "CalibrationError", "CalibrationWarning", "calibrate"]
 
 
 class CalibrationError(EquitissueError, ValueError):
     """A target is outside what the model reaches on this sheet, or the inputs are inconsistent."""
+
+
+class CalibrationWarning(UserWarning):
+    """A calibrated parameter is not determined to better than the requested factor between sheets."""
 
 
 @dataclass
@@ -85,6 +112,28 @@ class Calibration:
         Unit system of the values (module docstring).
     sheet : dict
         ``n_particles``, ``n_links``, ``d0`` of the calibration sheet.
+    uncertainty : dict
+        Per inferred parameter (``k1_over_k3``, ``k2_over_k3``, ``k3``,
+        ``k1``, ``k2``): the factor ``exp(std log p)`` over the sheets of
+        ``spread`` (1.5 means known to about x/ 1.5); empty without spread
+        sheets.
+    identifiable : dict
+        Per inferred parameter: whether its factor is at most ``max_factor``.
+    condition : float
+        2-norm condition number of the Jacobian of the residuals
+        ``(nu2D, log w)`` with respect to the log ratios (1 for one free
+        ratio; ``nan`` when nothing is solved for).
+    gain : dict
+        ``{parameter: {target: d log p / d target}}``, first order at the
+        solution (targets: ``nu2D`` absolute, ``thickness`` as ``log w``,
+        ``E2D`` as ``log E2D``); for the ratios this is the inverse of the
+        Jacobian.
+    spread : dict
+        ``sheets`` (number used, the calibration sheet included), ``seeds``
+        and the standard deviation over them of ``nu2D``, ``thickness``
+        (relative) and ``E2D_over_k3`` (relative) at the calibrated ratios.
+    warnings : list of str
+        The identifiability warnings issued.
     """
 
     k1: float | None
@@ -102,6 +151,17 @@ class Calibration:
     message: str = ""
     units: str = "model"
     sheet: dict = field(default_factory=dict)
+    uncertainty: dict = field(default_factory=dict)
+    identifiable: dict = field(default_factory=dict)
+    condition: float = float("nan")
+    gain: dict = field(default_factory=dict)
+    spread: dict = field(default_factory=dict)
+    warnings: list = field(default_factory=list)
+
+    @property
+    def identified(self) -> bool:
+        """Whether every inferred parameter is within its ``max_factor`` (True without spread sheets)."""
+        return all(self.identifiable.values())
 
     def table(self) -> str:
         """Requested beside achieved values, then the parameters.
@@ -120,13 +180,30 @@ class Calibration:
                          f"{unit[key]}")
         for key in ("k1", "k2", "k3", "F0"):
             v = getattr(self, key)
-            lines.append(f"{key:<10} {'':>12} {'-' if v is None else f'{v:.6g}':>12}  {unit[key]}")
-        lines.append(f"k1/k3 = {self.k1_over_k3:.6g}, k2/k3 = {self.k2_over_k3:.6g} (cell size^2); "
-                     f"{self.message}")
+            factor = self.uncertainty.get(key if key != "F0" else "k3")
+            text = "-" if v is None else _significant(v, factor)
+            note = "" if factor is None else f"  (x/ {factor:.3g} between sheets)"
+            lines.append(f"{key:<10} {'':>12} {text:>12}  {unit[key]}{note}")
+        ratios = []
+        for key, label in (("k1_over_k3", "k1/k3"), ("k2_over_k3", "k2/k3")):
+            factor = self.uncertainty.get(key)
+            ratios.append(f"{label} = {_significant(getattr(self, key), factor)}"
+                          + ("" if factor is None else f" (x/ {factor:.3g})"))
+        lines.append(f"{', '.join(ratios)} (cell size^2); condition number {self.condition:.3g}; {self.message}")
+        lines.extend(f"warning: {w}" for w in self.warnings)
         return "\n".join(lines)
 
     def __str__(self) -> str:
         return self.table()
+
+
+def _significant(value: float, factor: float | None) -> str:
+    """``value`` with as many significant figures as its uncertainty factor supports (6 without one)."""
+    if factor is None or not np.isfinite(factor):
+        return f"{value:.6g}"
+    rel = max(factor - 1.0, 1e-6)
+    digits = int(np.clip(math.ceil(-math.log10(rel)) + 1, 1, 6))
+    return f"{value:.{digits}g}"
 
 
 _UNITS = {
@@ -211,7 +288,8 @@ def _targets(E2D, nu2D, thickness, E, cell_size) -> tuple[dict, str]:
 def calibrate(E2D: float | None = None, nu2D: float | None = None, thickness: float | None = None, *,
               E: float | None = None, cell_size: float | None = None, sheet=None, n: int = 400, seed: int = 0,
               k1_over_k3: float = 0.01, k2_over_k3: float | None = None, bounds: tuple[float, float] = (1e-4, 1e3),
-              tol: float = 1e-4, max_iter: int = 30) -> Calibration:
+              tol: float = 1e-4, max_iter: int = 30, spread_sheets: int | Sequence = 4,
+              max_factor: float = 1.5) -> Calibration:
     """Find ``k1``, ``k2``, ``k3`` reproducing measured tissue properties.
 
     Parameters
@@ -229,7 +307,12 @@ def calibrate(E2D: float | None = None, nu2D: float | None = None, thickness: fl
         Length unit in metres (switches to SI units); the paper's ~10 um.
     sheet : Tissue, optional
         Sheet to calibrate on (its stiffnesses are replaced); default
-        ``random_sheet(n, seed)``. Results vary by about 1% between seeds at N = 400.
+        ``random_sheet(n, seed)``. How much the result varies between seeds
+        depends on the target: measured at N = 400 (``studies/RESULTS.md``),
+        ``k3`` from ``E2D`` by 1.5-2.5%, ``k2/k3`` from the thickness by
+        about 5% (k1/k3 = 0.01), ``k1/k3`` from ``nu2D`` by a factor of
+        about 1.3 at k1/k3 ~ 0.1 and of 2 or more for ``k1/k3 <~ 0.03``;
+        ``Calibration.uncertainty`` reports it for the case at hand.
     n : int, default 400
         Particles of the default sheet.
     seed : int, default 0
@@ -245,13 +328,28 @@ def calibrate(E2D: float | None = None, nu2D: float | None = None, thickness: fl
         On ``|nu2D - target|`` and on the relative thickness error.
     max_iter : int, default 30
         Most Newton iterations on the ratios.
+    spread_sheets : int or sequence of Tissue, default 4
+        Further sheets on which the targets are measured at the solution to
+        estimate the seed-to-seed uncertainty (module docstring): a number of
+        random sheets of the same size (seeds ``seed + 1, ...``), or the
+        sheets themselves; 0 skips the estimate.
+    max_factor : float, default 1.5
+        A parameter known only to worse than ``x/ max_factor`` is flagged
+        not identifiable (``Calibration.identifiable``) with a
+        :class:`CalibrationWarning`.
 
     Returns
     -------
     Calibration
         ``k1``, ``k2`` (torques: ``k3`` times cell size^2) and ``k3`` (force
-        per length), the achieved values and the convergence record; check
-        ``converged``.
+        per length), the achieved values, the convergence record and the
+        uncertainty; check ``converged`` (the equations were solved) and
+        ``identified`` (the answer is determined to ``max_factor``).
+
+    Warns
+    -----
+    CalibrationWarning
+        A parameter is not identifiable to better than ``max_factor``.
 
     Raises
     ------
@@ -295,7 +393,99 @@ def calibrate(E2D: float | None = None, nu2D: float | None = None, thickness: fl
     if "thickness" not in targets:
         pt_b = _evaluate(sheet, r["k1"], r["k2"], True, ())
         pt.EI, pt.width = pt_b.EI, pt_b.width
-    return _result(sheet, pt, r, targets, E2D_target, free, units, cell_size, converged, it, history, tol)
+    result = _result(sheet, pt, r, targets, E2D_target, free, units, cell_size, converged, it, history, tol)
+    others = _spread_sheets(spread_sheets, sheet, seed)
+    _uncertainty(result, sheet, others, pt, r, targets, free, E2D_target is not None, max_factor)
+    return result
+
+
+def _spread_sheets(spec: int | Sequence, sheet, seed: int) -> list:
+    """The further sheets of the uncertainty estimate (random sheets of the same size for an int)."""
+    if isinstance(spec, int | np.integer):
+        return [random_sheet(sheet.n_particles, seed=seed + j) for j in range(1, int(spec) + 1)]
+    return list(spec)
+
+
+def _quantities(pt: _Point, targets: dict, with_E2D: bool) -> np.ndarray:
+    """The matched quantities on one sheet: nu2D, log w, log(E2D/k3) (those targeted)."""
+    q = []
+    if "nu2D" in targets:
+        q.append(pt.nu2D)
+    if "thickness" in targets:
+        q.append(np.log(pt.thickness))
+    if with_E2D:
+        q.append(np.log(pt.E2D))
+    return np.array(q)
+
+
+def _parameter_map(pt: _Point, targets: dict, free: tuple, r: dict, with_E2D: bool) -> tuple[np.ndarray, list, list]:
+    """Linear map from deviations of the quantities to deviations of the log parameters, its rows' names
+    and the targets' names. Ratios: ``-J^-1``; ``log k3 = log E2D_target - log(E2D/k3)``."""
+    names = [f"{n}_over_k3" for n in free] + (["k3"] if with_E2D else [])
+    cols = [k for k in ("nu2D", "thickness") if k in targets] + (["E2D"] if with_E2D else [])
+    G = np.zeros((len(names), len(cols)))
+    nf = len(free)
+    if nf:
+        _, jac = _residuals(pt, targets, free, r)
+        G[:nf, :nf] = -np.linalg.inv(jac)
+    if with_E2D:
+        dlogE = np.array([r["k1"] * pt.d.get("dE2D_dk1", 0.0) / pt.E2D if n == "k1" else 0.0 for n in free])
+        G[nf, :] = -(dlogE @ G[:nf, :]) if nf else 0.0
+        G[nf, -1] = -1.0
+    return G, names, cols
+
+
+def _uncertainty(result: Calibration, sheet, others: list, pt: _Point, r: dict, targets: dict, free: tuple,
+                 with_E2D: bool, max_factor: float) -> None:
+    """Fill ``uncertainty``, ``identifiable``, ``condition``, ``gain``, ``spread`` and ``warnings`` of ``result``."""
+    if free:
+        _, jac = _residuals(pt, targets, free, r)
+        result.condition = float(np.linalg.cond(jac))
+    G, names, cols = _parameter_map(pt, targets, free, r, with_E2D)
+    tiny = 1e-12 * max(float(np.abs(G).max()), 1e-300) if G.size else 0.0
+    result.gain = {n: {c: float(-G[i, j]) for j, c in enumerate(cols) if abs(G[i, j]) > tiny}
+                   for i, n in enumerate(names)}
+    if not others or not names:
+        return
+    need_bending = "thickness" in targets
+    pts = [pt] + [_evaluate(o, r["k1"], r["k2"], need_bending, ()) for o in others]
+    Q = np.array([_quantities(p, targets, with_E2D) for p in pts])
+    dP = (Q - Q.mean(axis=0)) @ G.T
+    std = dP.std(axis=0, ddof=1)
+    logs = dict(zip(names, std, strict=True))
+    if with_E2D:  # k1 = (k1/k3) k3: their log deviations add, per sheet
+        for n in ("k1", "k2"):
+            key = f"{n}_over_k3"
+            i = names.index("k3")
+            own = dP[:, names.index(key)] if key in names else 0.0
+            logs[n] = float(np.std(own + dP[:, i], ddof=1))
+    if not with_E2D and "k1_over_k3" in logs and result.k1 is not None:  # k3 fixed by the choice of unit
+        logs["k1"] = logs["k1_over_k3"]
+    if not with_E2D and "k2_over_k3" in logs and result.k2 is not None:
+        logs["k2"] = logs["k2_over_k3"]
+    result.uncertainty = {k: float(np.exp(v)) for k, v in logs.items()}
+    result.identifiable = {k: v <= max_factor for k, v in result.uncertainty.items()}
+    qstd = Q.std(axis=0, ddof=1)
+    result.spread = dict(sheets=len(pts), **{f"std_{c}": float(v) for c, v in zip(cols, qstd, strict=True)})
+    for k, ok in result.identifiable.items():
+        if not ok:
+            result.warnings.append(_warning_text(k, result, cols, qstd, max_factor))
+    for w in result.warnings:
+        warnings.warn(w, CalibrationWarning, stacklevel=3)
+    if result.warnings:
+        result.message += f"; NOT identifiable to x/ {max_factor:g}: " + \
+            ", ".join(k for k, ok in result.identifiable.items() if not ok)
+
+
+def _warning_text(key: str, result: Calibration, cols: list, qstd: np.ndarray, max_factor: float) -> str:
+    """One sentence: which parameter, how uncertain, from which target's spread."""
+    spread = ", ".join(f"{c} {v:.3g}" + ("" if c == "nu2D" else " (relative)") for c, v in zip(cols, qstd, strict=True))
+    value = getattr(result, key)
+    return (f"{key} = {value:.3g} is determined only to a factor {result.uncertainty[key]:.3g} "
+            f"(> {max_factor:g}) between sheets of N = {result.sheet['n_particles']}: the targets' seed-to-seed "
+            f"spread at the solution is {spread}, and d log p / d target is "
+            f"{', '.join(f'{c}: {g:.3g}' for c, g in result.gain.get(key, {}).items()) or 'via k3'}; "
+            "use a larger sheet or a target that depends more strongly on this parameter")
 
 
 def _check_nu_range(sheet, target: float, bounds) -> None:

@@ -11,23 +11,71 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["energy", "forces", "link_energies", "link_forces"]
+__all__ = ["TWIST_RULES", "energy", "forces", "link_energies", "link_forces", "twist_torque"]
+
+#: Twist torque conventions: ``"energy"`` (default) ``k2 n_A x n_B``, minus the gradient of
+#: ``k2 (1 - n_A.n_B)``; ``"reference"`` the authors' public code: the normals projected
+#: perpendicular to the link (and normalised) before the cross product, with no energy.
+TWIST_RULES = ("energy", "reference")
 
 
-def link_forces(tissue) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _perpendicular(n: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Unit part of ``n`` perpendicular to ``u`` (row-wise)."""
+    p = n - np.sum(n * u, axis=1)[:, None] * u
+    return p / np.linalg.norm(p, axis=1)[:, None]
+
+
+def twist_torque(nA: np.ndarray, nB: np.ndarray, u: np.ndarray, k2: np.ndarray,
+                 rule: str = "energy") -> np.ndarray:
+    """Twist torque on end A of each link (eq ``Mtorque``); end B gets minus it.
+
+    Parameters
+    ----------
+    nA, nB : ndarray (L, 3)
+        Lab-frame normals of the two ends (unit).
+    u : ndarray (L, 3)
+        Unit link directions, A to B.
+    k2 : ndarray (L, 1)
+        Twist stiffness, in ``k3 d0^2``.
+    rule : {"energy", "reference"}
+        ``"energy"``: ``k2 n_A x n_B`` (energy consistent); ``"reference"``:
+        ``k2 p_A x p_B`` with ``p`` the normals' unit parts perpendicular to
+        ``u`` (the authors' code; not the gradient of any energy).
+
+    Returns
+    -------
+    ndarray (L, 3)
+        Torque on end A, in ``F0 d0``.
+
+    Raises
+    ------
+    ValueError
+        Unknown ``rule``.
+    """
+    if rule == "energy":
+        return k2 * np.cross(nA, nB)
+    if rule == "reference":
+        return k2 * np.cross(_perpendicular(nA, u), _perpendicular(nB, u))
+    raise ValueError(f"twist_rule must be one of {TWIST_RULES}, not {rule!r}")
+
+
+def link_forces(tissue, twist_rule: str = "energy") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Force on end A and torques on both ends of every link.
 
     Torques are eqs ``Mbend`` + ``Mtorque`` = ``MA``, ``MB``; the force is
     ``F_A = k3 (d - ell) u - u x (M_A + M_B) / d``: the axial part of eq
     ``Fpara`` plus the shear force that solves the torque balance
     ``torq_balance`` exactly (coordinate-free form of eqs ``Fperp1``,
-    ``Fperp2``).
+    ``Fperp2``). The twist torques cancel in ``M_A + M_B``, so the forces do
+    not depend on ``twist_rule``.
 
     Parameters
     ----------
     tissue : Tissue
         The current state (positions in cell sizes ``d0``, ``k1``, ``k2`` in
         ``k3 d0^2``, ``k3`` force per length).
+    twist_rule : {"energy", "reference"}, default "energy"
+        Twist torque convention (:func:`twist_torque`).
 
     Returns
     -------
@@ -42,7 +90,7 @@ def link_forces(tissue) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     length = np.linalg.norm(d, axis=1)
     u = d / length[:, None]
     k1, k2, k3 = tissue.k1[:, None], tissue.k2[:, None], tissue.k3[:, None]
-    twist = k2 * np.cross(nA, nB)  # eq Mtorque
+    twist = twist_torque(nA, nB, u, k2, twist_rule)  # eq Mtorque
     M_A = k1 * np.cross(tA, u) + twist  # eq MA
     M_B = -k1 * np.cross(tB, u) - twist  # eq MB (u_BA = -u_AB)
     axial = k3 * (length - tissue.rest_length)[:, None] * u  # eq Fpara
@@ -50,7 +98,8 @@ def link_forces(tissue) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return axial + shear, M_A, M_B
 
 
-def forces(tissue, loads=None, *, constrained: bool = True) -> tuple[np.ndarray, np.ndarray]:
+def forces(tissue, loads=None, *, constrained: bool = True,
+           twist_rule: str = "energy") -> tuple[np.ndarray, np.ndarray]:
     """Net force ``F_i`` and torque ``M_i`` on every particle.
 
     ``F_i = F_i^ext + sum_l F_{i,l} - k0_i (r_i - r0_i)`` and
@@ -82,7 +131,7 @@ def forces(tissue, loads=None, *, constrained: bool = True) -> tuple[np.ndarray,
     """
     n = tissue.n_particles
     a, b = tissue.links[:, 0], tissue.links[:, 1]
-    F_A, M_A, M_B = link_forces(tissue)
+    F_A, M_A, M_B = link_forces(tissue, twist_rule)
     F = np.zeros((n, 3))
     M = np.zeros((n, 3))
     for k in range(3):
