@@ -3,7 +3,8 @@
 For each target set (below) the calibration (:func:`equitissue.calibrate`) is
 repeated on random sheets of the same size with different seeds, each without
 its own spread estimate; the standard deviation over seeds of log k is the
-measured seed-to-seed uncertainty. Beside it, the uncertainty that one
+measured seed-to-seed uncertainty (over the seeds whose sheet reaches the
+target: near nu2D's k1 -> 0 limit some sheets cannot, and are counted). Beside it, the uncertainty that one
 calibration predicts from the spread of its targets over its 4 further sheets
 (``Calibration.uncertainty``, sensitivity based), with its condition number.
 
@@ -31,6 +32,7 @@ NAME = "calibration_seeds"
 #: Target sets: name -> calibrate() keywords (model units unless cell_size is given).
 CASES = {
     "nu2D=0.30": dict(nu2D=0.30),
+    "nu2D=0.28": dict(nu2D=0.28),
     "nu2D=0.25": dict(nu2D=0.25),
     "nu2D=0.00": dict(nu2D=0.0),
     "E2D=1.3": dict(E2D=1.3),
@@ -41,12 +43,17 @@ PARAMETERS = ("k1_over_k3", "k2_over_k3", "k3")
 
 
 def task(case: str, seed: int, n: int, spread: int) -> dict:
-    """One calibration of ``CASES[case]`` on ``random_sheet(n, seed)``; ``spread`` further sheets."""
+    """One calibration of ``CASES[case]`` on ``random_sheet(n, seed)``; ``spread`` further sheets.
+    A target this sheet cannot reach (``CalibrationError``) is recorded as ``reachable=False``."""
     t0 = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", et.CalibrationWarning)
-        c = et.calibrate(**CASES[case], n=n, seed=seed, spread_sheets=spread)
-    out = dict(k1_over_k3=c.k1_over_k3, k2_over_k3=c.k2_over_k3, k3=c.k3 if "E" in CASES[case] or
+        try:
+            c = et.calibrate(**CASES[case], n=n, seed=seed, spread_sheets=spread)
+        except et.CalibrationError as err:
+            return dict(reachable=False, error=str(err), converged=False, k1_over_k3=float("nan"),
+                        k2_over_k3=float("nan"), k3=float("nan"), wall_time=time.perf_counter() - t0)
+    out = dict(reachable=True, k1_over_k3=c.k1_over_k3, k2_over_k3=c.k2_over_k3, k3=c.k3 if "E" in CASES[case] or
                "E2D" in CASES[case] else float("nan"), converged=c.converged, condition=c.condition,
                iterations=c.iterations, wall_time=time.perf_counter() - t0)
     out.update({f"predicted_{k}": v for k, v in c.uncertainty.items() if k in PARAMETERS})
@@ -55,7 +62,7 @@ def task(case: str, seed: int, n: int, spread: int) -> dict:
 
 def grid(quick: bool) -> list[dict]:
     """Every case on ``seeds`` sheets; the first seed also predicts its uncertainty."""
-    n, seeds, cases = (120, 3, ("nu2D=0.25", "E2D=1.3")) if quick else (400, 6, tuple(CASES))
+    n, seeds, cases = (120, 3, ("nu2D=0.25", "E2D=1.3")) if quick else (400, 10, tuple(CASES))
     return [dict(case=c, seed=s, n=n, spread=4 if s == 0 else 0) for c in cases for s in range(seeds)]
 
 
@@ -65,11 +72,12 @@ def summary(records: list[dict]) -> list[dict]:
     for case in dict.fromkeys(r["params"]["case"] for r in records):
         sel = [r["result"] for r in records if r["params"]["case"] == case]
         first = next(r["result"] for r in records if r["params"]["case"] == case and r["params"]["spread"])
-        row = dict(case=case, seeds=len(sel), n=records[0]["params"]["n"], condition=first["condition"],
-                   converged=all(r["converged"] for r in sel))
+        ok = [r for r in sel if r["reachable"]]
+        row = dict(case=case, seeds=len(sel), unreachable=len(sel) - len(ok), n=records[0]["params"]["n"],
+                   condition=first.get("condition", float("nan")), converged=all(r["converged"] for r in ok))
         for key in PARAMETERS:
-            v = np.array([r[key] for r in sel], float)
-            if np.all(np.isfinite(v)) and f"predicted_{key}" in first:
+            v = np.array([r[key] for r in ok], float)
+            if len(v) > 1 and np.all(np.isfinite(v)) and f"predicted_{key}" in first:
                 row[f"{key}_mean"] = float(np.exp(np.log(v).mean()))
                 row[f"{key}_min"], row[f"{key}_max"] = float(v.min()), float(v.max())
                 row[f"{key}_measured_factor"] = float(np.exp(np.log(v).std(ddof=1)))
@@ -103,12 +111,13 @@ def figure(rows: list[dict]):
 
 def table(rows: list[dict]) -> str:
     """The summary as text."""
-    lines = [f"{'case':<24} {'cond':>6} {'parameter':>11} {'mean':>10} {'min':>10} {'max':>10} {'measured':>9}"
-             f" {'predicted':>9}"]
+    lines = [f"{'case':<24} {'unreach':>7} {'cond':>6} {'parameter':>11} {'mean':>10} {'min':>10} {'max':>10}"
+             f" {'measured':>9} {'predicted':>9}"]
     for r in rows:
         for key in PARAMETERS:
             if f"{key}_mean" in r:
-                lines.append(f"{r['case']:<24} {r['condition']:>6.3g} {key:>11} {r[f'{key}_mean']:>10.4g}"
+                lines.append(f"{r['case']:<24} {r['unreachable']:>7} {r['condition']:>6.3g} {key:>11}"
+                             f" {r[f'{key}_mean']:>10.4g}"
                              f" {r[f'{key}_min']:>10.4g} {r[f'{key}_max']:>10.4g}"
                              f" {r[f'{key}_measured_factor']:>9.4g} {r[f'{key}_predicted_factor']:>9.4g}")
     return "\n".join(lines)
@@ -121,7 +130,7 @@ def run(quick: bool = False, out: Path | None = None, *, scheduler=None, workers
     Parameters
     ----------
     quick : bool
-        Two cases on three N = 120 sheets (seconds) instead of six cases on six N = 400 sheets.
+        Two cases on three N = 120 sheets (seconds) instead of seven cases on ten N = 400 sheets.
     out : Path, optional
         Output folder (default ``results/calibration_seeds/``, quick ``results/quick/calibration_seeds/``).
     scheduler, workers, quiet

@@ -137,8 +137,8 @@ def figure(rows: list[dict]):
     panels = ((axes[0], ("", "_lin"), "a  paper's measure (loaded stripes): secant and tangent"),
               (axes[1], ("_middle", "_middle_lin"), "b  mean shear strain across the middle: secant and tangent"),
               (axes[2], ("_affine",), "c  tangent, affine gauge over the central band"))
+    sc = None
     for ax, suffixes, title in panels:
-        sc = None
         for suffix in suffixes:
             sc = _panel(ax, rows, suffix, filled=not (suffix.endswith("_lin") or suffix == "_affine")) or sc
         top = max(r[f"iso{sfx}_mean"] for r in rows for sfx in suffixes)
@@ -149,9 +149,9 @@ def figure(rows: list[dict]):
         ax.set_xlabel("E2D / 2(1 + nu2D), same gauge  (units of k3)")
         ax.set_ylabel("G2D  (2D shear modulus, units of k3)")
         ax.set_title(title, fontsize=9)
-        ax.legend(fontsize=6, loc="upper left")
+        ax.legend(fontsize=6, loc="lower right" if ax is axes[0] else "upper left")
     fig.colorbar(sc, ax=axes, label="log10 k1/k3 (filled markers)", shrink=0.8, fraction=0.03)
-    inset(axes[0].inset_axes([0.55, 0.04, 0.43, 0.4]))
+    inset(axes[0].inset_axes([0.03, 0.55, 0.4, 0.42]))
     return fig
 
 

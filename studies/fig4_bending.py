@@ -99,15 +99,16 @@ def exponents(records: list[dict], n: int = 400) -> dict:
 def side_view(ax, n: int = 400, k1: float = 0.01, k2: float = 0.01) -> None:
     """Panel c: side view (x, z) of a bent sheet at a tip deflection of 1% of the lever arm, with the
     clamped Euler-Bernoulli cantilever fit z = A s^2 + B s^3 over the unloaded span."""
-    from equitissue.analysis import continuation
+    from equitissue.analysis import continuation, linear_response
 
     sheet = et.random_sheet(n, seed=0, k1=k1, k2=k2)
-    b = bending_modulus(sheet)
-    force = b["forces"][-1]
-    eq = continuation(sheet, et.scenes.plate_bending, [force], tol=1e-13)[-1].tissue
     low, high = et.scenes.stripes(sheet)
-    x, z = sheet.positions[:, 0], eq.positions[:, 2]
+    x = sheet.positions[:, 0]
     edge = float(x[low].max())
+    dr, _ = linear_response(sheet, et.scenes.plate_bending(sheet, 1.0))
+    force = 0.01 * (float(x[high].mean()) - edge) / float(dr[high, 2].mean())  # tip at 1% of the lever arm
+    eq = continuation(sheet, et.scenes.plate_bending, [force], tol=1e-13)[-1].tissue
+    z = eq.positions[:, 2]
     span = (x > edge) & (x < x[high].min())
     s = x[span] - edge
     (A, B), *_ = np.linalg.lstsq(np.column_stack([s**2, s**3]), z[span], rcond=None)
@@ -122,8 +123,8 @@ def side_view(ax, n: int = 400, k1: float = 0.01, k2: float = 0.01) -> None:
     ax.legend(fontsize=7, loc="upper left")
 
 
-def figure(rows: list[dict]):
-    """The figure (returned, not saved)."""
+def figure(rows: list[dict], side_n: int = 400):
+    """The figure (returned, not saved); panel c shows a sheet of ``side_n`` particles."""
     plt = common.pyplot()
 
     fig, (a, b, c) = plt.subplots(1, 3, figsize=(16, 4.8))
@@ -157,7 +158,7 @@ def figure(rows: list[dict]):
     b.set_ylabel("w  (effective thickness, cell sizes)")
     a.set_title(f"a  bending modulus, N = {n_main}, mean +- std over seeds", fontsize=9)
     b.set_title("b  thickness of the plate with the same EI and E2D (solid: secant E2D)", fontsize=9)
-    side_view(c)
+    side_view(c, n=side_n)
     fig.tight_layout()
     return fig
 
@@ -198,7 +199,7 @@ def run(quick: bool = False, out: Path | None = None, *, scheduler=None, workers
     rows = study.summary(records, ("n", "k1", "k2"), VALUES)
     slopes = exponents(records, min(r["n"] for r in rows))
     study.table([dict(regime=k, mean=m, std=s, seeds=c) for k, (m, s, c) in slopes.items()], "exponents")
-    study.figure(figure(rows))
+    study.figure(figure(rows, side_n=150 if quick else 400))
     return study.result(records=records, rows=rows, exponents=slopes)
 
 

@@ -39,7 +39,7 @@ def test_round_trip_all_targets():
     u = analysis.uniaxial_moduli(t)
     b = analysis.bending_modulus(t)
     w = analysis.effective_thickness(b["EI"], u["E2D"], b["width"])
-    c = calibrate(E2D=u["E2D"], nu2D=u["nu2D"], thickness=w, sheet=t)
+    c = calibrate(E2D=u["E2D"], nu2D=u["nu2D"], thickness=w, sheet=t, spread_sheets=0)
     assert c.converged and c.free == ("k1", "k2")
     assert c.k1_over_k3 == pytest.approx(0.05 / 2.0, rel=2e-3)
     assert c.k2_over_k3 == pytest.approx(0.2 / 2.0, rel=2e-3)
@@ -50,7 +50,7 @@ def test_round_trip_all_targets():
 
 def test_E2D_only_is_closed_form_and_physical_units():
     t = et.random_sheet(100, seed=0)
-    c = calibrate(E=1e3, thickness=10e-6, cell_size=10e-6, sheet=t, k2_over_k3=0.01)
+    c = calibrate(E=1e3, thickness=10e-6, cell_size=10e-6, sheet=t, k2_over_k3=0.01, spread_sheets=0)
     assert c.units == "SI" and c.free == ("k2",)
     assert c.achieved["E2D"] == pytest.approx(1e3 * 10e-6, rel=1e-12)  # E2D = E w
     assert c.achieved["thickness"] == pytest.approx(10e-6, rel=2e-4)
@@ -85,7 +85,7 @@ def test_uncertainty_of_k3_is_the_spread_of_E2D_between_sheets():
 
 def test_poorly_determined_k1_is_flagged():
     # nu2D near its k1 -> 0 limit: k1/k3 moves by a factor ~2 between N = 400 sheets (measured 2.1,
-    # studies/RESULTS.md); on these small sheets the factor is larger still. A tight max_factor must warn.
+    # studies/RESULTS.md); measured 1.30 on these N = 80 sheets. A tight max_factor must warn.
     t = et.random_sheet(80, seed=0)
     with pytest.warns(et.CalibrationWarning, match="determined only to a factor"):
         c = calibrate(nu2D=0.29, sheet=t, spread_sheets=3, max_factor=1.05)

@@ -66,7 +66,7 @@ def test_fig2_quick(results):
     rows = res["rows"]
     soft = by(rows, k1=1e-3)[0]
     # the paper's load range strains a soft sheet beyond the linear regime: secant above tangent
-    # (measured 1.14 at N = 150, 1.077 at N = 400, 1.050 at N = 1100)
+    # (measured 1.138 at N = 150, 1.077 at N = 400, 1.050 at N = 1100)
     assert soft["secant_over_tangent_mean"] > 1.05
     lattice = res["lattice"][0]  # the affine gauge's bias on the lattice is the width convention
     assert lattice["E2D_affine_bias"] == pytest.approx(lattice["width_convention"] - 1, abs=3e-3)
@@ -92,7 +92,7 @@ def test_fig3_quick(results):
     # tangent values: the affine gauge reads 0.85 of E/2(1+nu) on random sheets and the lattice alike
     # (measured 0.855 and 0.793 at N = 150; free ends make the shear stress non-uniform)
     assert soft["ratio_affine_mean"] == pytest.approx(control["ratio_affine_mean"], rel=0.15)
-    assert soft["G2D_middle_secant_over_tangent_mean"] > 1.1  # secant stiffer: shear strain up to 0.5
+    assert soft["G2D_middle_secant_over_tangent_mean"] > 1.1  # secant stiffer (measured 1.45): shear strain 0.5
     # the paper's stripe measure is low by the same factor as on the isotropic lattice (0.84 vs 0.77)
     assert soft["ratio_mean"] == pytest.approx(control["ratio_mean"], rel=0.15)
 
@@ -112,7 +112,7 @@ def test_fig4_quick(results):
     assert res["exponents"]["k2 >> k1 (k1/k2 <= 1e-3)"][0] == pytest.approx(1.0, abs=0.15)  # EI ~ k1
     w = by(rows, k1=0.01, k2=0.01)[0]["w_mean"]
     assert 0.3 < w < 0.7  # measured 0.46 cell sizes: not the paper's 3 (columnar 1:3)
-    for r in rows:  # the tangent E2D is smaller, so w from it larger (measured by 2-8% at N = 150)
+    for r in rows:  # the tangent E2D is smaller, so w from it larger (measured by 4-8% at N = 150)
         assert r["w_linear_mean"] > r["w_mean"]
 
 

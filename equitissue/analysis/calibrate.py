@@ -308,11 +308,13 @@ def calibrate(E2D: float | None = None, nu2D: float | None = None, thickness: fl
     sheet : Tissue, optional
         Sheet to calibrate on (its stiffnesses are replaced); default
         ``random_sheet(n, seed)``. How much the result varies between seeds
-        depends on the target: measured at N = 400 (``studies/RESULTS.md``),
-        ``k3`` from ``E2D`` by 1.5-2.5%, ``k2/k3`` from the thickness by
-        about 5% (k1/k3 = 0.01), ``k1/k3`` from ``nu2D`` by a factor of
-        about 1.3 at k1/k3 ~ 0.1 and of 2 or more for ``k1/k3 <~ 0.03``;
-        ``Calibration.uncertainty`` reports it for the case at hand.
+        depends on the target; measured at N = 400 over 10 seeds
+        (``studies/calibration_seeds.py``, std of log p): ``k3`` from
+        ``E2D`` 2.3%; ``k2/k3`` from the thickness 4% (k1/k3 = 0.01);
+        ``k1/k3`` from ``nu2D`` 4% at nu2D = 0 (k1/k3 = 0.65), 19% at
+        0.25 (k1/k3 = 0.09), a factor 1.5 at 0.28 (k1/k3 = 0.04) and 1.9 at
+        0.30 (k1/k3 = 0.02, where 2 of 10 sheets cannot reach the target at
+        all). ``Calibration.uncertainty`` estimates it for the case at hand.
     n : int, default 400
         Particles of the default sheet.
     seed : int, default 0
