@@ -5,9 +5,10 @@
   ``K^-1 f`` (the linear algebra the moduli's derivatives and calibration use);
 * :mod:`.moduli`: the measurement protocols of the paper's Figs. 2-4
   (uniaxial tension, in-plane shear, plate bending), their load
-  continuation and fits;
+  continuation and fits (secant moduli, eqs ``uniax``, ``extforce``,
+  ``flex``), and the tangent moduli from one linear solve per load case;
 * :mod:`.calibrate`: microscopic parameters ``k1``, ``k2``, ``k3`` from
-  measured tissue properties.
+  measured tissue properties, with their seed-to-seed uncertainty.
 """
 
 from .calibrate import Calibration, CalibrationError, CalibrationWarning, calibrate

@@ -36,6 +36,17 @@ tissue, so the same particles are followed through the continuation.
   and ``E = E2D / w``), the paper's ``w = 2 L sqrt(F / (E2D z))`` when
   ``ell = W_s = L``.
 
+These fits over the paper's load range are secant moduli, and that range is
+not small strain for soft sheets. Tangent (zero-load) moduli come from the
+exact linear response of the stress-free sample instead, one solve with the
+stress-free stiffness matrix per load case and no load stepping
+(:func:`tangent_uniaxial_moduli`, :func:`tangent_shear_modulus`; for bending
+``EI_linear`` of :func:`bending_modulus`), read with the same gauges and with
+an affine gauge (:func:`affine_strain`) over the central band, across which
+the mean stress is known exactly by force balance. On the triangular lattice
+the affine gauge's ``E2D`` is exact up to the sample-width convention
+(``studies/RESULTS.md``).
+
 Exact derivatives of every modulus with respect to ``k1``, ``k2``, ``k3``
 (``sensitivities=...``) come from the derivatives of the equilibria,
 ``dx/dk = -K^-1 d(grad Pi)/dk`` (:mod:`equitissue.analysis.sensitivity`),
