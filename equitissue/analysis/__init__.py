@@ -5,14 +5,16 @@
   ``K^-1 f`` (the linear algebra the moduli's derivatives and calibration use);
 * :mod:`.moduli`: the measurement protocols of the paper's Figs. 2-4
   (uniaxial tension, in-plane shear, plate bending), their load
-  continuation and fits;
+  continuation and fits (secant moduli, eqs ``uniax``, ``extforce``,
+  ``flex``), and the tangent moduli from one linear solve per load case;
 * :mod:`.calibrate`: microscopic parameters ``k1``, ``k2``, ``k3`` from
-  measured tissue properties.
+  measured tissue properties, with their seed-to-seed uncertainty.
 """
 
-from .calibrate import Calibration, CalibrationError, calibrate
+from .calibrate import Calibration, CalibrationError, CalibrationWarning, calibrate
 from .moduli import (
     FIT_MAX_LOAD,
+    affine_strain,
     bending_modulus,
     continuation,
     cubic_profile,
@@ -20,6 +22,8 @@ from .moduli import (
     linear_fit,
     load_steps,
     shear_modulus,
+    tangent_shear_modulus,
+    tangent_uniaxial_moduli,
     uniaxial_moduli,
 )
 from .sensitivity import PARAMETERS, equilibrium_sensitivity, linear_response, sensitivity_series
@@ -29,6 +33,8 @@ __all__ = [
     "PARAMETERS",
     "Calibration",
     "CalibrationError",
+    "CalibrationWarning",
+    "affine_strain",
     "bending_modulus",
     "calibrate",
     "continuation",
@@ -40,5 +46,7 @@ __all__ = [
     "load_steps",
     "sensitivity_series",
     "shear_modulus",
+    "tangent_shear_modulus",
+    "tangent_uniaxial_moduli",
     "uniaxial_moduli",
 ]
