@@ -113,7 +113,6 @@ def test_full_hard_grid():
     from collections import Counter
 
     counts: Counter = Counter()
-    stable: Counter = Counter()
     for case in itertools.product(STIFFNESS, STIFFNESS, LOADS, HARD_SCENES, range(20)):
         counts[(case[3], check_case(*case))] += 1
     print("hard grid outcome:", dict(counts))
