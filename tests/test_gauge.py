@@ -73,3 +73,16 @@ def test_load_stepping_is_gauged_against_the_original_start(soft_sheet):
     direct = et.equilibrate(soft_sheet, loads, continuation=False)
     assert stepped.stats["load_steps"] > 1
     assert np.abs(stepped.tissue.positions - direct.tissue.positions).max() < 1e-8
+
+
+def test_rk4_with_the_reference_twist_rule_converges_and_differs_in_torque_only():
+    base = et.random_sheet(16, seed=3)
+    t = et.Tissue(base.positions, base.links, k1=0.05, k2=0.3, normal_rule="reference")  # normals u x e_z
+    loads = et.scenes.uniaxial(t, force=0.5 * et.force_unit(t))
+    reference = et.equilibrate(t, loads, method="rk4", tol=1e-7, twist_rule="reference")
+    assert reference.converged, reference.message
+    F, M = et.forces(reference.tissue, loads, twist_rule="reference")
+    assert np.abs(M).max() <= 1e-7 and np.abs(F).max() <= 1e-7
+    # an equilibrium of one rule is not one of the other: the torques differ, the forces agree
+    F_e, M_e = et.forces(reference.tissue, loads)
+    assert np.abs(M_e).max() > 1e-5 and np.abs(F_e - F).max() <= 1e-12

@@ -73,6 +73,7 @@ def rk4(
     record_every: int = 100,
     callback=None,
     gauge: bool = True,
+    twist_rule: str = "energy",
 ) -> Equilibrium:
     """Relax to equilibrium with the paper's RK4 scheme (see module docstring).
 
@@ -83,6 +84,11 @@ def rk4(
     max_steps, max_time : bound the run (steps, wall seconds).
     gauge : bool, default True
         Remove the zero-mode rigid motion relative to ``tissue`` (:mod:`.gauge`).
+    twist_rule : {"energy", "reference"}, default "energy"
+        Twist torque of the relaxation (:func:`equitissue.forces`):
+        ``"reference"`` projects the normals perpendicular to the link first,
+        as the authors' public code does (no energy; RK4 only); the final
+        residual is measured with the same rule.
     record_every : int
         Store the residual in ``history`` every this many steps.
     """
@@ -98,7 +104,7 @@ def rk4(
     def rates(P, R0, phi):
         work.positions = P
         work.orientations = expmap(phi) @ R0
-        return forces(work, loads)
+        return forces(work, loads, twist_rule=twist_rule)
 
     stop_rule = StopRule(tol, max_steps, "max_steps", Reason.DIVERGED_MAX_STEPS, max_time, callback, t_start)
     step = 0
@@ -126,4 +132,4 @@ def rk4(
     return equilibrium(tissue, work, loads, Stop(reason, message, step, history, tol), dict(
         dofs=int(loads.free_translation.sum() + loads.free_rotation.sum()), energy=total_energy(work, loads),
         timings={"forces": time.perf_counter() - t_start}, method="rk4", linear_solver=None, planar=False,
-        stats={"dt": h, "steps": step}, started=t_start), gauge=gauge)
+        stats={"dt": h, "steps": step}, started=t_start, twist_rule=twist_rule), gauge=gauge)

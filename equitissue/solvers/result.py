@@ -266,7 +266,8 @@ def equilibrium(start, work, loads, stop: Stop, info: dict, gauge: bool = True) 
 
     if gauge:
         work = remove_rigid_motion(start, work, loads)
-    residual, reactions, reaction_torques = measured(work, loads)
+    info = dict(info)
+    residual, reactions, reaction_torques = measured(work, loads, info.pop("twist_rule", "energy"))
     reason, message = stop.reason, stop.message
     if reason.converged and not residual <= stop.tol:
         reason = Reason.DIVERGED_STAGNATION
@@ -274,7 +275,6 @@ def equilibrium(start, work, loads, stop: Stop, info: dict, gauge: bool = True) 
     final = start.copy()
     final.positions = work.positions.copy()
     final.orientations = work.orientations.copy()
-    info = dict(info)
     started = info.pop("started")
     return Equilibrium(
         tissue=final, converged=reason.converged, reason=reason, message=message, iterations=stop.iterations,
@@ -282,7 +282,7 @@ def equilibrium(start, work, loads, stop: Stop, info: dict, gauge: bool = True) 
         wall_time=time.perf_counter() - started, **info)
 
 
-def measured(state, loads) -> tuple[float, np.ndarray, np.ndarray]:
+def measured(state, loads, twist_rule: str = "energy") -> tuple[float, np.ndarray, np.ndarray]:
     """Residual, reactions and reaction torques of a state, from the paper-form forces.
 
     Parameters
@@ -291,6 +291,8 @@ def measured(state, loads) -> tuple[float, np.ndarray, np.ndarray]:
         The state.
     loads : Loads
         Loads and constraints.
+    twist_rule : {"energy", "reference"}
+        Twist torque convention of the paper-form forces.
 
     Returns
     -------
@@ -303,7 +305,7 @@ def measured(state, loads) -> tuple[float, np.ndarray, np.ndarray]:
     """
     from ..mechanics.paper_form import forces as paper_forces
 
-    F_net, M_net = paper_forces(state, loads, constrained=False)
+    F_net, M_net = paper_forces(state, loads, constrained=False, twist_rule=twist_rule)
     residual = float(max(np.linalg.norm(F_net * loads.free_translation, axis=1).max(initial=0.0),
                          np.linalg.norm(M_net * loads.free_rotation, axis=1).max(initial=0.0)))
     reactions = loads.anchor_forces(state.positions) - F_net * ~loads.free_translation
