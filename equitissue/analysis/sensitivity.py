@@ -31,9 +31,9 @@ from ..mechanics.law import STIFFNESSES
 from ..mechanics.terms import link_terms
 from ..solvers import dofs
 from ..solvers.assembly import POSITION, ROTATION, DofLayout
-from ..solvers.equilibrate import stiffness_matrix
 from ..solvers.linsolve import FactorizationError, make_solver
 from ..solvers.result import Equilibrium
+from ..solvers.stiffness import stiffness_matrix
 
 __all__ = ["PARAMETERS", "equilibrium_sensitivity", "linear_response", "sensitivity_series"]
 

@@ -369,7 +369,7 @@ def _downhill(tissue, loads, dr: np.ndarray, dth: np.ndarray, size: float):
 
 def _lowest_mode(tissue: Tissue, loads: Loads | None) -> tuple[np.ndarray, np.ndarray] | None:
     """Translations and rotations (N, 3) of the lowest mode, or None if it is not negative."""
-    from .equilibrate import stiffness_matrix
+    from .stiffness import stiffness_matrix
 
     K, free = stiffness_matrix(tissue, loads)
     n = K.shape[0]
