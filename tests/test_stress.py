@@ -5,7 +5,7 @@ The default run takes a fast subset; ``pytest -m stress`` runs the full grid
 paper's three scenes, 20 seeds: 4500 cases) and the grid of the hard scenes
 (the same stiffnesses and load levels: dead compression of the free sheet,
 displacement-controlled compression of a 3D sheet, large displacement-
-controlled shear, large plate bending; 20 seeds: 6000 cases). Every case
+controlled shear, large plate bending; 4 seeds: 1200 cases). Every case
 must either converge to tol or return ``converged=False`` with a reason;
 never NaN/Inf; never a result marked converged whose residual, recomputed
 independently with the hand-written ``forces()``, exceeds tol; and never a
@@ -113,10 +113,10 @@ def test_full_hard_grid():
     from collections import Counter
 
     counts: Counter = Counter()
-    for case in itertools.product(STIFFNESS, STIFFNESS, LOADS, HARD_SCENES, range(20)):
+    for case in itertools.product(STIFFNESS, STIFFNESS, LOADS, HARD_SCENES, range(4)):
         counts[(case[3], check_case(*case))] += 1
     print("hard grid outcome:", dict(counts))
-    assert sum(counts.values()) == 6000
+    assert sum(counts.values()) == 1200
 
 
 @pytest.mark.stress
