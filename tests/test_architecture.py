@@ -124,7 +124,7 @@ def test_tissue_and_loads_arrays_round_trip_bit_for_bit(sheet):
     assert back.normal_rule == sheet.normal_rule and back.link_defaults == sheet.link_defaults
     lb = et.Loads.from_arrays(back, arrays)
     for k in et.Loads.FIELDS:
-        assert np.array_equal(getattr(lb, k), getattr(loads, k)), k
+        assert np.array_equal(getattr(lb, k), getattr(loads, k), equal_nan=True), k
 
 
 def test_from_arrays_names_the_missing_field_and_validates(sheet):

@@ -359,8 +359,8 @@ def _unloaded_rotations(V: np.ndarray, forces: np.ndarray, p: int) -> np.ndarray
     tension in 3D); any other rotation is stiffened (or destabilised) by the
     loads and is left to the solver.
     """
-    if p == 2:  # planar: the only rotation is about z, and forces are in-plane
-        return V[:, :, :p]
+    if p == 2:  # planar: the only rotation is about z, and in-plane forces work against it
+        return V[:, :, :p] if forces.any() else V
     f2 = np.einsum("ni,ni->n", forces, forces)
     gram = f2.sum() * np.eye(3) - forces.T @ forces
     w, vecs = np.linalg.eigh(gram)

@@ -25,7 +25,7 @@ def equilibrate(
     method: str = "newton",
     tol: float = 1e-10,
     linear_solver: str = "auto",
-    max_iter: int = 100,
+    max_iter: int | None = None,
     callback=None,
     raise_on_failure: bool = False,
     continuation: bool | str = "auto",
@@ -127,8 +127,14 @@ def equilibrate(
     ConvergenceError
         Only with ``raise_on_failure=True``.
     ValueError
-        ``method`` is neither ``"newton"`` nor ``"rk4"``.
+        A bad argument, named: ``method`` not "newton" or "rk4"; ``tol`` not
+        finite and > 0; ``max_iter`` < 1; ``max_time``, ``max_rotation``,
+        ``max_link_change`` or RK4's ``dt`` not finite and > 0; ``continuation``
+        not "auto", True or False; a Newton-only option (``max_iter``,
+        ``linear_solver``) given to RK4.
     """
+    _check_arguments(method, tol, linear_solver, max_iter, continuation, options)
+    max_iter = 100 if max_iter is None else max_iter
     if validate:
         tissue.validate()
     if loads is not None:
@@ -147,6 +153,7 @@ def equilibrate(
             _assess(result, loads, options.get("workspace"))
         if stable:
             result = _to_minimum(result, tissue, loads, args, {**options, "gauge": gauge}, escapes)
+    _offset_hint(result, tissue, tol)
     if raise_on_failure and not result.converged:
         raise ConvergenceError(f"{method} did not converge: {result.message}", result)
     return result
@@ -166,6 +173,49 @@ def _solve(tissue, loads, method, tol, linear_solver, max_iter, callback, contin
     else:
         raise ValueError(f"method must be 'newton' or 'rk4', not {method!r}")
     return result
+
+
+def _check_arguments(method, tol, linear_solver, max_iter, continuation, options: dict) -> None:
+    """Reject bad arguments with a ValueError that names them (nothing is computed)."""
+    def positive(name, value, allow_none=False):
+        if value is None and allow_none:
+            return
+        try:
+            ok = bool(np.isfinite(value) and value > 0)
+        except TypeError:
+            ok = False
+        if not ok:
+            raise ValueError(f"{name} must be a finite number > 0, not {value!r}")
+
+    if method not in ("newton", "rk4"):
+        raise ValueError(f"method must be 'newton' or 'rk4', not {method!r}")
+    positive("tol", tol)
+    if max_iter is not None and (isinstance(max_iter, bool) or not isinstance(max_iter, int | np.integer)
+                                 or max_iter < 1):
+        raise ValueError(f"max_iter must be an integer >= 1, not {max_iter!r}")
+    if continuation not in ("auto", True, False) or isinstance(continuation, int | float) and \
+            not isinstance(continuation, bool):
+        raise ValueError(f"continuation must be 'auto', True or False, not {continuation!r}")
+    for name in ("max_time", "max_rotation", "max_link_change", "dt"):
+        if name in options:
+            positive(name, options[name], allow_none=True)
+    if method == "rk4":
+        if linear_solver != "auto":
+            raise ValueError("linear_solver is a Newton option; RK4 uses no linear solver")
+        if max_iter is not None:
+            raise ValueError("max_iter is a Newton option; RK4's limit is max_steps")
+
+
+def _offset_hint(result: Equilibrium, tissue, tol: float) -> None:
+    """Say so when rounding of the coordinates alone keeps the residual above ``tol``."""
+    if result.converged or not tissue.n_links:
+        return
+    offset = float(np.abs(tissue.positions.mean(axis=0)).max())
+    noise = 10 * np.finfo(float).eps * offset * float(tissue.k3.max())
+    if offset > 1e3 * float(np.ptp(tissue.positions, axis=0).max()) and noise > 0.1 * tol:
+        result.message += (f"; note: tolerances are absolute (F0), and at coordinates up to "
+                           f"{np.abs(tissue.positions).max():.3g} cell sizes rounding alone gives forces of "
+                           f"~{noise:.1e}: move the tissue near the origin or loosen tol")
 
 
 def _assess(result: Equilibrium, loads, workspace) -> None:
@@ -228,6 +278,9 @@ def _load_stepping(tissue, loads: Loads | None, direct: Equilibrium | None, kwar
     """Apply the dead loads in adaptive increments (see ``continuation``; :func:`.stepping.follow`)."""
     if loads is None or not (loads.forces.any() or loads.torques.any() or loads.has_targets):
         return direct if direct is not None else newton(tissue, loads, **kwargs)
+    import time
+
+    t0 = time.perf_counter()
     path = follow(lambda state, s: newton(state, _scaled(loads, s, tissue.positions), **kwargs), tissue)
     last = path.result
     if not path.converged:
@@ -238,6 +291,9 @@ def _load_stepping(tissue, loads: Loads | None, direct: Equilibrium | None, kwar
         last.message = f"load stepping stalled at {path.reached:.4f} of the load: {message}"
     last.stats["load_steps"] = path.steps
     last.stats["load_step_iterations"] = path.iterations
+    direct_iterations = direct.iterations if direct is not None else 0
+    last.iterations = direct_iterations + path.iterations  # everything spent, the direct attempt included
+    last.wall_time = time.perf_counter() - t0 + (direct.wall_time if direct is not None else 0.0)
     if last.converged:
         last.message += f" (after load stepping in {path.steps} increments)"
     return regauged(last, tissue, loads) if kwargs.get("gauge", True) else last

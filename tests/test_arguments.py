@@ -1,0 +1,61 @@
+"""Bad solver arguments are clear ValueErrors naming the argument; failure paths tell the truth."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import equitissue as et
+
+
+@pytest.fixture(scope="module")
+def sheet():
+    return et.random_sheet(60, seed=1, k1=0.05, k2=0.05)
+
+
+@pytest.mark.parametrize("kwargs, name", [
+    ({"tol": float("inf")}, "tol"), ({"tol": 0.0}, "tol"), ({"tol": -1e-9}, "tol"), ({"tol": float("nan")}, "tol"),
+    ({"max_iter": 0}, "max_iter"), ({"max_iter": -3}, "max_iter"), ({"max_iter": 2.5}, "max_iter"),
+    ({"max_time": 0.0}, "max_time"), ({"max_time": -1.0}, "max_time"),
+    ({"max_rotation": -0.1}, "max_rotation"), ({"max_link_change": 0.0}, "max_link_change"),
+    ({"continuation": "sometimes"}, "continuation"), ({"continuation": 1}, "continuation"),
+    ({"method": "rk4", "dt": -0.1}, "dt"), ({"method": "rk4", "max_iter": 10}, "max_iter"),
+    ({"method": "rk4", "linear_solver": "superlu"}, "linear_solver"), ({"method": "lbfgs"}, "method"),
+])
+def test_bad_arguments_are_named(sheet, kwargs, name):
+    before = sheet.positions.copy()
+    with pytest.raises(ValueError, match=name):
+        et.equilibrate(sheet, et.scenes.uniaxial(sheet, et.force_unit(sheet)), **kwargs)
+    assert np.array_equal(sheet.positions, before)
+
+
+def test_pure_torque_on_a_free_planar_body_has_no_equilibrium():
+    t = et.random_sheet(200, seed=3)
+    torques = np.zeros((t.n_particles, 3))
+    torques[5, 2] = 0.1
+    with pytest.raises(et.NoEquilibriumError, match="net external"):
+        et.equilibrate(t, et.Loads(t, torques=torques))
+    with pytest.raises(et.NoEquilibriumError):
+        et.equilibrate(t, et.Loads(t, torques=torques), planar=False)
+
+
+def test_balanced_torques_on_a_free_planar_body_are_fine():
+    t = et.random_sheet(100, seed=2, k1=0.05, k2=0.05)
+    torques = np.zeros((t.n_particles, 3))
+    torques[3, 2], torques[40, 2] = 0.01, -0.01
+    r = et.equilibrate(t, et.Loads(t, torques=torques))
+    assert r.converged and r.planar
+
+
+def test_load_stepping_counts_all_the_work(sheet):
+    loads = et.scenes.shear(sheet, 4 * et.force_unit(sheet))
+    r = et.equilibrate(sheet, loads, continuation=True)
+    assert r.converged and r.stats["load_steps"] > 1
+    assert r.iterations == r.stats["load_step_iterations"] > r.history.size - 1
+    assert r.wall_time > 0
+
+
+def test_far_from_the_origin_the_failure_says_why(sheet):
+    far = et.Tissue(sheet.positions + 1e6, sheet.links, k1=0.05, k2=0.05)
+    r = et.equilibrate(far, et.scenes.uniaxial(far, et.force_unit(far)), tol=1e-12, max_iter=30)
+    assert not r.converged and "tolerances are absolute" in r.message and "origin" in r.message
