@@ -21,6 +21,13 @@ EXIT_OK, EXIT_NOT_CONVERGED, EXIT_BAD_INPUT = 0, 1, 2
 ELASTIC_SCENES = ("uniaxial", "shear", "bending", "clamp-and-relax")
 PLASTIC_SCENES = ("creep", "intercalation")
 
+QUIET_HELP = "no progress bars (there are none either when stderr is not a terminal); the summary is still printed"
+#: The keys of the ``--json`` summary of an elastic run and of a plastic run (missing values: null).
+ELASTIC_KEYS = ("scene", "n", "links", "converged", "reason", "message", "iterations", "residual", "dofs",
+                "wall_time", "linear_solver", "max_reaction", "out", "error")
+PLASTIC_KEYS = ("scene", "n", "links", "events", "steps", "time_s", "reason", "message", "wall_time",
+                "checkpoint", "out", "error")
+
 log = logging.getLogger("equitissue")
 
 
@@ -54,6 +61,20 @@ def _non_negative(text: str) -> float:
     return value
 
 
+def _positive_finite(text: str) -> float:
+    value = float(text)
+    if not (np.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
+    return value
+
+
+def _script_names(prefix: str) -> str:
+    """Names of the studies/benchmarks in the source tree, for ``--help`` ("" outside it)."""
+    folder = Path(__file__).resolve().parent.parent / "studies"
+    names = sorted(p.stem[len(prefix):] if prefix == "bench_" else p.stem for p in folder.glob(f"{prefix}*.py"))
+    return f"; one of {', '.join(names)}" if names else ""
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``equitissue`` argument parser (subcommands run, info, study, bench, derive, resume).
 
@@ -62,43 +83,76 @@ def build_parser() -> argparse.ArgumentParser:
     argparse.ArgumentParser
     """
     parser = _Parser(prog="equitissue", description="Cell-resolved tissue mechanics (Czirok & Isai model).")
-    parser.add_argument("--quiet", action="store_true",
-                        help="no progress bars (there are none either when stderr is not a terminal)")
+    parser.add_argument("--quiet", action="store_true", help=QUIET_HELP)
+    common = _Parser(add_help=False)  # --quiet is also accepted after the subcommand
+    common.add_argument("--quiet", action="store_true", default=argparse.SUPPRESS, help=QUIET_HELP)
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    _add_run(sub, common)
+    study = sub.add_parser("study", parents=[common], help="run a paper-figure study from studies/ (source tree)")
+    study.add_argument("name", help=f"the study, e.g. fig2_uniaxial{_script_names('fig')}; arguments after -- "
+                                    "go to the study (e.g. -- --quick)")
+    study.add_argument("args", nargs=argparse.REMAINDER, help="arguments of the study (see its --help)")
+    bench = sub.add_parser("bench", parents=[common],
+                           help="run a benchmark from studies/ (e.g. newton -> bench_newton.py)")
+    bench.add_argument("name", help=f"the benchmark{_script_names('bench_')}")
+    bench.add_argument("args", nargs=argparse.REMAINDER, help="arguments of the benchmark (see its --help)")
+    derive = sub.add_parser("derive", parents=[common],
+                            help="regenerate equitissue/mechanics/kernels/ and derivations/README.md "
+                                 "(python -m derivations)")
+    derive.add_argument("--check", action="store_true", help="run the proofs and report stale files, write nothing")
+    resume = sub.add_parser("resume", parents=[common], help="resume a plasticity run from its checkpoint")
+    resume.add_argument("checkpoint", type=Path, help="checkpoint file written by a plastic run "
+                                                      "(e.g. results/creep/checkpoint.npz)")
+    resume.add_argument("--json", action="store_true", help="print a machine-readable summary (also on failure)")
+    info = sub.add_parser("info", parents=[common],
+                          help="versions and which linear solvers are available (and why not)")
+    info.add_argument("--json", action="store_true", help="print it as JSON")
+    return parser
 
-    run = sub.add_parser("run", help="build a sheet, load it, equilibrate, write results",
-                         description="Build a random sheet (paper's initial condition), apply a scene, solve.")
-    run.add_argument("scene", help=f"one of {', '.join(ELASTIC_SCENES + PLASTIC_SCENES)}")
+
+def _add_run(sub, common: argparse.ArgumentParser) -> None:
+    """The ``run`` subcommand's options."""
+    run = sub.add_parser("run", parents=[common], help="build a sheet, load it, equilibrate, write results",
+                         description="Build a random sheet (paper's initial condition), apply a scene, solve. "
+                                     "Lengths in cell sizes d0, forces in F0 = k3 d0, time in s (1/B).")
+    run.add_argument("scene", help=f"one of {', '.join(ELASTIC_SCENES + PLASTIC_SCENES)} "
+                                   "(the last two: plasticity)")
     run.add_argument("--n", type=_positive_int, default=400, help="number of particles (cells), default 400")
-    run.add_argument("--seed", type=int, default=0, help="random seed of the sheet (and of plasticity)")
+    run.add_argument("--seed", type=_seed, default=0,
+                     help="random seed >= 0 of the sheet (and of plasticity), default 0")
     run.add_argument("--k1", type=_non_negative, default=0.01, help="bend stiffness k1, units of k3 d0^2 (0.01)")
     run.add_argument("--k2", type=_non_negative, default=0.01, help="twist stiffness k2, units of k3 d0^2 (0.01)")
-    run.add_argument("--k3", type=_non_negative, default=1.0, help="stretch stiffness k3, force/length (1)")
+    run.add_argument("--k3", type=_positive_finite, default=1.0, help="stretch stiffness k3 > 0, force/length (1)")
     run.add_argument("--load", type=_non_negative, default=1.0,
-                     help="total force per side in units of F0 = k3 d0 (uniaxial, shear, clamp-and-relax); "
+                     help="total force per side in units of F0 = k3 d0 (uniaxial, shear, clamp-and-relax, creep); "
                           "bending uses load/10 (default 1)")
-    run.add_argument("--tol", type=float, default=1e-10, help="residual tolerance, force units (1e-10)")
+    run.add_argument("--tol", type=_positive_finite, default=1e-10,
+                     help="residual tolerance: max |F_i|, |M_i| in F0, F0 d0; absolute (1e-10)")
     run.add_argument("--solver", default="auto", choices=["auto", "cholmod", "amg", "superlu"],
-                     help="linear solver for Newton (auto)")
-    run.add_argument("--events", type=_positive_int, default=100, help="plastic scenes: number of events (100)")
-    run.add_argument("--out", type=Path, default=Path("results/run"), help="output folder (results/run)")
-    run.add_argument("--json", action="store_true", help="print a machine-readable summary")
+                     help="linear solver for Newton: auto, cholmod, amg or superlu (auto)")
+    run.add_argument("--events", type=_positive_int, default=100, help="plastic scenes: number of link events (100)")
+    run.add_argument("--out", type=Path, default=None, help="output folder (default results/<scene>)")
+    run.add_argument("--json", action="store_true", help="print a machine-readable summary (also on failure)")
 
-    study = sub.add_parser("study", help="run a paper-figure study from studies/ (source tree)")
-    study.add_argument("name", help="e.g. fig2_uniaxial; extra arguments after -- go to the study")
-    study.add_argument("args", nargs=argparse.REMAINDER)
-    bench = sub.add_parser("bench", help="run a benchmark from studies/ (e.g. newton -> bench_newton.py)")
-    bench.add_argument("name")
-    bench.add_argument("args", nargs=argparse.REMAINDER)
-    derive = sub.add_parser("derive", help="regenerate equitissue/mechanics/kernels/ and derivations/README.md "
-                                           "(python -m derivations)")
-    derive.add_argument("--check", action="store_true", help="run the proofs and report stale files, write nothing")
-    resume = sub.add_parser("resume", help="resume a plasticity run from its checkpoint")
-    resume.add_argument("checkpoint", type=Path)
-    resume.add_argument("--json", action="store_true")
-    info = sub.add_parser("info", help="versions and which linear solvers are available (and why not)")
-    info.add_argument("--json", action="store_true")
-    return parser
+
+def _seed(text: str) -> int:
+    value = int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text}")
+    return value
+
+
+def _prepare_out(out: Path) -> Path:
+    """Create the output folder ``out``; bad input if it is a file or not writable."""
+    if out.exists() and not out.is_dir():
+        raise BadInput(f"--out {out}: exists and is not a directory")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise BadInput(f"--out {out}: cannot create the folder ({exc.strerror})") from None
+    if not os.access(out, os.W_OK | os.X_OK):
+        raise BadInput(f"--out {out}: folder is not writable")
+    return out
 
 
 def _scene_loads(scene: str, sheet, load: float):
@@ -119,10 +173,11 @@ def _cmd_run(args) -> int:
     from equitissue import io
 
     scene = args.scene
+    if scene not in ELASTIC_SCENES + PLASTIC_SCENES:
+        raise BadInput(f"unknown scene {scene!r}; choose from {', '.join(ELASTIC_SCENES + PLASTIC_SCENES)}")
+    args.out = _prepare_out(args.out if args.out is not None else Path("results") / scene)
     if scene in PLASTIC_SCENES:
         return _run_plastic(args)
-    if scene not in ELASTIC_SCENES:
-        raise BadInput(f"unknown scene {scene!r}; choose from {', '.join(ELASTIC_SCENES + PLASTIC_SCENES)}")
     sheet = et.random_sheet(args.n, seed=args.seed, k1=args.k1, k2=args.k2, k3=args.k3)
     if scene == "clamp-and-relax":
         stretched = et.equilibrate(sheet, _scene_loads("uniaxial", sheet, args.load), tol=args.tol,
@@ -133,19 +188,20 @@ def _cmd_run(args) -> int:
     else:
         loads = _scene_loads(scene, sheet, args.load)
     result = et.equilibrate(sheet, loads, tol=args.tol, linear_solver=args.solver)
-    args.out.mkdir(parents=True, exist_ok=True)
     io.save(args.out / "equilibrium.npz", result.tissue, loads=loads, result=result,
             params={k: v for k, v in vars(args).items() if k in ("scene", "n", "k1", "k2", "k3", "load", "tol")},
             seed=args.seed)
-    _try_exports(args.out, result.tissue, loads, sheet)
+    _try_exports(args.out, result, loads, sheet, args.scene)
     return _report(args, result, loads, sheet)
 
 
-def _try_exports(out: Path, tissue, loads, reference) -> None:
+def _try_exports(out: Path, result, loads, reference, scene: str) -> None:
+    """``equilibrium.vtu`` (ParaView) and ``equilibrium.png``, if meshio / matplotlib are installed."""
+    tissue = result.tissue
     try:
         from equitissue import vtk
 
-        vtk.write_vtu(out / "equilibrium.vtu", tissue, loads)
+        vtk.write_vtu(out / "equilibrium.vtu", tissue, loads, reference=reference, reactions=result.reactions)
     except ImportError:
         log.info("meshio not installed: no VTK export")
     try:
@@ -154,26 +210,32 @@ def _try_exports(out: Path, tissue, loads, reference) -> None:
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
-        from equitissue.io.plot import plot_tissue
+        from equitissue.io.plot import plot_run
 
-        fig, ax = plt.subplots(figsize=(6, 6))
-        plot_tissue(tissue, ax, loads, reference=reference)
+        title = (f"{scene}: N = {tissue.n_particles}, {'converged' if result.converged else 'NOT converged'}, "
+                 f"residual {result.residual:.1e}")
+        fig = plot_run(tissue, loads, reference=reference, title=title)
         fig.savefig(out / "equilibrium.png", dpi=110)
         plt.close(fig)
     except ImportError:
         log.info("matplotlib not installed: no PNG")
 
 
+def _summary(keys: tuple[str, ...], **values) -> dict:
+    """The ``--json`` summary: every key of ``keys``, missing values None (null)."""
+    return {k: values.get(k) for k in keys}
+
+
 def _report(args, result, loads, sheet) -> int:
-    summary = {"scene": args.scene, "n": sheet.n_particles, "links": sheet.n_links, "converged": result.converged,
-               "reason": result.reason.name, "iterations": result.iterations, "residual": result.residual,
-               "dofs": result.dofs, "wall_time": result.wall_time, "linear_solver": result.linear_solver,
-               "out": str(args.out)}
-    if loads is not None and np.abs(result.reactions).any():
-        summary["max_reaction"] = float(np.linalg.norm(result.reactions, axis=1).max())
+    reactions = np.linalg.norm(result.reactions, axis=1) if loads is not None else np.zeros(0)
+    summary = _summary(ELASTIC_KEYS, scene=args.scene, n=sheet.n_particles, links=sheet.n_links,
+                       converged=result.converged, reason=result.reason.name, message=result.message,
+                       iterations=result.iterations, residual=result.residual, dofs=result.dofs,
+                       wall_time=result.wall_time, linear_solver=result.linear_solver,
+                       max_reaction=float(reactions.max()) if reactions.any() else None, out=str(args.out))
     if args.json:
-        print(json.dumps(summary))
-    elif not args.quiet:
+        print(json.dumps(summary, default=float))
+    else:
         print(f"{args.scene}: N={sheet.n_particles}: {result.summary()}; results in {args.out}")
     return EXIT_OK if result.converged else EXIT_NOT_CONVERGED
 
@@ -193,21 +255,45 @@ def _run_plastic(args) -> int:
         params, hardened = PlasticityParams(), edges
     else:
         loads, params, hardened = None, PlasticityParams(alpha=1.0), None
-    args.out.mkdir(parents=True, exist_ok=True)
-    run = Plasticity(params).run(sheet, loads, events=args.events, seed=args.seed, hardened=hardened,
-                                 checkpoint=args.out / "checkpoint.npz", out=args.out)
-    return _report_plastic(args, run)
+    return _plastic_outcome(args, lambda: Plasticity(params).run(
+        sheet, loads, events=args.events, seed=args.seed, hardened=hardened,
+        checkpoint=args.out / "checkpoint.npz", out=args.out))
 
 
-def _report_plastic(args, run) -> int:
-    summary = {"scene": getattr(args, "scene", "resume"), "n": run.tissue.n_particles, "links": run.tissue.n_links,
-               "events": run.n_events, "time_s": run.time, "reason": run.reason, "out": str(getattr(args, "out", ""))}
+def _plastic_outcome(args, go) -> int:
+    """Run ``go()`` (a plastic run); report it, also when it fails part-way (exit 1, JSON printed)."""
+    from equitissue.plasticity import PlasticityError
+
+    try:
+        return _report_plastic(args, go())
+    except PlasticityError as exc:
+        if exc.result is None:  # the initial state has no equilibrium: bad input
+            raise
+        print(f"error: {exc}", file=sys.stderr)
+        _report_plastic(args, exc.result, message=str(exc), error=str(exc))
+        return EXIT_NOT_CONVERGED
+
+
+_PLASTIC_MESSAGES = {"events": "event target reached", "until": "time target reached",
+                     "no_events": "no event can happen (total rate 0): the run cannot go on",
+                     "failed": "a re-equilibration failed"}
+
+
+def _report_plastic(args, run, message: str | None = None, error: str | None = None) -> int:
+    """Print the summary of a plastic run; exit 0 if it reached its target, else 1."""
+    out = getattr(args, "out", None)
+    summary = _summary(PLASTIC_KEYS, scene=getattr(args, "scene", "resume"), n=run.tissue.n_particles,
+                       links=run.tissue.n_links, events=run.n_events, steps=run.n_steps, time_s=run.time,
+                       reason=run.reason, message=message or _PLASTIC_MESSAGES.get(run.reason),
+                       wall_time=run.stats.get("wall_time"), out=str(out) if out is not None else None,
+                       checkpoint=str(out / "checkpoint.npz") if out is not None else None, error=error)
     if args.json:
         print(json.dumps(summary, default=float))
-    elif not getattr(args, "quiet", False):
-        print(f"{summary['scene']}: {run.n_events} events, simulated {run.time:.1f} s ({run.reason}); "
-              f"{run.tissue.n_links} links now; results in {summary['out']}")
-    return EXIT_OK
+    else:
+        print(f"{summary['scene']}: {run.n_events} events, simulated {run.time:.1f} s ({run.reason}: "
+              f"{_PLASTIC_MESSAGES.get(run.reason, run.reason)}); {run.tissue.n_links} links now; "
+              f"results in {summary['out']}")
+    return EXIT_OK if run.reason in ("events", "until") else EXIT_NOT_CONVERGED
 
 
 def _cmd_script(folder: str, prefix: str, args) -> int:
@@ -263,18 +349,13 @@ def _cmd_info(args) -> int:
 
 
 def _cmd_resume(args) -> int:
-    if not args.checkpoint.exists():
+    if not args.checkpoint.is_file():
         raise BadInput(f"{args.checkpoint}: no such file")
     from equitissue.plasticity import Plasticity
+    from equitissue.plasticity.state import read_targets
 
-    try:
-        run = Plasticity.resume(args.checkpoint)
-    except Exception as exc:  # a corrupt or foreign checkpoint is bad input
-        if type(exc).__name__ in ("CheckpointError",):
-            raise BadInput(str(exc)) from None
-        raise
-    args.out = args.checkpoint.parent
-    return _report_plastic(args, run)
+    args.out = Path(read_targets(args.checkpoint).out or args.checkpoint.parent)
+    return _plastic_outcome(args, lambda: Plasticity.resume(args.checkpoint))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -294,6 +375,7 @@ def main(argv: list[str] | None = None) -> int:
     from equitissue.errors import EquitissueError
 
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    args = None
     try:
         args = build_parser().parse_args(argv)
         if args.quiet:  # silences every progress bar, also in studies and benchmarks run from here
@@ -302,12 +384,20 @@ def main(argv: list[str] | None = None) -> int:
                    "study": lambda a: _cmd_script("studies", "fig", a),
                    "bench": lambda a: _cmd_script("studies", "bench_", a)}[args.command]
         return handler(args)
-    except BadInput as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except (EquitissueError, ValueError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+    except (BadInput, EquitissueError, ValueError) as exc:
+        return _bad_input(args, exc)
+
+
+def _bad_input(args, exc: Exception) -> int:
+    """One line on stderr (and the JSON summary with ``error`` set, under ``--json``); exit 2."""
+    message = " ".join(str(exc).split())
+    print(f"error: {message}", file=sys.stderr)
+    if getattr(args, "json", False) and args.command in ("run", "resume"):
+        plastic = args.command == "resume" or args.scene in PLASTIC_SCENES
+        out = getattr(args, "out", None)
+        print(json.dumps(_summary(PLASTIC_KEYS if plastic else ELASTIC_KEYS, scene=getattr(args, "scene", "resume"),
+                                  reason="error", error=message, out=str(out) if out is not None else None)))
+    return EXIT_BAD_INPUT
 
 
 if __name__ == "__main__":  # pragma: no cover

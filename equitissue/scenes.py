@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .errors import InvalidTissueError
 from .loads import Loads
 
 __all__ = ["clamp", "force_unit", "plate_bending", "shear", "stripes", "uniaxial"]
@@ -31,7 +32,14 @@ def force_unit(tissue) -> float:
     -------
     float
         ``F0 = mean(k3) * mean(rest_length)``, in the model's force units.
+
+    Raises
+    ------
+    InvalidTissueError
+        The tissue has no links (the unit is a mean over links).
     """
+    if tissue.n_links == 0:
+        raise InvalidTissueError("links", "force_unit: the tissue has no links; F0 = k3 d0 is a mean over links")
     return float(np.mean(tissue.k3) * np.mean(tissue.rest_length))
 
 

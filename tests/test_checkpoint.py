@@ -149,5 +149,5 @@ def test_unknown_checkpoint_format_names_the_version(tmp_path):
     worker.run(checkpoint=ck, events=2)
     arrays, meta = load_checkpoint(ck)
     save_checkpoint(ck, arrays, {**meta, "format": 7})
-    with pytest.raises(ValueError, match=r"checkpoint format 7; .* reads formats 1 and 2"):
+    with pytest.raises(ValueError, match=r"checkpoint format 7 \(written by equitissue .*\); .* reads formats 1 and 2"):
         Plasticity.resume(ck)

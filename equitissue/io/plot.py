@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["link_colors", "plot_displacements", "plot_tissue"]
+__all__ = ["link_colors", "plot_displacements", "plot_run", "plot_tissue", "strain_colorbar"]
 
 
 def link_colors(strain: np.ndarray, scale: float | None = None) -> np.ndarray:
@@ -40,6 +40,102 @@ def link_colors(strain: np.ndarray, scale: float | None = None) -> np.ndarray:
     w = np.abs(x)[:, None]
     rgb = np.where(x[:, None] < 0, (1 - w) * blue + w * red, (1 - w) * blue + w * green)
     return np.concatenate([rgb, np.ones((len(s), 1))], axis=1)
+
+
+def _strain_scale(tissue, scale: float | None) -> float:
+    """The saturation strain of :func:`link_colors` for ``tissue`` (its default: 95th percentile)."""
+    if scale is not None:
+        return float(scale)
+    strain = tissue.link_lengths() / tissue.rest_length - 1.0 if tissue.n_links else np.zeros(0)
+    return max(float(np.percentile(np.abs(strain), 95)) if strain.size else 1.0, 1e-12)
+
+
+def strain_colorbar(fig, ax, scale: float):
+    """A colour bar of the link colouring (:func:`link_colors`) from ``-scale`` to ``scale``.
+
+    Parameters
+    ----------
+    fig : matplotlib Figure
+        The figure to add it to.
+    ax : matplotlib Axes
+        The axes it belongs to.
+    scale : float
+        Saturation strain (dimensionless).
+
+    Returns
+    -------
+    matplotlib Colorbar
+    """
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import ListedColormap, Normalize
+
+    x = np.linspace(-scale, scale, 256)
+    cmap = ListedColormap(link_colors(x, scale))
+    mappable = ScalarMappable(norm=Normalize(-scale, scale), cmap=cmap)
+    return fig.colorbar(mappable, ax=ax, label="link strain (d - ell)/ell: compression red, tension green",
+                        shrink=0.8)
+
+
+def plot_run(tissue, loads=None, *, reference=None, title: str | None = None, strain_scale: float | None = None):
+    """The figure of a run: top view with a strain colour bar, and a side view (x, z) if the tissue is 3D.
+
+    A tissue is 3D here when its z coordinates (or those of ``reference``)
+    are not all equal, e.g. a bent plate.
+
+    Parameters
+    ----------
+    tissue : Tissue
+        The state to draw (cell sizes).
+    loads : Loads, optional
+        As in :func:`plot_tissue`.
+    reference : Tissue, optional
+        The undeformed state, drawn in grey.
+    title : str, optional
+        Figure title.
+    strain_scale : float, optional
+        Saturation strain of the link colours (default: 95th percentile).
+
+    Returns
+    -------
+    matplotlib Figure
+
+    Raises
+    ------
+    ImportError
+        matplotlib is not installed (extra ``plot``).
+    """
+    import matplotlib.pyplot as plt
+
+    three_d = np.ptp(tissue.positions[:, 2]) > 0 or (reference is not None and np.ptp(reference.positions[:, 2]) > 0)
+    scale = _strain_scale(tissue, strain_scale)
+    if three_d:
+        fig, (top, side) = plt.subplots(2, 1, figsize=(7, 9), height_ratios=(3, 2), layout="constrained")
+    else:
+        fig, top = plt.subplots(figsize=(7, 6), layout="constrained")
+    plot_tissue(tissue, top, loads, reference=reference, strain_scale=scale, title="top view (x, y)")
+    strain_colorbar(fig, top, scale)
+    if three_d:
+        _side_view(side, tissue, reference, scale)
+        strain_colorbar(fig, side, scale)
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def _side_view(ax, tissue, reference, scale: float) -> None:
+    """Links seen from the side (x, z), z not to scale."""
+    from matplotlib.collections import LineCollection
+
+    if reference is not None:
+        ax.add_collection(LineCollection(reference.positions[reference.links][:, :, [0, 2]], colors="0.85",
+                                         linewidths=0.5))
+    strain = tissue.link_lengths() / tissue.rest_length - 1.0
+    ax.add_collection(LineCollection(tissue.positions[tissue.links][:, :, [0, 2]],
+                                     colors=link_colors(strain, scale), linewidths=0.6))
+    ax.autoscale_view()
+    ax.set_xlabel("x (cell sizes, ~10 um)")
+    ax.set_ylabel("z (cell sizes, ~10 um; not to scale)")
+    ax.set_title("side view (x, z)")
 
 
 def plot_tissue(tissue, ax=None, loads=None, *, reference=None, arrows: bool = True,

@@ -2,11 +2,18 @@
 
 Particles are points carrying their orientation frame (``frame_x``,
 ``frame_y``, ``frame_z``: the body axes in the lab frame, columns of the
-orientation matrix) and, if loads are given, the external force. Links are
-line cells carrying ``tension`` (axial force ``k3 (d - ell)``, eq ``Fpara``;
-positive = stretched), ``force`` (magnitude of the link's whole force on its
-ends, eqs ``Fperp1``-``Fpara``), ``strain`` (``d/ell - 1``), ``k1``, ``k2``,
-``k3``. A time series is a ParaView ``.pvd`` collection of ``.vtu`` files.
+orientation matrix) and ``degree``; if loads are given, ``external_force``,
+``anchor_force`` (the springs of eq ``fix1``, ``-k0 (r - r0)``),
+``anchor_stiffness`` and the constraint flags ``fixed_translation``,
+``fixed_rotation`` (1 per locked lab axis, 0 free); with ``reference`` (the
+initial state) ``displacement`` (``r - r_ref``, cell sizes); with
+``reactions`` (``Equilibrium.reactions``) ``reaction`` (what the anchors and
+constraints exert). Links are line cells carrying ``tension`` (axial force
+``k3 (d - ell)``, eq ``Fpara``; positive = stretched), ``force`` (magnitude
+of the link's whole force on its ends, eqs ``Fperp1``-``Fpara``),
+``strain`` (``d/ell - 1``), ``rest_length``, ``f_star``, ``k1``, ``k2``,
+``k3``. Forces in ``F0 = k3 d0``. A time series is a ParaView ``.pvd``
+collection of ``.vtu`` files.
 """
 
 from __future__ import annotations
@@ -21,7 +28,7 @@ from ..mechanics.paper_form import link_forces
 __all__ = ["tissue_mesh", "write_series", "write_vtu"]
 
 
-def tissue_mesh(tissue, loads=None):
+def tissue_mesh(tissue, loads=None, *, reference=None, reactions=None):
     """A ``meshio.Mesh`` of the tissue (points = particles, lines = links).
 
     Point and cell data as in the module docstring: ``tension`` is the axial
@@ -33,7 +40,13 @@ def tissue_mesh(tissue, loads=None):
     tissue : Tissue
         The state to export (positions in cell sizes).
     loads : Loads, optional
-        If given, the external forces become point data ``external_force``.
+        Adds ``external_force``, ``anchor_force``, ``anchor_stiffness``,
+        ``fixed_translation`` and ``fixed_rotation``.
+    reference : Tissue, optional
+        The initial state (same particles): adds ``displacement``.
+    reactions : array_like (N, 3), optional
+        Forces of the anchors and constraints (``Equilibrium.reactions``):
+        adds ``reaction``.
 
     Returns
     -------
@@ -43,26 +56,46 @@ def tissue_mesh(tissue, loads=None):
     ------
     ImportError
         meshio is not installed (extra ``io``).
+    ValueError
+        ``reference`` or ``reactions`` do not have one row per particle.
     """
     import meshio
 
     d = tissue.link_lengths()
     F_A, _, _ = link_forces(tissue)
-    R = tissue.orientations
-    point_data = {"frame_x": R[:, :, 0], "frame_y": R[:, :, 1], "frame_z": R[:, :, 2],
-                  "degree": tissue.degree().astype(float)}
-    if loads is not None:
-        point_data["external_force"] = loads.forces
     cell_data = {
         "tension": [tissue.k3 * (d - tissue.rest_length)],
         "force": [np.linalg.norm(F_A, axis=1)],
         "strain": [d / tissue.rest_length - 1.0],
+        "rest_length": [tissue.rest_length], "f_star": [tissue.f_star],
         "k1": [tissue.k1], "k2": [tissue.k2], "k3": [tissue.k3],
     }
+    point_data = _point_data(tissue, loads, reference, reactions)
     return meshio.Mesh(tissue.positions, [("line", tissue.links)], point_data=point_data, cell_data=cell_data)
 
 
-def write_vtu(path, tissue, loads=None) -> Path:
+def _point_data(tissue, loads, reference, reactions) -> dict[str, np.ndarray]:
+    """The per-particle arrays of :func:`tissue_mesh`."""
+    R, n = tissue.orientations, tissue.n_particles
+    data = {"frame_x": R[:, :, 0], "frame_y": R[:, :, 1], "frame_z": R[:, :, 2],
+            "degree": tissue.degree().astype(float)}
+    if loads is not None:
+        data.update(external_force=loads.forces, anchor_force=loads.anchor_forces(tissue.positions),
+                    anchor_stiffness=loads.anchor_stiffness.astype(float),
+                    fixed_translation=(~loads.free_translation).astype(np.int8),
+                    fixed_rotation=(~loads.free_rotation).astype(np.int8))
+    for name, value in (("displacement", None if reference is None else tissue.positions - reference.positions),
+                        ("reaction", reactions)):
+        if value is None:
+            continue
+        value = np.asarray(value, dtype=float)
+        if value.shape != (n, 3):
+            raise ValueError(f"{name}: expected shape ({n}, 3), got {value.shape}")
+        data[name] = value
+    return data
+
+
+def write_vtu(path, tissue, loads=None, *, reference=None, reactions=None) -> Path:
     """Write one ``.vtu`` file (open it in ParaView).
 
     Parameters
@@ -72,7 +105,11 @@ def write_vtu(path, tissue, loads=None) -> Path:
     tissue : Tissue
         The state to export (:func:`tissue_mesh`).
     loads : Loads, optional
-        Adds the external forces as point data.
+        Adds the external and anchor forces and the constraint flags.
+    reference : Tissue, optional
+        The initial state: adds ``displacement``.
+    reactions : array_like (N, 3), optional
+        ``Equilibrium.reactions``: adds ``reaction``.
 
     Returns
     -------
@@ -86,7 +123,7 @@ def write_vtu(path, tissue, loads=None) -> Path:
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tissue_mesh(tissue, loads).write(path)
+    tissue_mesh(tissue, loads, reference=reference, reactions=reactions).write(path)
     return path
 
 

@@ -195,7 +195,8 @@ class Engine:
         -------
         bool
             False when the run is over: the final advance to ``until`` was
-            made, or no event can happen (total rate 0 and no ``max_wait``).
+            made, or no event can happen (total rate 0 and no ``until``: the
+            run would otherwise wait for ever, capped wait after capped wait).
 
         Raises
         ------
@@ -205,6 +206,8 @@ class Engine:
         p, rng, now = self.setup.params, self.rng, self.state
         saved = rng.bit_generator.state
         rates = self._rates()
+        if rates.total == 0.0 and targets.until is None:
+            return False  # no event can happen and no time target: capped waits would go on for ever
         wait, kind = waiting_time(rates.total, rng, now.time, targets.until, p.max_wait)
         if not math.isfinite(wait):
             return False
@@ -253,15 +256,19 @@ class Engine:
                           wall=cost.wall)
 
     def _fail(self, eq: Equilibrium | None, event: Event, targets: Targets, path: str | Path | None) -> None:
-        """Checkpoint the last good state and raise :class:`PlasticityError`."""
+        """Checkpoint and save (``targets.out``) the last good state, then raise :class:`PlasticityError`."""
         why = f"no equilibrium ({self.solver.failure})" if eq is None else (
             f"Newton did not converge: {eq.reason.name}, {eq.message}")
         saved = self.checkpoint(path, targets) if path is not None else None
         where = f"; last good state checkpointed to {saved}" if saved else ""
         s = self.state
+        run = self.result("failed")
+        if targets.out is not None:
+            run.save(targets.out)
+            where += f"; samples, events and the last good state saved in {targets.out}"
         raise PlasticityError(
             f"plasticity stopped at t = {s.time:.6g} s after {s.n_events} events: re-equilibration after "
-            f"{event.describe()} failed: {why}{where}", s.time, s.n_events, saved, self.result("failed"))
+            f"{event.describe()} failed: {why}{where}", s.time, s.n_events, saved, run)
 
     # ------------------------------------------------------------ the loop
     def loop(self, targets: Targets, path: str | Path | None, show: bool | None = None) -> PlasticRun:

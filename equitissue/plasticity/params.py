@@ -13,6 +13,7 @@ re-equilibration fails; it carries the last good state.
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -72,6 +73,18 @@ class PlasticityError(EquitissueError):
         self.result = result
 
 
+def _check_polarity(polarity) -> None:
+    """Raise ValueError unless ``polarity`` is 3 finite numbers, not all zero."""
+    try:
+        v = np.asarray(polarity, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"polarity must be 3 numbers, got {polarity!r}") from None
+    if v.shape != (3,) or not np.isfinite(v).all():
+        raise ValueError(f"polarity must be 3 finite numbers, got {polarity!r}")
+    if not np.linalg.norm(v) > 0:
+        raise ValueError("polarity must be a non-zero direction (it is normalised), got (0, 0, 0)")
+
+
 @dataclass(frozen=True)
 class PlasticityParams:
     """Parameters of the plasticity rules (defaults: :mod:`equitissue.plasticity`).
@@ -129,8 +142,11 @@ class PlasticityParams:
     Raises
     ------
     ValueError
-        Unknown ``force_rule``, ``alpha`` outside [0, 1], a negative rate,
-        a non-positive ``max_wait`` or ``neighbour_dims`` not None, 2 or 3.
+        Unknown ``force_rule``, ``alpha`` outside [0, 1], a negative or
+        non-finite rate or ``hardening``, a non-positive or non-finite
+        ``d_max``, ``d0``, ``f_star``, ``tol``, a negative ``sigma``, a zero
+        or non-finite ``polarity``, a non-positive ``max_wait`` or
+        ``max_iter``, or ``neighbour_dims`` not None, 2 or 3.
     """
 
     removal_rate: float = 1.0 / 60.0
@@ -159,14 +175,22 @@ class PlasticityParams:
             raise ValueError(f"force_rule must be one of {FORCE_RULES}, not {self.force_rule!r}")
         if not 0.0 <= self.alpha <= 1.0:
             raise ValueError(f"alpha must be in [0, 1], got {self.alpha}")
-        for name in ("removal_rate", "insertion_rate", "relaxation_rate"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"{name} must be non-negative")
+        for name in ("removal_rate", "insertion_rate", "relaxation_rate", "hardening"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+        for name in ("d_max", "d0", "sigma", "f_star", "tol"):
+            value, least = getattr(self, name), 0.0 if name == "sigma" else None
+            if value is not None and not (math.isfinite(value) and (value > 0 or value == least)):
+                raise ValueError(f"{name} must be a finite number {'>=' if least == 0 else '>'} 0, got {value!r}")
+        _check_polarity(self.polarity)
         if self.max_wait is not None and not self.max_wait > 0:
             raise ValueError(f"max_wait must be positive or None, got {self.max_wait}")
         if self.neighbour_dims not in (None, 2, 3):
             raise ValueError(f"neighbour_dims must be None, 2 or 3, got {self.neighbour_dims}")
         object.__setattr__(self, "polarity", tuple(float(x) for x in self.polarity))
+        if not (isinstance(self.max_iter, (int, np.integer)) and self.max_iter > 0):
+            raise ValueError(f"max_iter must be a positive integer, got {self.max_iter!r}")
 
     @property
     def p(self) -> np.ndarray:
@@ -181,7 +205,7 @@ class PlasticityParams:
         ----------
         tissue : Tissue
             The run's initial state: ``d0`` defaults to its mean rest length
-            (cell sizes), ``sigma`` to ``2 C (0.05 d0)^2``, ``neighbour_dims``
+            (cell sizes; 1 if it has no links), ``sigma`` to ``2 C (0.05 d0)^2``, ``neighbour_dims``
             to 2 if all its z are equal, else 3.
 
         Returns
@@ -189,7 +213,8 @@ class PlasticityParams:
         PlasticityParams
             A new, fully resolved parameter set (explicit values are kept).
         """
-        d0 = float(tissue.rest_length.mean()) if self.d0 is None else float(self.d0)
+        d0 = float(self.d0) if self.d0 is not None else (
+            float(tissue.rest_length.mean()) if tissue.n_links else 1.0)
         sigma = 2.0 * self.relaxation_rate * (0.05 * d0) ** 2 if self.sigma is None else float(self.sigma)
         dims = self.neighbour_dims
         if dims is None:

@@ -17,7 +17,8 @@ the recorder's state (``sample_*``, ``event_*``, ``recorder_reference``:
 ``hardened`` (N,) bool, ``reactions`` (N, 3) and the kept factorisation
 (``ws_factor_*``: :meth:`FactorMemory.state
 <equitissue.solvers.chord.FactorMemory.state>`). Metadata (JSON):
-``format``, ``params``, ``observers``, ``rng`` (PCG64 state), ``time``,
+``format``, ``equitissue`` (library version; compared on resume),
+``params``, ``observers``, ``rng`` (PCG64 state), ``time``,
 ``n_events``, ``n_steps``, ``potential``, ``seed``, ``base_f_star``,
 ``counters``, ``targets`` and ``blas_threads``.
 
@@ -34,13 +35,16 @@ Units: time in s (``1/B = 1 s``), lengths in cell sizes, forces in
 from __future__ import annotations
 
 import json
+import math
+import warnings
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..io.checkpoint import load_checkpoint, save_checkpoint
+from ..errors import InvalidLoadsError, InvalidTissueError
+from ..io.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from ..loads import Loads
 from ..mechanics.law import STIFFNESSES
 from ..tissue import Tissue
@@ -48,7 +52,7 @@ from .observers import Observers, Recorder
 from .params import PlasticityParams
 
 __all__ = ["FORMAT", "Counters", "Setup", "Snapshot", "State", "Targets", "read_checkpoint",
-           "write_checkpoint"]
+           "read_targets", "write_checkpoint"]
 
 #: Checkpoint format written (format 1 is still read).
 FORMAT = 2
@@ -199,7 +203,7 @@ class Targets:
     checkpoint_seconds : float
         Wall-clock seconds between checkpoints.
     out : str or None
-        Directory the results are saved to at the end.
+        Directory the results are saved to at the end (stored absolute).
     """
 
     events: int | None
@@ -209,8 +213,8 @@ class Targets:
     out: str | None = None
 
     def __post_init__(self) -> None:
-        if self.out is not None:
-            self.out = str(self.out)
+        if self.out is not None:  # absolute: a resume from another directory writes where the run did
+            self.out = str(Path(self.out).absolute())
 
     def to_json(self) -> dict:
         """The targets as a JSON-serialisable dict (``Targets(**d)`` rebuilds them).
@@ -331,7 +335,10 @@ def write_checkpoint(path: str | Path, snap: Snapshot) -> Path:
     arrays.update(snap.recorder.state_arrays())
     arrays.update(pattern=snap.pattern, hardened=setup.hardened, reactions=state.reactions)
     arrays.update({f"ws_{k}": v for k, v in snap.memory.items()})
-    meta = dict(format=FORMAT, params=setup.params.to_json(), observers=snap.recorder.config.to_json(),
+    from .. import __version__
+
+    meta = dict(format=FORMAT, equitissue=__version__, params=setup.params.to_json(),
+                observers=snap.recorder.config.to_json(),
                 rng=snap.rng.bit_generator.state, time=state.time, n_events=state.n_events,
                 n_steps=state.n_steps, potential=state.potential, seed=setup.seed, base_f_star=setup.base_f_star,
                 counters=asdict(snap.counters), targets=snap.targets.to_json(), blas_threads=setup.blas_threads)
@@ -354,22 +361,82 @@ def read_checkpoint(path: str | Path) -> Snapshot:
     Raises
     ------
     CheckpointError
-        Missing, truncated or corrupt file.
+        Missing, truncated or corrupt file, a missing field, or contents
+        that fail validation (NaN positions, out-of-range links, arrays
+        that do not fit the tissue; the message names the field).
     ValueError
-        A format other than 1 or 2 (the message names it).
-    InvalidTissueError, InvalidLoadsError
-        The stored tissue or loads are invalid.
+        A format other than 1 or 2 (the message names it and the library
+        version that wrote it).
+
+    Warns
+    -----
+    UserWarning
+        The checkpoint was written by another library version (the run
+        continues, without the bit-for-bit guarantee).
     """
+    arrays, meta = _read_verified(path)
+    try:
+        snap = _snapshot(arrays, meta)
+    except (KeyError, TypeError) as exc:  # a field missing, or a field of the wrong kind
+        what = f"missing field {exc.args[0]!r}" if isinstance(exc, KeyError) else f"malformed field ({exc})"
+        raise CheckpointError(Path(path), f"{what}: not a complete checkpoint of this library") from None
+    except (InvalidTissueError, InvalidLoadsError, ValueError) as exc:
+        raise CheckpointError(Path(path), f"invalid contents: {exc}") from None
+    _check_state(path, snap)
+    return snap
+
+
+def read_targets(path: str | Path) -> Targets:
+    """The stop targets and checkpoint schedule stored in the checkpoint ``path``.
+
+    Parameters
+    ----------
+    path : path
+        Checkpoint file.
+
+    Returns
+    -------
+    Targets
+        As stored (``out`` absolute).
+
+    Raises
+    ------
+    CheckpointError
+        Missing, truncated or corrupt file, or no valid targets in it.
+    """
+    _, meta = load_checkpoint(path)
+    try:
+        return Targets(**meta["targets"])
+    except (KeyError, TypeError) as exc:
+        raise CheckpointError(Path(path), f"missing or malformed field 'targets' ({exc})") from None
+
+
+def _read_verified(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
+    """The checkpoint's arrays and metadata, format checked (format 1 renamed), version compared."""
+    from .. import __version__
+
     arrays, meta = load_checkpoint(path)
     version = meta.get("format")
+    written_by = meta.get("equitissue", "a version before 0.1.0 recorded it")
     if version == 1:
         arrays = _from_format_1(arrays, meta)
     elif version != FORMAT:
-        raise ValueError(f"{path}: checkpoint format {version!r}; this version of equitissue reads "
-                         f"formats 1 and {FORMAT}")
+        raise ValueError(f"{path}: checkpoint format {version!r} (written by equitissue {written_by}); this "
+                         f"version of equitissue ({__version__}) reads formats 1 and {FORMAT}")
+    if written_by != __version__:
+        warnings.warn(f"{path}: written by equitissue {written_by}, resumed by {__version__}: the run continues "
+                      "but is not guaranteed to match an uninterrupted run bit for bit", stacklevel=3)
+    return arrays, meta
+
+
+def _snapshot(arrays: dict[str, np.ndarray], meta: dict) -> Snapshot:
+    """Build the snapshot (raises KeyError / TypeError on missing or malformed fields)."""
     tissue = Tissue.from_arrays(arrays, "tissue/")
-    setup = Setup(PlasticityParams.from_json(meta["params"]), Loads.from_arrays(tissue, arrays, "loads/"),
-                  arrays["hardened"], meta["base_f_star"], meta["seed"], meta["blas_threads"])
+    tissue.validate()
+    loads = Loads.from_arrays(tissue, arrays, "loads/")
+    loads.check(tissue)
+    setup = Setup(PlasticityParams.from_json(meta["params"]), loads, np.asarray(arrays["hardened"], dtype=bool),
+                  meta["base_f_star"], meta["seed"], meta["blas_threads"])
     state = State(tissue, arrays["reactions"], meta["potential"], meta["time"], meta["n_events"], meta["n_steps"])
     rng = np.random.Generator(np.random.PCG64())
     rng.bit_generator.state = meta["rng"]
@@ -377,6 +444,24 @@ def read_checkpoint(path: str | Path) -> Snapshot:
     recorder = Recorder.from_state(Observers(**meta["observers"]), arrays)
     return Snapshot(setup, state, rng, Counters(**meta["counters"]), arrays["pattern"], memory, recorder,
                     Targets(**meta["targets"]))
+
+
+def _check_state(path: str | Path, snap: Snapshot) -> None:
+    """Raise CheckpointError if the arrays beside the tissue do not fit it (shapes, indices, finiteness)."""
+    n, state = snap.state.tissue.n_particles, snap.state
+    problems = []
+    if snap.setup.hardened.shape != (n,):
+        problems.append(f"hardened has shape {snap.setup.hardened.shape}, expected ({n},)")
+    if np.shape(state.reactions) != (n, 3) or not np.isfinite(state.reactions).all():
+        problems.append(f"reactions must be finite, of shape ({n}, 3)")
+    pattern = np.asarray(snap.pattern)
+    if pattern.ndim != 2 or pattern.shape[1:] != (2,) or (pattern.size and not (0 <= pattern.min()
+                                                                                 and pattern.max() < n)):
+        problems.append(f"pattern must be (P, 2) particle indices in [0, {n})")
+    if not all(math.isfinite(x) and x >= 0 for x in (state.time, state.n_events, state.n_steps)):
+        problems.append("time, n_events and n_steps must be finite and >= 0")
+    if problems:
+        raise CheckpointError(Path(path), "invalid contents: " + "; ".join(problems))
 
 
 def _from_format_1(arrays: dict[str, np.ndarray], meta: dict) -> dict[str, np.ndarray]:
