@@ -168,7 +168,7 @@ def test_same_seed_same_trajectory_other_seed_differs():
 def test_failed_equilibration_stops_with_checkpoint(tmp_path):
     sheet = et.random_sheet(49, seed=1)
     with pytest.raises(PlasticityError, match="Newton did not converge") as info:
-        Plasticity(PlasticityParams(max_iter=0)).run(sheet, events=10, seed=0, checkpoint=tmp_path / "ck.npz")
+        Plasticity(PlasticityParams(max_iter=1)).run(sheet, events=10, seed=0, checkpoint=tmp_path / "ck.npz")
     err = info.value
     assert err.checkpoint == tmp_path / "ck.npz" and err.checkpoint.exists() and err.event == 0
     assert err.result.n_steps == 0
