@@ -259,12 +259,19 @@ def _random_points(
 ) -> FloatArray:
     """``n`` RSA points in the box ``[0, size)`` or its inscribed ball (see :class:`_DiskSampler`)."""
     n = _check_count(n)
-    rng = np.random.default_rng(seed) if rng is None else rng
+    rng = np.random.default_rng(_check_seed(seed)) if rng is None else rng
     if n == 0:
         return np.zeros((0, len(size)))
     if d_min <= 0:
         return _uniform_points(n, np.asarray(size, dtype=float), ball, rng)
     return _DiskSampler(np.asarray(size, dtype=float), float(d_min), ball, n).fill(n, rng)
+
+
+def _check_seed(seed) -> int:
+    """``seed`` as an int; ValueError unless it is a whole number >= 0 (what numpy's generators accept)."""
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+    return int(seed)
 
 
 def _check_count(n: int) -> int:

@@ -179,6 +179,8 @@ def _cmd_run(args) -> int:
     if scene in PLASTIC_SCENES:
         return _run_plastic(args)
     sheet = et.random_sheet(args.n, seed=args.seed, k1=args.k1, k2=args.k2, k3=args.k3)
+    if sheet.n_links == 0:
+        raise BadInput(f"--n {args.n}: the sheet has no links; the {scene} scene needs at least 2 particles")
     if scene == "clamp-and-relax":
         stretched = et.equilibrate(sheet, _scene_loads("uniaxial", sheet, args.load), tol=args.tol,
                                    linear_solver=args.solver)
@@ -249,6 +251,8 @@ def _run_plastic(args) -> int:
 
     sheet = et.random_sheet(args.n, seed=args.seed, k1=args.k1, k2=args.k2, k3=args.k3)
     if args.scene == "creep":
+        if sheet.n_links == 0:
+            raise BadInput(f"--n {args.n}: the sheet has no links; the creep scene needs at least 2 particles")
         loads = _scene_loads("uniaxial", sheet, args.load)
         edges = np.flatnonzero(np.any(loads.forces != 0, axis=1))
         loads.lock_rotation(edges)

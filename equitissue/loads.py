@@ -207,7 +207,7 @@ class Loads:
         """
         idx = self._particles(particles)
         if not np.isfinite(k0) or k0 < 0:
-            raise InvalidLoadsError("k0", f"must be finite and non-negative, got {k0!r}")
+            raise InvalidLoadsError("k0", f"must be finite and non-negative, got {k0}")
         self.anchor_stiffness[idx] = k0
         if points is not None:
             self.anchor_points[idx] = _checked("points", np.array(points, float), (len(idx), 3))

@@ -6,7 +6,9 @@ address or a :class:`dask.distributed.Client`, on a Dask cluster; the same
 sweep runs unchanged on either. Each finished point is appended at once to a
 JSON-lines file as ``{"params": p, "result": r}`` (flushed and fsynced), so
 a sweep that is killed keeps its finished points, and running it again
-computes only the missing ones.
+computes only the missing ones (and those written by another library
+version). Local workers end themselves when the sweep process dies, even
+by SIGKILL.
 
 Example
 -------
@@ -26,6 +28,7 @@ import math
 import multiprocessing
 import os
 import traceback
+import warnings
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from contextlib import contextmanager
@@ -137,6 +140,24 @@ def _call(task: Callable[..., dict], params: dict) -> dict:
     return task(**params)
 
 
+def _exit_with_parent(parent: int, interval: float = 0.2) -> None:
+    """Worker initialiser: a daemon thread ends this worker once ``parent`` is gone.
+
+    A sweep killed with SIGKILL cannot stop its pool; without this the
+    workers (and, through them, multiprocessing's resource tracker) would
+    run on. The thread polls ``os.getppid()`` every ``interval`` s.
+    """
+    import threading
+    import time
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(interval)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="equitissue-parent-watch", daemon=True).start()
+
+
 #: Thread-pool variables set to 1 for the local workers (unless the user set them): one BLAS
 #: thread per worker, as many workers as cores, instead of cores x cores threads spinning.
 _THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
@@ -158,7 +179,8 @@ def _local(task, pending: list[dict], workers: int | None) -> Iterable[tuple[dic
     # pool's feeder, BLAS) can deadlock the children on a lock held at the fork.
     context = multiprocessing.get_context("spawn")
     with _single_threaded_children(), \
-            ProcessPoolExecutor(max_workers=workers or os.cpu_count(), mp_context=context) as pool:
+            ProcessPoolExecutor(max_workers=workers or os.cpu_count(), mp_context=context,
+                                initializer=_exit_with_parent, initargs=(os.getpid(),)) as pool:
         futures = {pool.submit(_call, task, p): p for p in pending}
         for fut in as_completed(futures):
             exc = fut.exception()
@@ -192,6 +214,23 @@ def _dask(task, pending: list[dict], scheduler) -> Iterable[tuple[dict, dict | N
             client.close()
 
 
+def _version() -> str:
+    from . import __version__
+
+    return __version__
+
+
+def _current(records: dict[str, dict], path: Path) -> dict[str, dict]:
+    """The finished points computed by this library version; a warning names the others (recomputed)."""
+    version = _version()
+    stale = [r for r in records.values() if r.get("equitissue") != version]
+    if stale:
+        found = sorted({str(r.get("equitissue", "an unrecorded version")) for r in stale})
+        warnings.warn(f"{path}: {len(stale)} finished point(s) were computed by equitissue {', '.join(found)}, "
+                      f"not {version}: they are recomputed", stacklevel=3)
+    return {k: r for k, r in records.items() if r.get("equitissue") == version}
+
+
 def run_sweep(task: Callable[..., dict], params: Sequence[dict], out: str | os.PathLike, *, scheduler=None,
               workers: int | None = None, quiet: bool = False) -> list[dict]:
     """Run ``task(**p)`` for every ``p`` in ``params``, streaming results to ``out``.
@@ -209,9 +248,12 @@ def run_sweep(task: Callable[..., dict], params: Sequence[dict], out: str | os.P
         are computed once.
     out : path
         JSON-lines file (``.jsonl``). Each finished point is appended as one
-        line ``{"params": p, "result": r}``, flushed and fsynced. Points
-        already in the file (same :func:`canonical` params) are not
-        recomputed.
+        line ``{"params": p, "result": r, "equitissue": version}``, flushed
+        and fsynced. Points already in the file (same :func:`canonical`
+        params, written by this library version) are not recomputed; points
+        of another version are recomputed, with a warning. Anything else
+        that changes the results (a tolerance, a solver setting) must be one
+        of the params to be told apart.
     scheduler : str or dask.distributed.Client, optional
         Run on a Dask cluster: a scheduler address (``"tcp://host:8786"``) or
         a client. Default: a local :class:`~concurrent.futures.ProcessPoolExecutor`.
@@ -225,8 +267,9 @@ def run_sweep(task: Callable[..., dict], params: Sequence[dict], out: str | os.P
     Returns
     -------
     list of dict
-        The records ``{"params": p, "result": r}`` in the order of ``params``,
-        as read back from JSON (identical whichever backend computed them).
+        The records ``{"params": p, "result": r, "equitissue": version}`` in
+        the order of ``params``, as read back from JSON (identical whichever
+        backend computed them).
 
     Raises
     ------
@@ -235,7 +278,7 @@ def run_sweep(task: Callable[..., dict], params: Sequence[dict], out: str | os.P
     """
     path = Path(out)
     path.parent.mkdir(parents=True, exist_ok=True)
-    done = load_records(path)
+    done = _current(load_records(path), path)
     keys = [canonical(p) for p in params]
     pending = list({k: _roundtrip(p) for k, p in zip(keys, params, strict=True) if k not in done}.values())
     failures: list[tuple[dict, str]] = []
@@ -246,7 +289,7 @@ def run_sweep(task: Callable[..., dict], params: Sequence[dict], out: str | os.P
                 if error is not None:
                     failures.append((p, error))
                 else:
-                    record = _roundtrip({"params": p, "result": result})
+                    record = _roundtrip({"params": p, "result": result, "equitissue": _version()})
                     _append(fh, record)
                     done[canonical(p)] = record
                 bar.update()
@@ -292,7 +335,7 @@ def to_csv(results: Iterable[dict], path: str | os.PathLike) -> Path:
     rows, columns = [], {}
     for rec in results:
         row: dict = {}
-        if set(rec) == {"params", "result"}:
+        if {"params", "result"} <= set(rec):
             _flatten("", rec["params"], row)
             res: dict = {}
             _flatten("", rec["result"], res)

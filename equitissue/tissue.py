@@ -44,19 +44,28 @@ def _check_finite(field: str, a: np.ndarray) -> None:
         raise InvalidTissueError(field, "is NaN or infinite", _first(bad))
 
 
-def _as_float(field: str, a, shape: tuple[int, ...]) -> np.ndarray:
+def _as_float(field: str, a, shape: tuple[int, ...] | None) -> np.ndarray:
+    """``a`` as a float array of ``shape`` (None: any), finite; InvalidTissueError naming ``field`` if not."""
     try:
         out = np.array(a, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InvalidTissueError(field, f"not convertible to float ({exc})") from None
+    except (TypeError, ValueError):
+        raise InvalidTissueError(field, f"must be numbers, got {_brief(a)}") from None
+    if shape is None:
+        return out
     if out.shape != shape:
         raise InvalidTissueError(field, f"has shape {out.shape}, expected {shape}")
     _check_finite(field, out)
     return out
 
 
+def _brief(a) -> str:
+    """A short description of a bad input value for messages."""
+    text = repr(a)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
 def _per_link(field: str, value, n_links: int, positive: bool = False) -> np.ndarray:
-    arr = np.asarray(value, dtype=float)
+    arr = _as_float(field, value, None)
     if arr.ndim == 0:
         arr = np.full(n_links, float(arr))
     arr = _as_float(field, arr, (n_links,))
@@ -64,8 +73,16 @@ def _per_link(field: str, value, n_links: int, positive: bool = False) -> np.nda
     if bad.any():
         rule = "positive" if positive else "non-negative"
         i = _first(bad)
-        raise InvalidTissueError(field, f"must be {rule}, got {arr[i]!r}", i)
+        raise InvalidTissueError(field, f"must be {rule}, got {float(arr[i])}", i)
     return arr
+
+
+def _check_default_f_star(k3: np.ndarray) -> None:
+    """The default ``f_star = k3 d0 / 3`` needs ``k3 > 0``: say so, rather than blame ``f_star``."""
+    zero = k3 == 0
+    if zero.any():
+        raise InvalidTissueError("k3", "is 0, so the default f_star = k3 d0 / 3 would be 0 (Bell's rule divides by "
+                                       "it): give k3 > 0 or f_star explicitly", _first(zero))
 
 
 def _as_links(links, n_particles: int) -> np.ndarray:
@@ -197,7 +214,7 @@ class Tissue:
         *,
         normal_rule: str = "sheet",
     ) -> None:
-        pos = np.asarray(positions, dtype=float) if positions is not None else None
+        pos = _as_float("positions", positions, None) if positions is not None else None
         if pos is None or pos.ndim != 2 or pos.shape[1] != 3:
             shape = None if pos is None else pos.shape
             raise InvalidTissueError("positions", f"has shape {shape}, expected (N, 3)")
@@ -224,6 +241,7 @@ class Tissue:
         self.k2 = _per_link("k2", k2, n_links)
         self.k3 = _per_link("k3", k3, n_links)
         if f_star is None:
+            _check_default_f_star(self.k3)
             d0 = float(self.rest_length.mean()) if n_links else 1.0
             f_star = self.k3 * d0 / 3.0 if n_links else 1.0
             f_default = None if np.ndim(k3) else float(k3) * d0 / 3.0

@@ -12,7 +12,12 @@ Three measurements, each side by side in one run:
 ``large``    1e5-particle sheet, full 6N solve (planar=False): time, iterations,
              peak resident memory (goal < 8 GB), in a subprocess.
 
-Run: ``.venv/bin/python studies/bench_newton.py [kernels|newton|large|all] [--rk4-budget S]``
+``quick``    (the default, about half a minute) ``kernels`` at 2000 particles and
+             ``newton`` with RK4 cut at 10 s (its speed-up then a lower bound).
+
+Run: ``.venv/bin/python studies/bench_newton.py [quick|kernels|newton|large|all] [--rk4-budget S]``.
+The full benchmark (RK4 run to 1e-6: about 15-30 minutes; and the 1e5 run):
+``studies/bench_newton.py all --rk4-budget 1800`` (``equitissue bench newton all --rk4-budget 1800``).
 """
 
 from __future__ import annotations
@@ -153,25 +158,45 @@ def bench_large(n: int = 100_000) -> dict:
     return res
 
 
-def main() -> None:
+#: RK4 wall-time budget (s) of the quick default and of the named measurements.
+QUICK_RK4_BUDGET, FULL_RK4_BUDGET = 10.0, 1800.0
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Run the measurements named on the command line (default ``quick``).
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Arguments (default ``sys.argv[1:]``).
+    """
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("what", nargs="?", default="all", choices=["kernels", "newton", "large", "all", "_large"])
-    parser.add_argument("--n", type=int, default=None)
-    parser.add_argument("--rk4-budget", type=float, default=1800.0, help="wall seconds allowed for RK4 (0: skip RK4)")
-    args = parser.parse_args()
+    parser.add_argument("what", nargs="?", default="quick",
+                        choices=["quick", "kernels", "newton", "large", "all", "_large"],
+                        help="which measurement (default quick: about half a minute)")
+    parser.add_argument("--n", type=int, default=None, help="number of particles (default per measurement)")
+    parser.add_argument("--rk4-budget", type=float, default=None,
+                        help=f"wall seconds allowed for RK4 (0: skip RK4; default {QUICK_RK4_BUDGET:g} for quick, "
+                             f"{FULL_RK4_BUDGET:g} otherwise)")
+    args = parser.parse_args(argv)
     if args.what == "_large":
         _large_child(args.n)
         return
     import os
 
+    quick = args.what == "quick"
+    budget = args.rk4_budget if args.rk4_budget is not None else (QUICK_RK4_BUDGET if quick else FULL_RK4_BUDGET)
     blas = os.path.realpath("/usr/lib/x86_64-linux-gnu/libblas.so.3")
     print(f"machine: {os.cpu_count()} cores; CHOLMOD's BLAS (libblas.so.3) -> {blas}")
-    if args.what in ("kernels", "all"):
-        bench_kernels(args.n or 10_000)
-    if args.what in ("newton", "all"):
-        bench_newton(args.n or 1100, args.rk4_budget)
+    if args.what in ("kernels", "all", "quick"):
+        bench_kernels(args.n or (2000 if quick else 10_000))
+    if args.what in ("newton", "all", "quick"):
+        bench_newton(args.n or 1100, budget)
     if args.what in ("large", "all"):
         bench_large(args.n or 100_000)
+    if quick:
+        print(f"quick benchmark (RK4 cut at {budget:g} s). The full one, RK4 to 1e-6 (15-30 minutes) and a 1e5-cell "
+              f"run: equitissue bench newton all --rk4-budget {FULL_RK4_BUDGET:g}")
 
 
 if __name__ == "__main__":

@@ -89,3 +89,116 @@ def test_derive_check_and_bench_and_study():
 def test_study_subcommand(tmp_path):
     run("study", "fig2_uniaxial", "--", "--quick", "--out", tmp_path, check_rc=0)
     assert any(tmp_path.glob("fig2_uniaxial*.png"))
+
+
+# ---------------------------------------------------------------- failure paths through the entry point
+def run_in(cwd, *args, check_rc=None):
+    proc = subprocess.run([*CLI, *map(str, args)], capture_output=True, text=True, timeout=120, cwd=cwd)
+    if check_rc is not None:
+        assert proc.returncode == check_rc, (proc.returncode, proc.stdout, proc.stderr)
+    return proc
+
+
+def one_line_error(proc, text):
+    assert text in proc.stderr, proc.stderr
+    assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_plastic_run_where_no_event_can_happen_ends(tmp_path):
+    proc = run("run", "intercalation", "--n", 1, "--events", 3, "--json", "--out", tmp_path, check_rc=1)
+    summary = json.loads(proc.stdout)
+    assert summary["reason"] == "no_events" and summary["events"] == 0 and "total rate 0" in summary["message"]
+
+
+def test_rupture_exits_1_prints_json_and_saves(tmp_path):
+    proc = run("run", "creep", "--n", 40, "--load", 2.5, "--events", 2000, "--json", "--out", tmp_path, check_rc=1)
+    summary = json.loads(proc.stdout)
+    assert summary["reason"] == "failed" and summary["events"] > 0 and "no equilibrium" in summary["error"]
+    for name in ("samples.npz", "events.npz", "tissue.npz", "run.json", "checkpoint.npz"):
+        assert (tmp_path / name).stat().st_size > 0
+    assert io.load(tmp_path / "tissue.npz")["tissue"].n_links == summary["links"]
+
+
+def test_out_that_is_a_file_or_cannot_be_created(tmp_path):
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    one_line_error(run("run", "uniaxial", "--n", 50, "--out", afile, check_rc=2), "is not a directory")
+    one_line_error(run("run", "uniaxial", "--n", 50, "--out", afile / "sub", check_rc=2), "cannot create")
+    proc = run("run", "uniaxial", "--n", 50, "--out", afile, "--json", check_rc=2)
+    failed = json.loads(proc.stdout)
+    assert failed["error"] and failed["converged"] is None and failed["reason"] == "error"
+
+
+@pytest.mark.parametrize("args, text", [
+    (("run", "uniaxial", "--seed", "-1"), "integer >= 0"),
+    (("run", "uniaxial", "--tol", "inf"), "finite number > 0"),
+    (("run", "uniaxial", "--k3", "0"), "finite number > 0"),
+    (("run", "uniaxial", "--n", "1"), "no links"),
+    (("run", "creep", "--n", "1"), "no links"),
+])
+def test_more_bad_input_one_line(args, text, tmp_path):
+    one_line_error(run(*args, "--out", tmp_path, check_rc=2), text)
+
+
+@pytest.fixture(scope="module")
+def plastic_out(tmp_path_factory):
+    out = tmp_path_factory.mktemp("plastic") / "run"
+    run("run", "intercalation", "--n", 40, "--events", 3, "--out", out, "--quiet", check_rc=0)
+    return out
+
+
+def test_resume_of_a_checkpoint_missing_a_field(plastic_out, tmp_path):
+    from equitissue.io.checkpoint import load_checkpoint, save_checkpoint
+
+    arrays, meta = load_checkpoint(plastic_out / "checkpoint.npz")
+    del meta["counters"]
+    save_checkpoint(tmp_path / "ck.npz", arrays, meta)
+    one_line_error(run("resume", tmp_path / "ck.npz", check_rc=2), "missing field 'counters'")
+
+
+def test_resume_from_another_directory_writes_where_the_run_did(tmp_path):
+    here, elsewhere = tmp_path / "here", tmp_path / "elsewhere"
+    here.mkdir()
+    elsewhere.mkdir()
+    run_in(here, "run", "intercalation", "--n", 40, "--events", 2, "--out", "rel", check_rc=0)
+    (here / "rel" / "run.json").unlink()
+    summary = json.loads(run_in(elsewhere, "resume", here / "rel" / "checkpoint.npz", "--json", check_rc=0).stdout)
+    assert (here / "rel" / "run.json").exists() and not any(elsewhere.iterdir())
+    assert summary["out"] == str(here / "rel")
+
+
+def test_default_out_is_per_scene_and_quiet_after_the_subcommand(tmp_path):
+    for scene in ("uniaxial", "shear"):
+        proc = run_in(tmp_path, "run", scene, "--n", 50, "--quiet", check_rc=0)
+        assert proc.stdout.startswith(f"{scene}: N=50") and f"results/{scene}" in proc.stdout  # summary kept
+        assert (tmp_path / "results" / scene / "equilibrium.npz").exists()
+
+
+def test_json_keys_are_the_same_for_every_scene_of_a_kind(tmp_path):
+    free, bent = (json.loads(run("run", scene, "--n", 50, "--json", "--out", tmp_path / scene, check_rc=0).stdout)
+                  for scene in ("uniaxial", "bending"))
+    failed = json.loads(run("run", "shear", "--n", 50, "--tol", 1e-30, "--json", "--out", tmp_path / "f",
+                            check_rc=1).stdout)
+    assert set(free) == set(bent) == set(failed)
+    assert free["max_reaction"] is None and bent["max_reaction"] > 0  # a free sample: null, not missing
+
+
+@pytest.mark.parametrize("args, words", [
+    (("run",), ("uniaxial", "clamp-and-relax", "creep", "intercalation", "cholmod", "superlu", "F0 = k3 d0",
+                "results/<scene>", "cell sizes")),
+    (("study",), ("fig2_uniaxial", "fig8_autocorrelation", "--quick")),
+    (("bench",), ("newton", "plasticity")),
+    (("resume",), ("checkpoint.npz", "--json")),
+    (("derive",), ("--check",)),
+    (("info",), ("--json",)),
+])
+def test_every_subcommand_help_lists_its_choices(args, words):
+    text = " ".join(run(*args, "--help", check_rc=0).stdout.split())
+    for word in words:
+        assert word in text, (args, word)
+
+
+def test_bench_newton_default_is_quick():
+    proc = run("bench", "newton", "--n", 300, "--rk4-budget", 0, check_rc=0)
+    assert "[kernels]" in proc.stdout and "[newton]" in proc.stdout and "[large]" not in proc.stdout
+    assert "equitissue bench newton all --rk4-budget 1800" in proc.stdout

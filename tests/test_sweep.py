@@ -127,3 +127,62 @@ def test_to_csv(tmp_path, log):
     assert list(rows[0]) == ["x", "seed", "log", "y", "v", "nested.n"]
     assert float(rows[2]["x"]) == 1.0 and json.loads(rows[2]["v"]) == [0.0, 1.0, 2.0]
     assert canonical({"b": 1, "a": [1, 2]}) == '{"a":[1,2],"b":1}'
+
+
+def _children(pid: int) -> list[int]:
+    """Pids of the live processes whose parent is ``pid`` (Linux /proc)."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == pid and fields[0] != "Z":
+                found.append(int(entry.name))
+    return found
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")
+def test_sigkilled_sweep_leaves_no_workers(tmp_path, log):
+    """kill -9 of the sweep process: its pool workers and the resource tracker end within seconds."""
+    out = tmp_path / "w.jsonl"
+    params = [{"x": float(x), "log": str(log)} for x in range(40)]
+    here = str(Path(__file__).parent)
+    code = (f"import json, sys; sys.path.insert(0, {here!r}); from test_sweep import slow; "
+            "from equitissue.sweep import run_sweep; "
+            "run_sweep(slow, json.loads(sys.argv[1]), sys.argv[2], workers=2, quiet=True)")
+    proc = subprocess.Popen([sys.executable, "-c", code, json.dumps(params), str(out)])
+    deadline = time.monotonic() + 60
+    while calls(log) < 2 and time.monotonic() < deadline:
+        time.sleep(0.02)
+    children = _children(proc.pid)
+    assert len(children) >= 2  # the workers (and the resource tracker)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    deadline = time.monotonic() + 10
+    while any(_alive(c) for c in children) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not any(_alive(c) for c in children)
+
+
+def test_points_of_another_version_are_recomputed(tmp_path, log):
+    out = tmp_path / "v.jsonl"
+    params = points(log, 3)
+    run_sweep(counted, params, out, workers=1, quiet=True)
+    lines = [json.loads(line) for line in out.read_text().splitlines()]
+    assert {rec["equitissue"] for rec in lines} == {__import__("equitissue").__version__}
+    lines[0]["equitissue"] = "0.0.1"
+    out.write_text("".join(json.dumps(rec) + "\n" for rec in lines))
+    before = calls(log)
+    with pytest.warns(UserWarning, match=r"1 finished point\(s\) were computed by equitissue 0.0.1"):
+        records = run_sweep(counted, params, out, workers=1, quiet=True)
+    assert calls(log) - before == 1 and [r["params"] for r in records] == params

@@ -57,7 +57,8 @@ def save(path, tissue: Tissue, *, loads: Loads | None = None, result=None, param
         Its summary (converged, reason, residual, iterations, method) goes
         into ``meta``.
     params : dict, optional
-        JSON-serialisable run parameters stored in ``meta``.
+        JSON-serialisable run parameters stored in ``meta`` (numpy scalars
+        and arrays are converted to numbers and lists).
     seed : int, optional
         Random seed stored in ``meta``.
 
@@ -70,14 +71,19 @@ def save(path, tissue: Tissue, *, loads: Loads | None = None, result=None, param
     ------
     TypeError
         ``params`` is not JSON serialisable.
+    InvalidTissueError, InvalidLoadsError
+        ``tissue`` is malformed, or ``loads`` were built for another tissue
+        (nothing is written).
     OSError
         The file cannot be written (nothing is left behind).
     """
     from .. import __version__
 
     path = Path(path)
+    tissue.validate()
     arrays = tissue.to_arrays("tissue/")
     if loads is not None:
+        loads.check(tissue)  # loads of another tissue would make a file that cannot be loaded
         arrays.update(loads.to_arrays("loads/"))
     meta = {"format": FORMAT_VERSION, "equitissue": __version__, "normal_rule": tissue.normal_rule,
             "link_defaults": tissue.link_defaults, "params": params or {}, "seed": seed}
@@ -85,7 +91,7 @@ def save(path, tissue: Tissue, *, loads: Loads | None = None, result=None, param
         meta["result"] = {"converged": bool(result.converged), "reason": result.reason.name,
                           "residual": float(result.residual), "iterations": int(result.iterations),
                           "method": result.method}
-    arrays["meta"] = np.array(json.dumps(meta))
+    arrays["meta"] = np.array(_to_json(meta))
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
     try:
@@ -98,6 +104,30 @@ def save(path, tissue: Tissue, *, loads: Loads | None = None, result=None, param
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
+
+
+def _plain(value):
+    """``json.dumps`` default: numpy scalars and arrays as Python numbers and lists."""
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, Path):
+        return str(value)
+    raise TypeError(f"params: {type(value).__name__} is not JSON serialisable (use numbers, strings, lists, dicts)")
+
+
+def _to_json(meta: dict) -> str:
+    """``meta`` as JSON, numpy scalars and arrays converted; TypeError naming the bad value."""
+    return json.dumps(meta, default=_plain)
+
+
+def _corrupt(path: Path, exc: Exception) -> EquitissueError:
+    """The error for an unreadable file (numpy's advice on pickles replaced: equitissue files hold none)."""
+    why = str(exc)
+    if "pickle" in why:
+        why = "it holds pickled Python objects, which equitissue files never contain; not loaded, for safety"
+    return EquitissueError(f"{path}: corrupt or truncated file, or not an equitissue file ({why})")
 
 
 def load(path) -> dict:
@@ -130,9 +160,13 @@ def load(path) -> dict:
             meta = json.loads(str(data["meta"]))
             arrays = {k: data[k] for k in files}
     except (zipfile.BadZipFile, OSError, ValueError, EOFError, KeyError) as exc:
-        raise EquitissueError(f"{path}: corrupt or truncated file ({exc})") from None
+        raise _corrupt(path, exc) from None
     if meta.get("format") != FORMAT_VERSION:
-        raise EquitissueError(f"{path}: format {meta.get('format')!r}, this library reads {FORMAT_VERSION}")
+        from .. import __version__
+
+        raise EquitissueError(f"{path}: format {meta.get('format')!r} (written by equitissue "
+                              f"{meta.get('equitissue', 'unknown')}); this library ({__version__}) reads format "
+                              f"{FORMAT_VERSION}")
     if "tissue/meta" not in arrays:  # files written before Tissue.to_arrays kept this in the file's meta
         arrays["tissue/meta"] = np.array(json.dumps({k: meta[k] for k in ("normal_rule", "link_defaults")
                                                      if k in meta}))

@@ -84,6 +84,8 @@ def _point_data(tissue, loads, reference, reactions) -> dict[str, np.ndarray]:
                     anchor_stiffness=loads.anchor_stiffness.astype(float),
                     fixed_translation=(~loads.free_translation).astype(np.int8),
                     fixed_rotation=(~loads.free_rotation).astype(np.int8))
+    if reference is not None and reference.n_particles != n:
+        raise ValueError(f"reference: has {reference.n_particles} particles, the tissue {n}")
     for name, value in (("displacement", None if reference is None else tissue.positions - reference.positions),
                         ("reaction", reactions)):
         if value is None:

@@ -178,11 +178,11 @@ class PlasticityParams:
         for name in ("removal_rate", "insertion_rate", "relaxation_rate", "hardening"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+                raise ValueError(f"{name} must be a finite number >= 0, got {value}")
         for name in ("d_max", "d0", "sigma", "f_star", "tol"):
             value, least = getattr(self, name), 0.0 if name == "sigma" else None
             if value is not None and not (math.isfinite(value) and (value > 0 or value == least)):
-                raise ValueError(f"{name} must be a finite number {'>=' if least == 0 else '>'} 0, got {value!r}")
+                raise ValueError(f"{name} must be a finite number {'>=' if least == 0 else '>'} 0, got {value}")
         _check_polarity(self.polarity)
         if self.max_wait is not None and not self.max_wait > 0:
             raise ValueError(f"max_wait must be positive or None, got {self.max_wait}")
