@@ -261,7 +261,7 @@ def _run_plastic(args) -> int:
         loads, params, hardened = None, PlasticityParams(alpha=1.0), None
     return _plastic_outcome(args, lambda: Plasticity(params).run(
         sheet, loads, events=args.events, seed=args.seed, hardened=hardened,
-        checkpoint=args.out / "checkpoint.npz", out=args.out))
+        checkpoint=_checkpoint_of(args), out=args.out))
 
 
 def _plastic_outcome(args, go) -> int:
@@ -283,6 +283,12 @@ _PLASTIC_MESSAGES = {"events": "event target reached", "until": "time target rea
                      "failed": "a re-equilibration failed"}
 
 
+def _checkpoint_of(args) -> Path:
+    """The checkpoint of a plastic run: the one resumed, or ``<out>/checkpoint.npz``."""
+    given = getattr(args, "checkpoint", None)
+    return (given if given is not None else args.out / "checkpoint.npz").absolute()
+
+
 def _report_plastic(args, run, message: str | None = None, error: str | None = None) -> int:
     """Print the summary of a plastic run; exit 0 if it reached its target, else 1."""
     out = getattr(args, "out", None)
@@ -290,7 +296,7 @@ def _report_plastic(args, run, message: str | None = None, error: str | None = N
                        links=run.tissue.n_links, events=run.n_events, steps=run.n_steps, time_s=run.time,
                        reason=run.reason, message=message or _PLASTIC_MESSAGES.get(run.reason),
                        wall_time=run.stats.get("wall_time"), out=str(out) if out is not None else None,
-                       checkpoint=str(out / "checkpoint.npz") if out is not None else None, error=error)
+                       checkpoint=str(_checkpoint_of(args)), error=error)
     if args.json:
         print(json.dumps(summary, default=float))
     else:
@@ -358,7 +364,8 @@ def _cmd_resume(args) -> int:
     from equitissue.plasticity import Plasticity
     from equitissue.plasticity.state import read_targets
 
-    args.out = Path(read_targets(args.checkpoint).out or args.checkpoint.parent)
+    stored = read_targets(args.checkpoint).out  # absolute: the original run's folder, wherever we are
+    args.out = Path(stored) if stored is not None else None
     return _plastic_outcome(args, lambda: Plasticity.resume(args.checkpoint))
 
 

@@ -43,7 +43,9 @@ The model
   :func:`equitissue.build.delaunay_links` in the plane for sheets.
 * Gillespie: the waiting time is exponential with the total rate ``R``,
   ``P(tau) = R exp(-R tau)`` (the paper's formula is misprinted), the event
-  is drawn with probability proportional to its rate.
+  is drawn with probability proportional to its rate. When ``R = 0`` and the
+  run has no ``until``, no event can happen and the run ends
+  (``reason = "no_events"``) rather than capping waits for ever.
 * Rest lengths follow eq ``linklength``, ``d ell/dt = C (d0 - ell) + xi``, an
   Ornstein-Uhlenbeck process, advanced exactly over each waiting time tau:
   ``ell <- d0 + (ell - d0) e^{-C tau} + sqrt(sigma/(2C) (1 - e^{-2C tau})) N(0,1)``

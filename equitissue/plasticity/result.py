@@ -40,7 +40,7 @@ class PlasticRun:
     n_events, n_steps : int
         Link events, and steps including capped waits and the final advance.
     reason : str
-        ``"events"``, ``"until"``, ``"no_events"`` (total rate 0, no cap) or
+        ``"events"``, ``"until"``, ``"no_events"`` (total rate 0 and no ``until``) or
         ``"failed"`` (the ``result`` of a :class:`PlasticityError`).
     samples, events : dict of ndarray
         Observer samples and the event log.

@@ -71,7 +71,9 @@ class Plasticity:
         checkpoint_seconds : float, default 300
             Wall-clock seconds between checkpoints.
         out : directory, optional
-            Where :meth:`PlasticRun.save` writes the results at the end.
+            Where :meth:`PlasticRun.save` writes the results at the end, and
+            the last good state when a re-equilibration fails (stored
+            absolute in the checkpoint, so a resume from elsewhere writes here).
         blas_threads : int or None
             Threads of every BLAS/OpenMP pool during the run
             (:func:`equitissue.solvers.threads.limited`; 1: bit-reproducible
@@ -85,14 +87,17 @@ class Plasticity:
         Returns
         -------
         PlasticRun
-            Final state, samples, event log and statistics.
+            Final state, samples, event log and statistics. ``reason`` is
+            ``"no_events"`` when the total rate is 0 and ``until`` is not
+            given: no event can happen, so the run ends there.
 
         Raises
         ------
         PlasticityError
             A re-equilibration failed (incl. no equilibrium, e.g. a ruptured
-            loaded sample); the last good state is checkpointed. Also if the
-            initial state has no equilibrium under ``loads``.
+            loaded sample); the last good state is checkpointed and saved to
+            ``out``, and is the error's ``result``. Also if the initial state
+            has no equilibrium under ``loads``.
         ValueError
             Neither ``events`` nor ``until`` given, or the tissue has per-link
             ``k1``, ``k2``, ``k3`` (or ``f_star`` without ``params.f_star``),
