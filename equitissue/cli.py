@@ -13,6 +13,7 @@ import logging
 import os
 import runpy
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -386,6 +387,7 @@ def main(argv: list[str] | None = None) -> int:
     from equitissue.errors import EquitissueError
 
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    warnings.formatwarning = _one_line_warning
     args = None
     try:
         args = build_parser().parse_args(argv)
@@ -397,6 +399,11 @@ def main(argv: list[str] | None = None) -> int:
         return handler(args)
     except (BadInput, EquitissueError, ValueError) as exc:
         return _bad_input(args, exc)
+
+
+def _one_line_warning(message, category, filename, lineno, line=None) -> str:
+    """Warnings of the command line in one line, without the source line."""
+    return f"warning: {message}\n"
 
 
 def _bad_input(args, exc: Exception) -> int:

@@ -202,3 +202,15 @@ def test_bench_newton_default_is_quick():
     proc = run("bench", "newton", "--n", 300, "--rk4-budget", 0, check_rc=0)
     assert "[kernels]" in proc.stdout and "[newton]" in proc.stdout and "[large]" not in proc.stdout
     assert "equitissue bench newton all --rk4-budget 1800" in proc.stdout
+
+
+def test_resume_across_versions_says_so_in_one_line(plastic_out, tmp_path):
+    from equitissue.io.checkpoint import load_checkpoint, save_checkpoint
+
+    arrays, meta = load_checkpoint(plastic_out / "checkpoint.npz")
+    meta["equitissue"] = "0.0.1"
+    meta["targets"]["out"] = str(tmp_path / "out")
+    save_checkpoint(tmp_path / "ck.npz", arrays, meta)
+    proc = run("resume", tmp_path / "ck.npz", check_rc=0)
+    assert proc.stderr.startswith("warning: ") and "written by equitissue 0.0.1" in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1 and (tmp_path / "out" / "run.json").exists()

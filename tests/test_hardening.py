@@ -235,3 +235,14 @@ def test_run_figure_has_title_colour_bar_and_side_view_when_3d():
     flat = plot_run(sheet, None)
     assert [ax.get_title() for ax in flat.axes].count("side view (x, z)") == 0 and len(flat.axes) == 2
     plt.close(flat)
+
+
+@pytest.mark.parametrize("kwargs, text", [
+    (dict(events=5, seed=-1), "seed must be an integer >= 0"),
+    (dict(events=-1), "events must be an integer >= 0"),
+    (dict(until=float("nan")), "until must be a finite time"),
+    (dict(events=5, checkpoint_every=0), "checkpoint_every must be a positive integer"),
+])
+def test_bad_run_arguments_are_named(kwargs, text):
+    with pytest.raises(ValueError, match=text):
+        Plasticity().run(et.random_sheet(20, seed=0), None, progress=False, **kwargs)

@@ -71,6 +71,8 @@ class PlasticRun:
     def save(self, directory: str | Path) -> Path:
         """Write ``samples.npz``, ``events.npz``, ``tissue.npz`` (final state) and ``run.json``.
 
+        ``run.json`` records the library version (``equitissue``).
+
         ``tissue.npz`` is the save format of :func:`equitissue.io.save` (the
         final tissue and the loads; :func:`equitissue.io.load` reads it).
 
@@ -89,7 +91,10 @@ class PlasticRun:
         np.savez(d / "samples.npz", **self.samples)
         np.savez(d / "events.npz", **self.events)
         save(d / "tissue.npz", self.tissue, loads=self.loads, params=self.params.to_json(), seed=self.seed)
-        info = {"params": self.params.to_json(), "observers": self.observers.to_json(), "seed": self.seed,
+        from .. import __version__
+
+        info = {"equitissue": __version__, "params": self.params.to_json(), "observers": self.observers.to_json(),
+                "seed": self.seed,
                 "time": self.time, "n_events": self.n_events, "n_steps": self.n_steps,
                 "reason": self.reason, "stats": self.stats}
         (d / "run.json").write_text(json.dumps(info, indent=1, default=float))

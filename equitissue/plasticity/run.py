@@ -99,7 +99,9 @@ class Plasticity:
             ``out``, and is the error's ``result``. Also if the initial state
             has no equilibrium under ``loads``.
         ValueError
-            Neither ``events`` nor ``until`` given, or the tissue has per-link
+            Neither ``events`` nor ``until`` given, a negative ``events``,
+            ``until`` or ``seed``, a non-positive checkpoint schedule, or
+            the tissue has per-link
             ``k1``, ``k2``, ``k3`` (or ``f_star`` without ``params.f_star``),
             leaving new links without parameters.
         InvalidTissueError, InvalidLoadsError

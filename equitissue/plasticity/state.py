@@ -115,11 +115,14 @@ class Setup:
         Raises
         ------
         ValueError
-            The tissue has per-link ``k1``, ``k2``, ``k3`` (or ``f_star``
-            without ``params.f_star``), leaving new links without parameters.
+            A negative or non-integer ``seed``; the tissue has per-link
+            ``k1``, ``k2``, ``k3`` (or ``f_star`` without ``params.f_star``),
+            leaving new links without parameters.
         InvalidTissueError, InvalidLoadsError
             Malformed input.
         """
+        if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
         tissue = tissue.copy()
         tissue.validate()
         loads = Loads(tissue) if loads is None else loads.copy()
@@ -204,6 +207,12 @@ class Targets:
         Wall-clock seconds between checkpoints.
     out : str or None
         Directory the results are saved to at the end (stored absolute).
+
+    Raises
+    ------
+    ValueError
+        Negative or non-integer ``events``, a negative or non-finite
+        ``until``, a non-positive checkpoint schedule.
     """
 
     events: int | None
@@ -213,6 +222,14 @@ class Targets:
     out: str | None = None
 
     def __post_init__(self) -> None:
+        if self.events is not None and not (isinstance(self.events, (int, np.integer)) and self.events >= 0):
+            raise ValueError(f"events must be an integer >= 0, got {self.events}")
+        if self.until is not None and not (math.isfinite(self.until) and self.until >= 0):
+            raise ValueError(f"until must be a finite time >= 0 (s), got {self.until}")
+        if not (isinstance(self.checkpoint_every, (int, np.integer)) and self.checkpoint_every > 0):
+            raise ValueError(f"checkpoint_every must be a positive integer, got {self.checkpoint_every}")
+        if not self.checkpoint_seconds > 0:
+            raise ValueError(f"checkpoint_seconds must be > 0, got {self.checkpoint_seconds}")
         if self.out is not None:  # absolute: a resume from another directory writes where the run did
             self.out = str(Path(self.out).absolute())
 
