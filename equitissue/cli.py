@@ -1,8 +1,13 @@
 """The ``equitissue`` command line: thin wrappers around the public API.
 
-Exit codes: 0 success, 1 the solver did not converge (or a run stopped
-early), 2 bad input (unknown scene, negative N, missing or corrupt file, ...).
-Bad input prints one line on stderr, never a traceback.
+Exit codes: 0 success, 1 the solver did not converge, or a plastic run
+stopped before its target (a rupture, or no event possible; what was
+computed is saved and summarised), 2 bad input (unknown scene, negative N,
+an ``--out`` that is a file, a missing, corrupt or incomplete checkpoint,
+...). Bad input prints one line on stderr, never a traceback. ``--json``
+prints one summary line with the keys :data:`ELASTIC_KEYS` or
+:data:`PLASTIC_KEYS` (missing values null), also on failure. Runs write to
+``--out``, default ``results/<scene>``.
 """
 
 from __future__ import annotations
