@@ -312,6 +312,15 @@ def _report_plastic(args, run, message: str | None = None, error: str | None = N
     return EXIT_OK if run.reason in ("events", "until") else EXIT_NOT_CONVERGED
 
 
+def _own_quiet(extra: list[str]) -> list[str]:
+    """``extra`` without a ``--quiet`` before any ``--`` (it is ours: progress bars off)."""
+    head = extra[:extra.index("--")] if "--" in extra else extra
+    if "--quiet" in head:
+        os.environ["EQUITISSUE_QUIET"] = "1"
+        extra = [a for a in head if a != "--quiet"] + extra[len(head):]
+    return extra
+
+
 def _cmd_script(folder: str, prefix: str, args) -> int:
     root = _source_tree()
     candidates = [root / folder / f"{args.name}.py", root / folder / f"{prefix}{args.name}.py"]
@@ -319,8 +328,8 @@ def _cmd_script(folder: str, prefix: str, args) -> int:
     if script is None:
         choices = sorted(p.stem for p in (root / folder).glob(f"{prefix}*.py"))
         raise BadInput(f"no {folder}/{args.name}.py; available: {', '.join(choices)}")
-    extra = [a for a in args.args if a != "--"]
-    sys.argv = [str(script), *extra]
+    extra = _own_quiet(list(args.args))
+    sys.argv = [str(script), *[a for a in extra if a != "--"]]
     runpy.run_path(str(script), run_name="__main__")
     return EXIT_OK
 

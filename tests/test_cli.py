@@ -199,7 +199,7 @@ def test_every_subcommand_help_lists_its_choices(args, words):
 
 
 def test_bench_newton_default_is_quick():
-    proc = run("bench", "newton", "--n", 300, "--rk4-budget", 0, check_rc=0)
+    proc = run("bench", "newton", "--quiet", "--n", 300, "--rk4-budget", 0, check_rc=0)  # --quiet: ours
     assert "[kernels]" in proc.stdout and "[newton]" in proc.stdout and "[large]" not in proc.stdout
     assert "equitissue bench newton all --rk4-budget 1800" in proc.stdout
 
