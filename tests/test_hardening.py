@@ -76,6 +76,7 @@ def test_failed_run_saves_out_and_checkpoint(tmp_path):
     final = io.load(tmp_path / "tissue.npz")  # the one save format, versioned
     assert final["meta"]["equitissue"] == et.__version__ and final["meta"]["format"] == io.FORMAT_VERSION
     assert final["tissue"].n_links == err.result.tissue.n_links
+    assert not list(tmp_path.glob("*.tmp"))  # every file written atomically, nothing left behind
 
 
 def test_out_is_stored_absolute(tmp_path, monkeypatch):

@@ -11,8 +11,12 @@ eq ``linklength``) and run statistics; :meth:`PlasticRun.save` writes them
 from __future__ import annotations
 
 import json
+import os
+import tempfile
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 
@@ -71,7 +75,8 @@ class PlasticRun:
     def save(self, directory: str | Path) -> Path:
         """Write ``samples.npz``, ``events.npz``, ``tissue.npz`` (final state) and ``run.json``.
 
-        ``run.json`` records the library version (``equitissue``).
+        ``run.json`` records the library version (``equitissue``). Every
+        file is written atomically (a temporary file, then a rename).
 
         ``tissue.npz`` is the save format of :func:`equitissue.io.save` (the
         final tissue and the loads; :func:`equitissue.io.load` reads it).
@@ -88,8 +93,8 @@ class PlasticRun:
         """
         d = Path(directory)
         d.mkdir(parents=True, exist_ok=True)
-        np.savez(d / "samples.npz", **self.samples)
-        np.savez(d / "events.npz", **self.events)
+        _atomic(d / "samples.npz", lambda fh: np.savez(fh, **self.samples))
+        _atomic(d / "events.npz", lambda fh: np.savez(fh, **self.events))
         save(d / "tissue.npz", self.tissue, loads=self.loads, params=self.params.to_json(), seed=self.seed)
         from .. import __version__
 
@@ -97,5 +102,20 @@ class PlasticRun:
                 "seed": self.seed,
                 "time": self.time, "n_events": self.n_events, "n_steps": self.n_steps,
                 "reason": self.reason, "stats": self.stats}
-        (d / "run.json").write_text(json.dumps(info, indent=1, default=float))
+        text = json.dumps(info, indent=1, default=float).encode()
+        _atomic(d / "run.json", lambda fh: fh.write(text))
         return d
+
+
+def _atomic(path: Path, write: Callable[[BinaryIO], object]) -> None:
+    """Write ``path`` through ``write(fh)`` into a temporary file in the same folder, then rename it."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            write(fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise

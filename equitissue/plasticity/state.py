@@ -436,7 +436,10 @@ def _read_verified(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
     version = meta.get("format")
     written_by = meta.get("equitissue", "a version before 0.1.0 recorded it")
     if version == 1:
-        arrays = _from_format_1(arrays, meta)
+        try:
+            arrays = _from_format_1(arrays, meta)
+        except KeyError as exc:
+            raise CheckpointError(Path(path), f"missing field {exc.args[0]!r} of a format-1 checkpoint") from None
     elif version != FORMAT:
         raise ValueError(f"{path}: checkpoint format {version!r} (written by equitissue {written_by}); this "
                          f"version of equitissue ({__version__}) reads formats 1 and {FORMAT}")
