@@ -247,3 +247,9 @@ def test_run_figure_has_title_colour_bar_and_side_view_when_3d():
 def test_bad_run_arguments_are_named(kwargs, text):
     with pytest.raises(ValueError, match=text):
         Plasticity().run(et.random_sheet(20, seed=0), None, progress=False, **kwargs)
+
+
+def test_checkpoint_with_a_malformed_time_is_refused(checkpoint):
+    edited(checkpoint, meta={"time": "soon"})
+    with pytest.raises(CheckpointError, match="malformed field"):
+        Plasticity.resume(checkpoint, progress=False)

@@ -394,12 +394,12 @@ def read_checkpoint(path: str | Path) -> Snapshot:
     arrays, meta = _read_verified(path)
     try:
         snap = _snapshot(arrays, meta)
+        _check_state(path, snap)
     except (KeyError, TypeError) as exc:  # a field missing, or a field of the wrong kind
         what = f"missing field {exc.args[0]!r}" if isinstance(exc, KeyError) else f"malformed field ({exc})"
         raise CheckpointError(Path(path), f"{what}: not a complete checkpoint of this library") from None
     except (InvalidTissueError, InvalidLoadsError, ValueError) as exc:
         raise CheckpointError(Path(path), f"invalid contents: {exc}") from None
-    _check_state(path, snap)
     return snap
 
 
