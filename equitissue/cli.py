@@ -413,6 +413,9 @@ def main(argv: list[str] | None = None) -> int:
         return handler(args)
     except (BadInput, EquitissueError, ValueError) as exc:
         return _bad_input(args, exc)
+    except OSError as exc:  # e.g. the output folder became unwritable or the disk is full
+        where = f"{exc.filename}: " if exc.filename else ""
+        return _bad_input(args, BadInput(f"{where}cannot read or write ({exc.strerror or exc})"))
 
 
 def _one_line_warning(message, category, filename, lineno, line=None) -> str:

@@ -214,3 +214,19 @@ def test_resume_across_versions_says_so_in_one_line(plastic_out, tmp_path):
     proc = run("resume", tmp_path / "ck.npz", check_rc=0)
     assert proc.stderr.startswith("warning: ") and "written by equitissue 0.0.1" in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1 and (tmp_path / "out" / "run.json").exists()
+
+
+def test_a_write_failure_is_one_line_not_a_traceback(tmp_path, monkeypatch, capsys):
+    """A disk that fills up mid-run (simulated in-process: as root, permissions cannot make it fail)."""
+    from equitissue import cli
+
+    def full(*args, **kwargs):
+        raise OSError(28, "No space left on device", str(tmp_path / "equilibrium.npz"))
+
+    import warnings
+
+    monkeypatch.setattr(warnings, "formatwarning", warnings.formatwarning)  # main() sets its own; restored after
+    monkeypatch.setattr(io, "save", full)
+    assert cli.main(["run", "uniaxial", "--n", "30", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "No space left on device" in err and "equilibrium.npz" in err and len(err.strip().splitlines()) == 1
