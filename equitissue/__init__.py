@@ -30,8 +30,17 @@ from .loads import Loads
 from .mechanics import energy, forces, link_energies, link_forces
 from .plasticity import Observers, Plasticity, PlasticityError, PlasticityParams, PlasticRun, observers
 from .scenes import force_unit
-from .solvers import Equilibrium, Reason, Workspace, equilibrate, linsolve, stiffness_matrix
-from .solvers.gauge import remove_rigid_motion
+from .solvers import (
+    Equilibrium,
+    Reason,
+    Stability,
+    Workspace,
+    check_stability,
+    equilibrate,
+    linsolve,
+    remove_rigid_motion,
+    stiffness_matrix,
+)
 from .tissue import Tissue
 
 __version__ = "0.1.0"
@@ -53,11 +62,13 @@ __all__ = [
     "PlasticityError",
     "PlasticityParams",
     "Reason",
+    "Stability",
     "Tissue",
     "Workspace",
     "__version__",
     "analysis",
     "calibrate",
+    "check_stability",
     "checkpoint",
     "energy",
     "equilibrate",

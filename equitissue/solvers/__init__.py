@@ -2,13 +2,19 @@
 
 Data flow, one way: tissue arrays -> generated kernels (:mod:`..mechanics`)
 -> sparse assembly (:mod:`.assembly`) -> linear solvers (:mod:`.linsolve`)
--> Newton (:mod:`.newton`, with kept factorisations in :mod:`.chord`);
-:mod:`.dofs` decides the unknowns, :mod:`.relax` is the paper's RK4
-reference, :mod:`.equilibrate` the one entry point. See ``docs/design.md``.
+-> Newton (:mod:`.newton`, with chord steps in :mod:`.chord` on the kept
+factorisation of :mod:`.factor_memory`); :mod:`.dofs` decides the unknowns,
+:mod:`.relax` is the paper's RK4 reference, :mod:`.equilibrate` the one entry
+point, :mod:`.gauge` removes arbitrary rigid motion, :mod:`.stability` says
+whether a result is a minimum. See ``docs/design.md``.
 """
 
-from .equilibrate import equilibrate, stiffness_matrix
-from .newton import Workspace
+from .equilibrate import equilibrate
+from .gauge import remove_rigid_motion
 from .result import Equilibrium, Reason
+from .stability import Stability, check_stability
+from .stiffness import stiffness_matrix
+from .workspace import Workspace
 
-__all__ = ["Equilibrium", "Reason", "Workspace", "equilibrate", "stiffness_matrix"]
+__all__ = ["Equilibrium", "Reason", "Stability", "Workspace", "check_stability", "equilibrate",
+           "remove_rigid_motion", "stiffness_matrix"]

@@ -61,8 +61,9 @@ def equilibrate(
         Newton only. ``"auto"``: CHOLMOD if scikit-sparse is installed and the
         problem has at most ``linsolve.AUTO_DIRECT_LIMIT`` unknowns, AMG-CG
         beyond; without CHOLMOD, SuperLU up to ``linsolve.AUTO_SUPERLU_LIMIT``.
-    max_iter : int
-        Newton iterations (RK4 uses ``max_steps``).
+    max_iter : int, optional
+        Most Newton iterations (default 100); RK4 takes ``max_steps`` instead
+        and rejects ``max_iter``.
     callback : callable, optional
         ``callback(iteration, residual, tissue) -> bool``; return True to stop.
     raise_on_failure : bool
