@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from ..errors import ConvergenceError
@@ -9,7 +11,7 @@ from ..loads import Loads
 from . import dofs
 from .newton import newton
 from .relax import rk4
-from .result import Equilibrium, regauged
+from .result import Equilibrium, Reason, regauged
 from .stepping import follow
 from .stiffness import stiffness_matrix
 from .threads import for_unknowns, limited
@@ -194,8 +196,7 @@ def _check_arguments(method, tol, linear_solver, max_iter, continuation, options
     if max_iter is not None and (isinstance(max_iter, bool) or not isinstance(max_iter, int | np.integer)
                                  or max_iter < 1):
         raise ValueError(f"max_iter must be an integer >= 1, not {max_iter!r}")
-    if continuation not in ("auto", True, False) or isinstance(continuation, int | float) and \
-            not isinstance(continuation, bool):
+    if not (isinstance(continuation, bool | np.bool_) or isinstance(continuation, str) and continuation == "auto"):
         raise ValueError(f"continuation must be 'auto', True or False, not {continuation!r}")
     for name in ("max_time", "max_rotation", "max_link_change", "dt"):
         if name in options:
@@ -221,8 +222,6 @@ def _offset_hint(result: Equilibrium, tissue, tol: float) -> None:
 
 def _assess(result: Equilibrium, loads, workspace) -> None:
     """Attach the stability report to a converged result (its time counted in ``timings``)."""
-    import time
-
     from .stability import check_stability
 
     t0 = time.perf_counter()
@@ -259,8 +258,6 @@ def _to_minimum(result: Equilibrium, start, loads, args, options: dict, escapes:
 
 
 def _worth_stepping(result: Equilibrium) -> bool:
-    from .result import Reason
-
     return result.reason in (Reason.DIVERGED_MAX_ITER, Reason.DIVERGED_LINE_SEARCH,
                              Reason.DIVERGED_LINEAR_SOLVE, Reason.DIVERGED_NAN)
 
@@ -279,8 +276,6 @@ def _load_stepping(tissue, loads: Loads | None, direct: Equilibrium | None, kwar
     """Apply the dead loads in adaptive increments (see ``continuation``; :func:`.stepping.follow`)."""
     if loads is None or not (loads.forces.any() or loads.torques.any() or loads.has_targets):
         return direct if direct is not None else newton(tissue, loads, **kwargs)
-    import time
-
     t0 = time.perf_counter()
     path = follow(lambda state, s: newton(state, _scaled(loads, s, tissue.positions), **kwargs), tissue)
     last = path.result

@@ -314,7 +314,7 @@ def negative_curvature_step(tissue: Tissue, loads: Loads | None, size: float = 0
     mode = _lowest_mode(tissue, loads)
     if mode is None:
         return None
-    return _downhill(tissue, loads, *mode, size)
+    return escape_step(tissue, loads, mode, planar=mode.shape[1] == 3, size=size)
 
 
 def escape_step(tissue: Tissue, loads: Loads | None, mode: np.ndarray, *, planar: bool,
@@ -367,8 +367,8 @@ def _downhill(tissue, loads, dr: np.ndarray, dth: np.ndarray, size: float):
     return None
 
 
-def _lowest_mode(tissue: Tissue, loads: Loads | None) -> tuple[np.ndarray, np.ndarray] | None:
-    """Translations and rotations (N, 3) of the lowest mode, or None if it is not negative."""
+def _lowest_mode(tissue: Tissue, loads: Loads | None) -> np.ndarray | None:
+    """The lowest mode per particle block (N, b), or None if it is not negative."""
     from .stiffness import stiffness_matrix
 
     K, free = stiffness_matrix(tissue, loads)
@@ -386,10 +386,4 @@ def _lowest_mode(tissue: Tissue, loads: Loads | None) -> tuple[np.ndarray, np.nd
     b = free.shape[1]
     blocks = np.zeros(free.size)
     blocks[free.ravel()] = vec[:, 0]
-    blocks = blocks.reshape(-1, b)
-    pos, rot = (np.array([0, 1]), np.array([2])) if b == 3 else (np.arange(3), np.arange(3))
-    dr = np.zeros((len(blocks), 3))
-    dr[:, pos] = blocks[:, : len(pos)]
-    dth = np.zeros((len(blocks), 3))
-    dth[:, rot] = blocks[:, len(pos):]
-    return dr, dth
+    return blocks.reshape(-1, b)
