@@ -32,16 +32,18 @@ from ..mechanics.terms import link_terms
 from . import dofs
 from .chord import chord_step
 from .direction import descent_direction, soft_rotation_step
-from .linesearch import line_search, residual_line_search
+from .linesearch import armijo, line_search, pi_noise, residual_line_search
 from .linsolve import FactorizationError
 from .problem import NewtonOptions, Point, Problem, Record
 from .result import Equilibrium, Reason, Stop, StopRule, equilibrium
+from .trust import TrustRadius, model_decrease, steihaug, symmetric_operator
 from .workspace import Workspace
 
 __all__ = ["Newton", "Workspace", "newton"]
 
 _EPS = np.finfo(float).eps
 _MAX_SECANT = 30  # most Broyden updates on one factorisation
+_CG_REFRESH = 25  # CG iterations beyond which a trust-region step refactorises its preconditioner
 
 
 def newton(
@@ -60,6 +62,7 @@ def newton(
     workspace: Workspace | None = None,
     gauge: bool = True,
     follow_saddles: bool = True,
+    globalization: str = "trust-region",
 ) -> Equilibrium:
     """Minimise ``Pi`` by Newton's method; see :func:`equitissue.equilibrate`.
 
@@ -104,6 +107,10 @@ def newton(
     follow_saddles : bool, default True
         Where the Hessian is indefinite, try the exact Newton step first
         (:class:`~.problem.NewtonOptions`).
+    globalization : {"trust-region", "line-search"}, default "trust-region"
+        Where the Hessian is indefinite: a trust-region step on it that
+        follows negative curvature (:mod:`.trust`), or (the earlier method)
+        the PSD-projected / damped step with a line search.
 
     Returns
     -------
@@ -125,11 +132,13 @@ def newton(
     loads.check(tissue)
     if hessian not in ("exact", "projected"):
         raise ValueError(f"hessian must be 'exact' or 'projected', not {hessian!r}")
+    if globalization not in ("trust-region", "line-search"):
+        raise ValueError(f"globalization must be 'trust-region' or 'line-search', not {globalization!r}")
     options = NewtonOptions(tol=tol, linear_solver=linear_solver, max_iter=max_iter, planar=planar,
                             hessian=hessian, max_rotation=max_rotation, max_link_change=max_link_change,
                             max_time=max_time, callback=callback,
                             workspace=Workspace() if workspace is None else workspace, gauge=gauge,
-                            follow_saddles=follow_saddles)
+                            follow_saddles=follow_saddles, globalization=globalization)
     return Newton(tissue, loads, options).solve()
 
 
@@ -171,6 +180,7 @@ class Newton:
         self.chord, self.chord_ok, self.newton_res, self.secant_steps = None, True, None, []
         self.terms = None
         self.saddles = options.follow_saddles
+        self.trust, self.trust_active = TrustRadius(), False
 
     # ------------------------------------------------------------------ loop
     def solve(self) -> Equilibrium:
@@ -293,13 +303,20 @@ class Newton:
         rtol = float(np.clip(1e-2 * res / max(self.res0, 1e-300), 1e-12, 1e-4))
         start = self.point()
         self.chord, self.newton_res, self.secant_steps = None, res, []
+        if self.trust_active and not soft:  # the kept factorisation still preconditions: no new one
+            if self.trust_iteration(g, None, clamp, start, res) is None:
+                return None
+        self.trust_active = False
         hessian = self.options.hessian
+        trust = self.options.globalization == "trust-region" and hessian == "exact"
         for rung in ([hessian] if hessian == "projected" else ["exact", "projected"]):
             try:
                 step, mode = descent_direction(prob, self.terms.H, g, rtol, rung, clamp,
                                                saddles=self.saddles and not soft)
             except FactorizationError as exc:
                 return Reason.DIVERGED_LINEAR_SOLVE, str(exc)
+            if trust and mode in ("projected", "damped") and not soft:
+                return self.trust_iteration(g, step, clamp, start, res)
             step = soft_rotation_step(step, g_true, soft)
             blocks, full = self.limited(prob.layout.expand(step))
             if mode == "indefinite":
@@ -313,6 +330,59 @@ class Newton:
                     self.secant_steps = [step]  # a full Newton step starts the secant sequence
                 self.terms = trial
                 return None
+        return self.failure(res)
+
+    def trust_iteration(self, g, fallback, clamp, start, res: float) -> tuple[Reason, str] | None:
+        """A trust-region step on the exact Hessian (:mod:`.trust`); the stop reason if none was found.
+
+        The exact Hessian is indefinite here; the factorisation just made
+        (projected or damped) preconditions Steihaug's CG on it. A rejected
+        step shrinks the radius and CG runs again on the same matrices.
+
+        Parameters
+        ----------
+        g : ndarray (n,)
+            Reduced gradient.
+        fallback : ndarray (n,) or None
+            The step of the factorised (positive definite) matrix, which sets
+            the first radius; None: a kept factorisation preconditions.
+        clamp : ndarray of int
+            Clamped free unknowns.
+        start : Point
+            The state the step starts from.
+        res : float
+            Current residual.
+        """
+        prob, record = self.prob, self.record
+        with record.phase("assembly"):
+            K = prob.layout.matrix(self.terms.H, prob.anchor_diag, clamp)
+        matvec = symmetric_operator(K, prob.layout.triangle)
+        if self.trust.radius is None or not self.trust.radius > 0:
+            self.trust.radius = float(np.sqrt(max(-(g @ fallback), 0.0)))
+        for _ in range(30):
+            with record.phase("solve"):
+                cg = steihaug(matvec, lambda r: prob.solver.solve(r, 1e-12), g, self.trust.radius,
+                              rtol=min(0.1, np.sqrt(res)))
+            record.stats["trust_cg_iterations"] += cg.iterations
+            blocks, _ = self.limited(prob.layout.expand(cg.step))
+            s = prob.layout.restrict(blocks)
+            shrink = float(np.linalg.norm(s)) / max(float(np.linalg.norm(cg.step)), 1e-300)
+            predicted = model_decrease(matvec, g, s)
+            with record.phase("line_search"):
+                terms, pi = prob.trial(start.positions, start.orientations, blocks, 1.0, prob.torque_work(blocks))
+            record.stats["line_search_trials"] += 1
+            rho = (pi - start.pi) / predicted if predicted < 0 else -np.inf
+            if abs(predicted) <= pi_noise(start.pi) and armijo(pi, start.pi, predicted) is None:
+                rho = 1.0 if prob.residual(prob.gradient(terms.g)) < start.residual else -np.inf
+            if self.trust.update(rho, shrink * cg.m_norm, cg.on_boundary and shrink == 1.0):
+                record.stats["trust_steps"] += 1
+                self.terms = terms
+                # stay on the kept factorisation while CG finds negative curvature cheaply;
+                # an interior CG solution suggests a positive definite Hessian: try Cholesky next
+                self.trust_active = cg.reason != "converged" and cg.iterations <= _CG_REFRESH
+                return None
+            record.stats["trust_rejections"] += 1
+            prob.move(start.positions, start.orientations, blocks, 0.0)
         return self.failure(res)
 
     def limited(self, blocks: np.ndarray) -> tuple[np.ndarray, bool]:

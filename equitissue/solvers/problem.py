@@ -28,7 +28,7 @@ __all__ = ["NewtonOptions", "Point", "Problem", "Record"]
 
 _COUNTERS = ("factorizations", "failed_factorizations", "projected_steps", "damped_steps", "line_search_trials",
              "soft_rotation_clamps", "limited_steps", "chord_steps", "chord_rejections", "indefinite_steps",
-             "indefinite_factorizations")
+             "indefinite_factorizations", "trust_steps", "trust_rejections", "trust_cg_iterations")
 
 
 @dataclass
@@ -64,6 +64,10 @@ class NewtonOptions:
         a residual line search (converges to the equilibrium next to the
         start, saddle or not) before descending on ``Pi`` (which may slide
         to another equilibrium).
+    globalization : {"trust-region", "line-search"}
+        Where the Hessian is indefinite, a trust-region step on the exact
+        Hessian that uses its negative curvature (:mod:`.trust`), or the
+        PSD-projected / damped descent step with a line search.
     """
 
     tol: float = 1e-10
@@ -78,6 +82,7 @@ class NewtonOptions:
     workspace: Workspace = field(default_factory=Workspace)
     gauge: bool = True
     follow_saddles: bool = True
+    globalization: str = "trust-region"
 
 
 @dataclass

@@ -1,0 +1,189 @@
+"""Trust-region steps that use negative curvature (Steihaug-Toint CG).
+
+Where the exact Hessian ``K`` of ``Pi`` is indefinite (compressed links,
+sheets about to buckle, large shear) a PSD-projected Newton step ignores
+the directions along which ``Pi`` curves downwards: near a ridge it crawls,
+the residual growing for tens of iterations as the state slides off. Here
+the step minimises the exact quadratic model
+
+    m(s) = g.s + 1/2 s.K s        subject to |s|_M <= Delta
+
+approximately by conjugate gradients on ``K`` preconditioned by a positive
+definite factorisation ``M`` (the projected Hessian's, or any kept one),
+stopping on the trust-region boundary where CG meets negative curvature
+(Steihaug 1983; Toint 1981; Conn, Gould & Toint 2000, Algorithm 7.5.1). With
+``M = K`` positive definite, the first CG iterate is the exact Newton step,
+so the quadratic phase is Newton's. The radius follows the agreement
+``rho`` of ``Pi``'s actual with the model's predicted decrease
+(:class:`TrustRadius`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+__all__ = ["SteihaugResult", "TrustRadius", "model_decrease", "steihaug", "symmetric_operator"]
+
+
+@dataclass
+class SteihaugResult:
+    """What :func:`steihaug` found.
+
+    Attributes
+    ----------
+    step : ndarray (n,)
+        The approximate model minimiser.
+    reason : {"converged", "negative_curvature", "boundary", "max_iter"}
+        Why CG stopped.
+    iterations : int
+        CG iterations (one product with ``K``, one solve with ``M`` each).
+    m_norm : float
+        ``|step|_M``.
+    """
+
+    step: np.ndarray
+    reason: str
+    iterations: int
+    m_norm: float
+
+    @property
+    def on_boundary(self) -> bool:
+        """True if the step was cut at the trust-region boundary."""
+        return self.reason in ("negative_curvature", "boundary")
+
+
+def symmetric_operator(K: sp.spmatrix, triangle: str) -> Callable[[np.ndarray], np.ndarray]:
+    """``v -> K v`` for a matrix stored whole or as its lower triangle.
+
+    Parameters
+    ----------
+    K : sparse matrix
+        The stiffness matrix as assembled.
+    triangle : {"full", "lower"}
+        How it is stored (:class:`~.assembly.DofLayout`).
+
+    Returns
+    -------
+    callable
+    """
+    if triangle == "full":
+        return lambda v: K @ v
+    upper, diag = K.T.tocsr(), K.diagonal()
+    return lambda v: K @ v + upper @ v - diag * v
+
+
+def _to_boundary(z: np.ndarray, d: np.ndarray, zMz: float, zMd: float, dMd: float, radius: float) -> float:
+    """The ``tau >= 0`` with ``|z + tau d|_M = radius``."""
+    disc = max(zMd * zMd + dMd * (radius * radius - zMz), 0.0)
+    return (-zMd + np.sqrt(disc)) / dMd
+
+
+def steihaug(matvec: Callable, precondition: Callable, g: np.ndarray, radius: float, rtol: float = 1e-8,
+             max_iter: int = 200) -> SteihaugResult:
+    """Minimise ``g.s + s.K s/2`` over ``|s|_M <= radius`` by truncated preconditioned CG.
+
+    The M-norms of the iterates are carried by the recurrences of Conn,
+    Gould & Toint (2000, section 7.5.1), so ``M`` is only ever solved with.
+
+    Parameters
+    ----------
+    matvec : callable
+        ``v -> K v``, the exact Hessian (may be indefinite).
+    precondition : callable
+        ``r -> M^-1 r`` for a symmetric positive definite ``M``.
+    g : ndarray (n,)
+        The gradient.
+    radius : float
+        Trust-region radius in the M-norm.
+    rtol : float, default 1e-8
+        Stop when the model residual ``|g + K s|`` is below ``rtol |g|``.
+    max_iter : int, default 200
+        Most CG iterations.
+
+    Returns
+    -------
+    SteihaugResult
+    """
+    z = np.zeros_like(g)
+    r = g.copy()
+    y = precondition(r)
+    d = -y
+    ry = float(r @ y)
+    zMz = zMd = 0.0
+    dMd = ry
+    target = rtol * float(np.linalg.norm(g))
+    for it in range(1, max_iter + 1):
+        Kd = matvec(d)
+        kappa = float(d @ Kd)
+        if kappa <= 0 or not np.isfinite(kappa):
+            tau = _to_boundary(z, d, zMz, zMd, dMd, radius)
+            return SteihaugResult(z + tau * d, "negative_curvature", it, radius)
+        alpha = ry / kappa
+        zMz_next = zMz + 2 * alpha * zMd + alpha * alpha * dMd
+        if zMz_next >= radius * radius:
+            tau = _to_boundary(z, d, zMz, zMd, dMd, radius)
+            return SteihaugResult(z + tau * d, "boundary", it, radius)
+        z, zMz = z + alpha * d, zMz_next
+        r = r + alpha * Kd
+        if float(np.linalg.norm(r)) <= target:
+            return SteihaugResult(z, "converged", it, float(np.sqrt(zMz)))
+        y = precondition(r)
+        ry_next = float(r @ y)
+        beta = ry_next / ry
+        zMd = beta * (zMd + alpha * dMd)
+        dMd = ry_next + beta * beta * dMd
+        d = -y + beta * d
+        ry = ry_next
+    return SteihaugResult(z, "max_iter", max_iter, float(np.sqrt(zMz)))
+
+
+def model_decrease(matvec: Callable, g: np.ndarray, s: np.ndarray) -> float:
+    """The model's change ``g.s + s.K s/2`` (negative for a decrease)."""
+    return float(g @ s + 0.5 * (s @ matvec(s)))
+
+
+@dataclass
+class TrustRadius:
+    """The trust-region radius and its update by the agreement ``rho``.
+
+    Standard rules (Nocedal & Wright 2006, Algorithm 4.1): shrink to a
+    quarter of the step where ``rho < 1/4``, double where ``rho > 3/4`` and
+    the step reached the boundary; a step is accepted where ``rho > eta``.
+
+    Attributes
+    ----------
+    radius : float or None
+        Current radius (M-norm); None until the first step sets it.
+    eta : float
+        Acceptance threshold on ``rho``.
+    """
+
+    radius: float | None = None
+    eta: float = 1e-4
+
+    def update(self, rho: float, m_norm: float, on_boundary: bool) -> bool:
+        """Adapt the radius to ``rho``; True if the step is accepted.
+
+        Parameters
+        ----------
+        rho : float
+            Actual over predicted decrease of ``Pi`` (``nan`` counts as 0).
+        m_norm : float
+            M-norm of the step that was tried.
+        on_boundary : bool
+            Whether the step was cut at the boundary.
+
+        Returns
+        -------
+        bool
+        """
+        rho = rho if np.isfinite(rho) else -np.inf
+        if rho < 0.25:
+            self.radius = 0.25 * m_norm
+        elif rho > 0.75 and on_boundary:
+            self.radius = 2.0 * self.radius
+        return rho > self.eta
