@@ -190,3 +190,17 @@ def test_demo(tmp_path):
     out = tmp_path / "demo.png"
     demo.main(["--n", "100", "--out", str(out)])
     assert out.stat().st_size > 0
+
+
+def test_bench_globalization_quick(results):
+    import bench_globalization
+
+    rows = bench_globalization.main(["--quick"])
+    assert (results / "quick" / "bench_globalization" / "globalization.csv").exists()
+    assert not (results / "bench_globalization").exists()
+    for row in rows:
+        assert row["converged"] and row["stable"], row
+    shear = {r["method"]: r for r in rows if r["scene"] == "shear"}
+    # the indefinite shear: the trust region needs fewer iterations and factorisations than the projected steps
+    assert shear["trust-region"]["iterations"] < shear["line-search"]["iterations"]
+    assert shear["trust-region"]["factorizations"] < shear["line-search"]["factorizations"]

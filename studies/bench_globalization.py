@@ -1,0 +1,138 @@
+"""Newton's globalisation on non-convex scenes: trust region against line search.
+
+The scenes of the stability issue where the Hessian is indefinite or the
+path strongly nonlinear: in-plane shear of the 1100-cell sheet (k1 = k2 =
+0.01 k3) at 5 / 10 / 20 F0, and 3D plate bending of a 1e4-cell sheet with
+tip loads 1e-4 / 1e-3 / 1e-2 F0; plus, so that nothing gets slower, the
+paper's scenes that were already easy (uniaxial F0 and shear F0 at 1100
+cells, plate bending 0.01 F0 at 400). Each case is solved with
+``globalization="line-search"`` (PSD-projected / damped steps with a line
+search on ``Pi``: the method before) and ``"trust-region"`` (the default:
+Steihaug-CG on the exact Hessian), alternately, ``--repeat`` times, each
+with a fresh workspace and the library defaults otherwise (tol 1e-10, load
+stepping only if the direct solve fails). After each solve one CHOLMOD
+numeric refactorisation of the final state's matrix is timed (best of 3);
+the cost is reported as wall time over that refactorisation
+(refactorisation-equivalents), min / median / max over the repeats, with
+iterations, numeric factorisations, whether it converged and whether the
+result is stable, and the load average before and after.
+
+Run: ``.venv/bin/python studies/bench_globalization.py [--repeat 3] [--quick]``
+Writes ``results/bench_globalization/globalization.csv`` (``--quick``:
+small sheets, one repeat, into ``results/quick/bench_globalization/``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+import equitissue as et
+from equitissue.solvers import threads
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import common  # noqa: E402
+
+METHODS = ("line-search", "trust-region")
+
+
+def cases(quick: bool) -> list[dict]:
+    """The scenes: name, sheet size, scene and load in F0."""
+    if quick:
+        return [dict(scene="shear", n=300, load=8.0), dict(scene="plate_bending", n=300, load=1e-2)]
+    hard = [dict(scene="shear", n=1100, load=f) for f in (5.0, 10.0, 20.0)]
+    hard += [dict(scene="plate_bending", n=10_000, load=f) for f in (1e-4, 1e-3, 1e-2)]
+    easy = [dict(scene="uniaxial", n=1100, load=1.0), dict(scene="shear", n=1100, load=1.0),
+            dict(scene="plate_bending", n=400, load=1e-2)]
+    return hard + easy
+
+
+def refactorisation(tissue, loads, planar: bool) -> float:
+    """Best of 3 CHOLMOD numeric refactorisations of the matrix at ``tissue`` (s)."""
+    import scipy.sparse as sp
+    from sksparse.cholmod import analyze
+
+    K, _ = et.stiffness_matrix(tissue, loads, planar=planar)
+    lower = sp.tril(K, format="csc")
+    beta = 1e-8 * float(np.abs(K.diagonal()).mean())  # free sample: shift off the rigid modes
+    factor = analyze(lower, mode="supernodal")
+    best = np.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        factor.cholesky_inplace(lower, beta=beta)
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def solve(sheet, loads, method: str) -> dict:
+    """One timed solve and its cost in refactorisation-equivalents."""
+    t0 = time.perf_counter()
+    r = et.equilibrate(sheet, loads, globalization=method, workspace=et.Workspace())
+    wall = time.perf_counter() - t0
+    refactor = refactorisation(r.tissue, loads, r.planar)
+    return dict(wall_s=wall, refactor_s=refactor, equivalents=wall / refactor, iterations=r.iterations,
+                factorizations=r.stats["factorizations"] + r.stats["failed_factorizations"],
+                load_steps=r.stats.get("load_steps", 0), converged=r.converged, stable=r.stable)
+
+
+def measure(case: dict, repeat: int) -> list[dict]:
+    """Both methods, alternately, ``repeat`` times; one row per method."""
+    sheet = et.random_sheet(case["n"], seed=0, k1=0.01, k2=0.01)
+    loads = getattr(et.scenes, case["scene"])(sheet, force=case["load"] * et.force_unit(sheet))
+    runs = {m: [] for m in METHODS}
+    for _ in range(repeat):
+        for m in METHODS:
+            runs[m].append(solve(sheet, loads, m))
+    rows = []
+    for m in METHODS:
+        eq = np.array([x["equivalents"] for x in runs[m]])
+        wall = np.array([x["wall_s"] for x in runs[m]])
+        last = runs[m][-1]
+        rows.append(dict(case, method=m, equivalents_min=eq.min(), equivalents_median=np.median(eq),
+                         equivalents_max=eq.max(), wall_median_s=np.median(wall),
+                         refactor_median_ms=1e3 * np.median([x["refactor_s"] for x in runs[m]]),
+                         iterations=last["iterations"], factorizations=last["factorizations"],
+                         load_steps=last["load_steps"],
+                         converged=all(x["converged"] for x in runs[m]),
+                         stable=all(x["stable"] for x in runs[m])))
+    return rows
+
+
+def main(argv: list[str] | None = None) -> list[dict]:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--quick", action="store_true", help="small sheets, one repeat (a smoke run)")
+    ap.add_argument("--out", type=Path, default=None, help="output folder")
+    args = ap.parse_args(argv)
+    out = common.output_dir("bench_globalization", args.quick, args.out)
+    repeat = 1 if args.quick else args.repeat
+    load0 = os.getloadavg()
+    print(f"load average before: {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}; threads: {threads.platform()}")
+    rows = []
+    for case in cases(args.quick):
+        for row in measure(case, repeat):
+            rows.append(row)
+            print(f"{row['scene']:>13} N={row['n']:>6} F={row['load']:<7g} {row['method']:>12}: "
+                  f"{row['equivalents_min']:7.1f} / {row['equivalents_median']:7.1f} / {row['equivalents_max']:7.1f} "
+                  f"refact-eq (min/median/max), {row['wall_median_s']:.3f} s, refact {row['refactor_median_ms']:.2f} ms, "
+                  f"{row['iterations']} it, {row['factorizations']} factorisations, {row['load_steps']} load steps, "
+                  f"converged={row['converged']}, stable={row['stable']}", flush=True)
+    load1 = os.getloadavg()
+    print(f"load average after: {load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f}")
+    path = out / "globalization.csv"
+    with path.open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    print(f"wrote {path}")
+    return rows
+
+
+if __name__ == "__main__":
+    main()
