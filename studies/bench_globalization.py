@@ -120,7 +120,8 @@ def main(argv: list[str] | None = None) -> list[dict]:
             rows.append(row)
             print(f"{row['scene']:>13} N={row['n']:>6} F={row['load']:<7g} {row['method']:>12}: "
                   f"{row['equivalents_min']:7.1f} / {row['equivalents_median']:7.1f} / {row['equivalents_max']:7.1f} "
-                  f"refact-eq (min/median/max), {row['wall_median_s']:.3f} s, refact {row['refactor_median_ms']:.2f} ms, "
+                  f"refact-eq (min/median/max), {row['wall_median_s']:.3f} s, "
+                  f"refact {row['refactor_median_ms']:.2f} ms, "
                   f"{row['iterations']} it, {row['factorizations']} factorisations, {row['load_steps']} load steps, "
                   f"converged={row['converged']}, stable={row['stable']}", flush=True)
     load1 = os.getloadavg()

@@ -129,3 +129,31 @@ def test_prescribe_rejects_bad_positions():
         et.Loads(t).prescribe([0, 1], [[0.0, 0.0, np.nan], [1.0, 1.0, 0.0]])
     with pytest.raises(ValueError, match="strain"):
         et.scenes.stretch(t, -1.5)
+
+
+@pytest.mark.parametrize("factor, planar", [(-0.01, None), (-0.003, None), (-0.01, False)])
+def test_small_dead_compression_stays_compressed(factor, planar):
+    # it used to turn around (-0.01 F0: 74 iterations to the stretched minimum; -0.003: no convergence)
+    t = et.random_sheet(400, seed=1, k1=0.01, k2=0.01)
+    r = et.equilibrate(t, et.scenes.uniaxial(t, force=factor * et.force_unit(t)), planar=planar)
+    low, high = et.scenes.stripes(t, "x")
+    x0, x = t.positions[:, 0], r.tissue.positions[:, 0]
+    assert r.converged and r.iterations < 10 and r.stats["balancing_turns"] == 1
+    assert x[high].mean() - x[low].mean() < x0[high].mean() - x0[low].mean()  # shorter, not turned around
+    assert abs(x[low].mean() - x0[low].mean()) < 0.1
+    assert r.stable is False and "dead compressive loads on a free body" in r.stability.message
+
+
+def test_balancing_rotation_zeroes_the_moment_nearest_to_the_start():
+    from equitissue.mechanics.geometry import expmap
+    from equitissue.solvers.dofs import balancing_rotation
+
+    rng = np.random.default_rng(4)
+    r = rng.normal(size=(30, 3)) * [5.0, 5.0, 0.0]
+    f = np.zeros_like(r)
+    f[r[:, 0] < -3, 0], f[r[:, 0] > 3, 0] = 1.0, -1.0  # pushed together: a dead compression
+    f[:, 0] -= f[:, 0].mean()  # no net force
+    w = balancing_rotation(r, f, np.zeros_like(r), np.array([[0.0], [0.0], [1.0]]))
+    q = (r - r.mean(axis=0)) @ expmap(w).T
+    assert np.abs(np.cross(q, f).sum(axis=0)).max() < 1e-10
+    assert abs(w[2]) < np.pi / 2 and w[0] == 0 and w[1] == 0  # the compressive balance, not the turned-around one

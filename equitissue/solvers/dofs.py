@@ -27,6 +27,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from ..errors import NoEquilibriumError
+from ..mechanics.geometry import expmap
 from .assembly import POSITION, ROTATION
 
 __all__ = ["SoftRotation", "free_unknowns", "gauge_motions", "is_planar", "rigid_modes", "rotation_stiffness",
@@ -347,6 +348,55 @@ def rotation_stiffness(positions: np.ndarray, forces: np.ndarray, axes: np.ndarr
     C = np.einsum("ni,nj->ij", r, forces)
     S = np.trace(C) * np.eye(3) - 0.5 * (C + C.T)
     return axes.T @ S @ axes
+
+
+def balancing_rotation(positions: np.ndarray, forces: np.ndarray, torques: np.ndarray, axes: np.ndarray,
+                       max_iter: int = 50) -> np.ndarray | None:
+    """The rigid rotation nearest to the identity under which dead loads balance in moment.
+
+    A free body without internal stress carries dead forces ``F_i`` at
+    ``r_i`` and torques ``M_i``; turned rigidly by ``Q = exp([w]x)`` about
+    its centroid ``c`` their moment about ``axes`` is
+    ``axes^T (sum (Q (r_i - c)) x F_i + sum M_i)``. Newton on the
+    ``k`` rotation amounts (exact Jacobian, steps of at most 0.5 rad) from
+    ``w = 0`` finds the balancing rotation next to the start: under
+    compression the unstable one (the equilibrium connected to the start),
+    not the turned-around one a descent on ``Pi`` would reach.
+
+    Parameters
+    ----------
+    positions : ndarray (m, 3)
+        The body's particle positions.
+    forces, torques : ndarray (m, 3)
+        Dead forces and torques on them (``F0``, ``F0 d0``).
+    axes : ndarray (3, k)
+        Orthonormal axes of the rotations that are free.
+    max_iter : int, default 50
+        Most Newton steps.
+
+    Returns
+    -------
+    ndarray (3,) or None
+        The rotation vector ``w`` (rad, lab frame), or None if Newton did
+        not balance the moment.
+    """
+    r = positions - positions.mean(axis=0)
+    total_torque = torques.sum(axis=0)
+    scale = max(float(np.abs(np.cross(r, forces)).sum() + np.abs(torques).sum()), 1e-300)
+    a = np.zeros(axes.shape[1])
+    for _ in range(max_iter):
+        q = r @ expmap(axes @ a).T
+        moment = axes.T @ (np.cross(q, forces).sum(axis=0) + total_torque)
+        if np.abs(moment).max() <= 1e-13 * scale:
+            return axes @ a
+        J = np.stack([axes.T @ np.cross(np.cross(e, q), forces).sum(axis=0) for e in axes.T], axis=1)
+        try:
+            da = -np.linalg.solve(J, moment)
+        except np.linalg.LinAlgError:
+            return None
+        norm = float(np.linalg.norm(da))
+        a += da * min(1.0, 0.5 / max(norm, 1e-300))
+    return None
 
 
 def _unloaded_rotations(V: np.ndarray, forces: np.ndarray, p: int) -> np.ndarray:

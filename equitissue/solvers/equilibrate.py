@@ -107,7 +107,10 @@ def equilibrate(
         default 5) steps did not get there.
     **options
         Newton: ``planar`` (None = detect, False = force the 6N solve),
-        ``hessian`` ("exact" or "projected"), ``max_rotation`` (rad per
+        ``hessian`` ("exact" or "projected"), ``globalization``
+        ("trust-region", the default: where the Hessian is indefinite a
+        Steihaug-CG trust-region step on it, :mod:`equitissue.solvers.trust`;
+        "line-search": PSD-projected / damped steps), ``max_rotation`` (rad per
         step), ``max_link_change`` (largest relative change of any link
         vector per step, default 0.5, so no link collapses in one step),
         ``max_time`` (wall-clock s), ``workspace`` (a :class:`Workspace` that keeps

@@ -16,7 +16,9 @@ updated by the exponential map ``R <- exp([theta]x) R``. One iteration
 3. try a chord step on the kept factorisation (:mod:`.chord`);
 4. otherwise a Newton step: the exact sparse Hessian, a descent direction
    down the fallback ladder (:mod:`.direction`), step limits, a line search
-   on ``Pi`` (:mod:`.linesearch`);
+   on ``Pi`` (:mod:`.linesearch`); where the Hessian is indefinite, a
+   trust-region step on it instead (:mod:`.trust`), which follows negative
+   curvature;
 5. classify a failure (line search, linear solve, floating-point floor).
 
 The result is built by :func:`~.result.equilibrium`, the same way as RK4's.
@@ -192,6 +194,8 @@ class Newton:
             Converged or not, with its reason, residual and history.
         """
         self.terms = self.kernels(order=1)
+        if self.saddles and self.balance_rotations():
+            self.terms = self.kernels(order=1)
         reason, message, it = Reason.DIVERGED_MAX_ITER, "", 0
         for it in range(self.options.max_iter + 1):
             G = self.prob.gradient(self.terms.g)
@@ -222,6 +226,30 @@ class Newton:
                      self.prob.potential(float(self.terms.energy.sum())), self.history[-1])
 
     # ----------------------------------------------------------------- steps
+    def balance_rotations(self) -> bool:
+        """Turn each stress-free body under dead compression to moment balance; True if any turned.
+
+        Where the loads' rotation stiffness ``S`` of a soft rotation
+        (:meth:`Problem.soft_groups`) is not positive definite, the
+        equilibrium next to the start is a saddle whose rigid rotation the
+        linear Newton step cannot find (the Hessian has no internal stiffness
+        along it yet); the body is turned rigidly to the nearest orientation
+        where the loads balance in moment (:func:`~.dofs.balancing_rotation`),
+        which leaves it stress free, and Newton starts from there.
+        """
+        prob, turned = self.prob, False
+        for group, S in prob.soft_groups(prob.gradient(self.terms.g)):
+            if np.linalg.eigvalsh(S).min() > 0:
+                continue  # tension: the soft-rotation step finds the rotation
+            m = group.members
+            w = dofs.balancing_rotation(self.work.positions[m], self.loads.forces[m], self.loads.torques[m],
+                                        group.axes)
+            if w is not None and np.any(w != 0):
+                prob.turn(m, w)
+                turned = True
+        self.record.stats["balancing_turns"] += turned
+        return turned
+
     def reduced_gradient(self, G: np.ndarray):
         """The gradient on the solved unknowns: ``(g_true, g, soft, clamp)``.
 

@@ -28,7 +28,7 @@ __all__ = ["NewtonOptions", "Point", "Problem", "Record"]
 
 _COUNTERS = ("factorizations", "failed_factorizations", "projected_steps", "damped_steps", "line_search_trials",
              "soft_rotation_clamps", "limited_steps", "chord_steps", "chord_rejections", "indefinite_steps",
-             "indefinite_factorizations", "trust_steps", "trust_rejections", "trust_cg_iterations")
+             "indefinite_factorizations", "trust_steps", "trust_rejections", "trust_cg_iterations", "balancing_turns")
 
 
 @dataclass
@@ -223,6 +223,22 @@ class Problem:
         the free unknowns of the component, its rigid rotation modes there
         (rows x k) and the load stiffness S (k x k) of those rotations.
         """
+        out = []
+        for group, load in self.soft_groups(G):
+            r = self.tissue.positions[group.members]
+            clamp = self.layout.index[group.dofs]
+            V = dofs.rigid_modes(r, self.planar)[:, :, self.p:]  # (m, b, 3), planar (m, b, 1)
+            V = V if self.planar else V @ group.axes
+            rows = self.layout.index[(group.members[:, None] * self.b + np.arange(self.b)).ravel()]
+            V = V.reshape(len(rows), -1)
+            on = rows >= 0
+            out.append((clamp[clamp >= 0], rows[on], V[on], load))
+        return out
+
+    def soft_groups(self, G: np.ndarray) -> list:
+        """The soft rotations (:class:`~.dofs.SoftRotation`) whose internal
+        stresses are still far from carrying the loads, each with the loads'
+        rotation stiffness ``S`` (k, k): ``[(group, S), ...]``."""
         if not self.soft:
             return []
         g3 = np.zeros((len(G), 3))  # internal part of the gradient G of Pi
@@ -236,16 +252,22 @@ class Problem:
                 continue  # internal stresses are already carrying the loads
             r = self.tissue.positions[group.members]
             internal = dofs.rotation_stiffness(r, g3[group.members], group.axes)
-            load = dofs.rotation_stiffness(r, self.loads.forces[group.members], group.axes)
+            load = dofs.rotation_stiffness(r, f_ext, group.axes)
             if np.linalg.norm(internal) < 0.1 * np.linalg.norm(load):
-                clamp = self.layout.index[group.dofs]
-                V = dofs.rigid_modes(r, self.planar)[:, :, self.p:]  # (m, b, 3), planar (m, b, 1)
-                V = V if self.planar else V @ group.axes
-                rows = self.layout.index[(group.members[:, None] * self.b + np.arange(self.b)).ravel()]
-                V = V.reshape(len(rows), -1)
-                on = rows >= 0
-                out.append((clamp[clamp >= 0], rows[on], V[on], load))
+                out.append((group, load))
         return out
+
+    def turn(self, members: np.ndarray, rotation: np.ndarray) -> None:
+        """Turn particles ``members`` rigidly by the rotation vector ``rotation`` (3,) about their centroid."""
+        Q = expmap(rotation)
+        r = self.tissue.positions[members]
+        c = r.mean(axis=0)
+        positions = self.tissue.positions.copy()
+        positions[members] = c + (r - c) @ Q.T
+        orientations = self.tissue.orientations.copy()
+        orientations[members] = Q @ orientations[members]
+        self.tissue.positions, self.tissue.orientations = positions, orientations
+        self._floor = None
 
     def residual(self, G: np.ndarray) -> float:
         """Max over particles of |F_i| and |M_i| after constraints."""
