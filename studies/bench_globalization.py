@@ -12,8 +12,9 @@ Steihaug-CG on the exact Hessian), alternately, ``--repeat`` times, each
 with a fresh workspace and the library defaults otherwise (tol 1e-10, load
 stepping only if the direct solve fails). After each solve one CHOLMOD
 numeric refactorisation of the final state's matrix is timed (best of 3);
-the cost is reported as wall time over that refactorisation
-(refactorisation-equivalents), min / median / max over the repeats, with
+the cost is reported as wall time over the median of those refactorisations
+(both methods, one unit per case: refactorisation-equivalents), min /
+median / max over the repeats, with
 iterations, numeric factorisations, whether it converged and whether the
 result is stable, and the load average before and after.
 
@@ -71,12 +72,12 @@ def refactorisation(tissue, loads, planar: bool) -> float:
 
 
 def solve(sheet, loads, method: str) -> dict:
-    """One timed solve and its cost in refactorisation-equivalents."""
+    """One timed solve, and one refactorisation timed at its final state."""
     t0 = time.perf_counter()
     r = et.equilibrate(sheet, loads, globalization=method, workspace=et.Workspace())
     wall = time.perf_counter() - t0
     refactor = refactorisation(r.tissue, loads, r.planar)
-    return dict(wall_s=wall, refactor_s=refactor, equivalents=wall / refactor, iterations=r.iterations,
+    return dict(wall_s=wall, refactor_s=refactor, iterations=r.iterations,
                 factorizations=r.stats["factorizations"] + r.stats["failed_factorizations"],
                 load_steps=r.stats.get("load_steps", 0), converged=r.converged, stable=r.stable)
 
@@ -89,14 +90,16 @@ def measure(case: dict, repeat: int) -> list[dict]:
     for _ in range(repeat):
         for m in METHODS:
             runs[m].append(solve(sheet, loads, m))
+    # one unit for both methods: the median of every refactorisation timed for this case
+    unit = float(np.median([x["refactor_s"] for m in METHODS for x in runs[m]]))
     rows = []
     for m in METHODS:
-        eq = np.array([x["equivalents"] for x in runs[m]])
+        eq = np.array([x["wall_s"] for x in runs[m]]) / unit
         wall = np.array([x["wall_s"] for x in runs[m]])
         last = runs[m][-1]
         rows.append(dict(case, method=m, equivalents_min=eq.min(), equivalents_median=np.median(eq),
                          equivalents_max=eq.max(), wall_median_s=np.median(wall),
-                         refactor_median_ms=1e3 * np.median([x["refactor_s"] for x in runs[m]]),
+                         refactor_median_ms=1e3 * unit,
                          iterations=last["iterations"], factorizations=last["factorizations"],
                          load_steps=last["load_steps"],
                          converged=all(x["converged"] for x in runs[m]),
