@@ -104,7 +104,12 @@ def equilibrate(
         ``stable=True`` it steps off a saddle along its unstable mode (both
         signs, the lower ``Pi`` kept), re-solves descending on ``Pi`` and
         repeats until the result is stable or ``max_escapes`` (option,
-        default 5) steps did not get there.
+        default 5) steps did not get there. The descent uses PSD-projected
+        steps with a line search (``globalization="line-search"``, unless
+        given): like the paper's relaxation it leaves a saddle only as fast
+        as the gradient pushes, where trust-region steps jump along negative
+        curvature and may settle in another of several minima (measured on
+        a wrinkling sheet, ``studies/RESULTS.md``).
     **options
         Newton: ``planar`` (None = detect, False = force the 6N solve),
         ``hessian`` ("exact" or "projected"), ``globalization``
@@ -152,8 +157,9 @@ def equilibrate(
         escapes = options.pop("max_escapes", 5)
         if method == "newton" and (stability or stable):
             options.setdefault("workspace", Workspace())
-        if method == "newton" and stable:
+        if method == "newton" and stable:  # descend the way relaxation does (see the docstring)
             options["follow_saddles"] = False
+            options.setdefault("globalization", "line-search")
         result = _solve(tissue, loads, *args, {**options, "gauge": gauge})
         if result.converged and (stability or stable):
             _assess(result, loads, options.get("workspace"))
