@@ -4,7 +4,10 @@ From the saddle Newton returns by default, RK4 (eqs relaxF, relaxM) is started
 with a random perturbation of 1e-6 cell sizes and run until it settles; it must
 reach the minimum that ``equilibrate(..., stable=True)`` returns (energy to 1e-8
 relative; positions after the gauge, up to the z-mirror image, which is an exact
-symmetry of a flat sheet). Slow: RK4 takes 1e4-1e5 steps to leave the saddle and settle.
+symmetry of a flat sheet). Measured: energies equal to 2e-13 (wrinkling) and 8e-12
+(buckling), positions to 3e-5 and 5e-6. Slow: RK4 takes 5e4-1.5e5 steps to leave the
+saddle and settle. (A trust-region descent, ``globalization="trust-region"``, settles the
+wrinkling sheet in another, lower minimum: 1.3e-6 lower in energy, 0.77 cell sizes away.)
 """
 
 from __future__ import annotations
@@ -17,7 +20,7 @@ import equitissue as et
 
 def _scene(name: str):
     if name == "wrinkling":  # stretched soft sheet, k1/k3 = 1e-3: a saddle in 3D (studies/RESULTS.md)
-        t = et.random_sheet(100, seed=0, k1=1e-3, k2=1e-3)
+        t = et.random_sheet(50, seed=1, k1=1e-3, k2=1e-3)  # 3 unstable modes, the lowest -0.11
         return t, et.scenes.uniaxial(t, force=2.4 * et.force_unit(t))
     t = et.random_sheet(100, seed=1, k1=0.01, k2=0.01)  # held ends, beyond the buckling strain
     return t, et.scenes.stretch(t, -0.02)

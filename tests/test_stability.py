@@ -157,3 +157,14 @@ def test_balancing_rotation_zeroes_the_moment_nearest_to_the_start():
     q = (r - r.mean(axis=0)) @ expmap(w).T
     assert np.abs(np.cross(q, f).sum(axis=0)).max() < 1e-10
     assert abs(w[2]) < np.pi / 2 and w[0] == 0 and w[1] == 0  # the compressive balance, not the turned-around one
+
+
+def test_superlu_does_not_report_a_saddle_as_stable():
+    # an LU succeeds on indefinite matrices: it must not count as a proof of a minimum
+    t = et.random_sheet(150, seed=1, k1=0.01, k2=0.01)
+    loads = et.scenes.stretch(t, -0.02)
+    lu = et.equilibrate(t, loads, planar=False, linear_solver="superlu")
+    chol = et.equilibrate(t, loads, planar=False)
+    assert lu.converged and chol.converged
+    assert chol.stable is False and lu.stable is False
+    assert lu.stability.method == "dense" and lu.stability.negative_modes == chol.stability.negative_modes

@@ -6,7 +6,9 @@ what the Newton solver uses:
 
 ``name``, ``triangle`` (``"lower"`` or ``"full"``: which part of the
 symmetric matrix it reads), ``direct`` (a factorisation that chord steps
-may reuse), ``analyses`` (symbolic analyses so far);
+may reuse), ``definite`` (``factor`` succeeds only on positive definite
+matrices, as a Cholesky does: its success proves a minimum to the stability
+report; an LU's does not), ``analyses`` (symbolic analyses so far);
 ``factor(K, shift=0.0, pattern=None)``
     Prepare to solve with ``K + shift I`` (numeric factorisation or AMG
     set-up; ``pattern`` identifies the sparsity pattern, so that symbolic
@@ -85,6 +87,7 @@ class LinearSolver(Protocol):
     name: str
     triangle: str
     direct: bool
+    definite: bool  # factor() succeeds only on positive definite matrices (a Cholesky: proves a minimum)
     analyses: int
 
     def factor(self, K: sp.csc_matrix, shift: float = 0.0, pattern: object = None) -> None:
@@ -131,6 +134,7 @@ class Cholmod:
     name = "cholmod"
     triangle = "lower"
     direct = True
+    definite = True
 
     def __init__(self) -> None:
         if _cholmod is None:
@@ -227,6 +231,7 @@ class SuperLU:
     name = "superlu"
     triangle = "full"
     direct = True
+    definite = False  # an LU also factorises indefinite matrices
 
     def __init__(self) -> None:
         self._lu = None
@@ -327,6 +332,7 @@ class AMG:
     name = "amg"
     triangle = "full"
     direct = False
+    definite = False
 
     def __init__(self, max_iter: int = 1000, rebuild_iterations: int = 60) -> None:
         self.max_iter = max_iter

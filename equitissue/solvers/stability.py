@@ -199,11 +199,11 @@ def _zero_mode_basis(tissue, loads, planar: bool, layout) -> np.ndarray:
 def _assess(K, unpinned: _Unpinned, solver, ws, record, rot, n_zero: int) -> Stability:
     """Cholesky first, then inertia by LDL', dense eigenvalues or Lanczos."""
     layout = unpinned.layout
-    if getattr(solver, "direct", False):
+    if getattr(solver, "definite", False):  # only a Cholesky's success proves positive definiteness
         try:
             solver.factor(K, 0.0, pattern=layout)
             ws.memory.record(layout, record[0], record[1], K, 0.0)
-            return Stability(True, 0, n_zero, "cholesky" if layout.triangle == "lower" else "lu", rot,
+            return Stability(True, 0, n_zero, "cholesky", rot,
                              "stable: the stiffness matrix is positive definite",
                              _lowest_positive(unpinned, solver.solve))
         except FactorizationError:
