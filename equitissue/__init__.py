@@ -32,10 +32,12 @@ from .plasticity import Observers, Plasticity, PlasticityError, PlasticityParams
 from .scenes import force_unit
 from .solvers import (
     Equilibrium,
+    Path,
     Reason,
     Stability,
     Workspace,
     check_stability,
+    continuation,
     equilibrate,
     linsolve,
     remove_rigid_motion,
@@ -57,6 +59,7 @@ __all__ = [
     "Loads",
     "NoEquilibriumError",
     "Observers",
+    "Path",
     "PlasticRun",
     "Plasticity",
     "PlasticityError",
@@ -70,6 +73,7 @@ __all__ = [
     "calibrate",
     "check_stability",
     "checkpoint",
+    "continuation",
     "energy",
     "equilibrate",
     "force_unit",

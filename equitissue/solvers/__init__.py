@@ -9,12 +9,14 @@ point, :mod:`.gauge` removes arbitrary rigid motion, :mod:`.stability` says
 whether a result is a minimum. See ``docs/design.md``.
 """
 
+from .continuation import continuation
 from .equilibrate import equilibrate
 from .gauge import remove_rigid_motion
+from .path import Path
 from .result import Equilibrium, Reason
 from .stability import Stability, check_stability
 from .stiffness import stiffness_matrix
 from .workspace import Workspace
 
-__all__ = ["Equilibrium", "Reason", "Stability", "Workspace", "check_stability", "equilibrate",
+__all__ = ["Equilibrium", "Path", "Reason", "Stability", "Workspace", "check_stability", "continuation", "equilibrate",
            "remove_rigid_motion", "stiffness_matrix"]

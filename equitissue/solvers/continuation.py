@@ -1,0 +1,726 @@
+"""Pseudo-arclength continuation of equilibria: ``grad Pi(x; s) = 0`` along a load parameter ``s``.
+
+An equilibrium path is the curve of states ``x`` (translations and
+infinitesimal rotations per particle, ``docs/design.md`` section 1) and
+parameter values ``s`` (a force factor, a prescribed strain, ...) with
+``G(x, s) = grad Pi(x; s) = 0``, ``Pi`` of ``docs/design.md`` under the loads
+``loads_at(s)``. Newton (:func:`equitissue.equilibrate`) finds one point;
+this module follows the curve through limit points (``s`` turns back:
+snap-through) and bifurcations (another branch crosses: buckling), keeping
+track of stability on the way (Keller's pseudo-arclength method):
+
+* **Predictor.** From a converged point, a step ``sigma`` along the unit
+  tangent ``t = (z, 1) / |(z, 1)|`` with ``K z = -dG/ds``, oriented to
+  continue the previous tangent. The metric is ``|(dx, ds)|^2 = w |dx|^2 +
+  ds^2``; ``w`` makes the start's tangent 45 degrees (``w = 1 / |z_0|^2``).
+* **Corrector.** Newton on the bordered system ``[[K, G_s], [c_x^T, c_s]]
+  (dx, ds) = -(G, N)`` with the arclength row ``N = c . (x - x_i, s - s_i) -
+  sigma`` (``c = (w t_x, t_s)``), solved by block elimination: one sparse
+  factorisation of ``K`` per iteration (the library's linear-solver layer,
+  :mod:`.linsolve`: CHOLMOD's Cholesky where ``K`` is positive definite,
+  its LDL' where not), two solves, ``K a = G`` and ``K b = G_s``, then
+  ``ds = (c_x . a - N) / (c_s - c_x . b)``, ``dx = -a - b ds``. ``G_s =
+  dG/ds`` is the load change (dead loads, anchors) and, where ``s`` moves
+  prescribed coordinates (displacement control), a central finite difference
+  of the gradient in ``s``. Rigid zero modes are pinned as the Newton solver
+  pins them (:func:`.dofs.zero_mode_pins`); a clamped or displacement-
+  controlled scene has none. Orientations move by the exponential map.
+* **Step size** adapts to the corrector's iterations; a point whose corrector
+  did not reach ``tol`` is never recorded (the step is halved and retried).
+* **Stability** at every point: the inertia of the factorisation of ``K``
+  there (Sylvester's law: the negative pivots of LDL' are its negative
+  eigenvalues; a successful Cholesky proves none). A change of the count
+  between two points is a critical point (``det K`` changes sign); it is
+  located by bisection in arclength and classified as a limit point when
+  ``t_s`` changes sign there, a bifurcation otherwise.
+
+The result is a :class:`~.path.Path`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import ConvergenceError
+from ..io.progress import progress as progress_bar
+from ..loads import Loads
+from ..mechanics.geometry import expmap
+from ..mechanics.law import optional_terms_needed
+from ..mechanics.terms import link_terms
+from . import dofs
+from .assembly import POSITION, ROTATION
+from .linsolve import FactorizationError
+from .workspace import Workspace
+
+__all__ = ["continuation"]
+
+#: Largest system whose inertia is counted by dense eigenvalues when the backend cannot count it.
+DENSE_INERTIA_LIMIT = 3000
+#: Corrector iterations the step-size rule aims at.
+TARGET_ITERATIONS = 3
+
+
+@dataclass
+class Options:
+    """Numerical options of one continuation (see :func:`continuation`)."""
+
+    tol: float
+    max_corrector: int
+    min_step: float
+    max_step: float
+    locate_tol: float
+    max_points: int
+    stable_only: bool
+
+
+@dataclass
+class PointData:
+    """A converged point of the path: state, parameter, tangent and stability there.
+
+    Attributes
+    ----------
+    positions : ndarray (N, 3)
+        Positions (cell sizes), prescribed coordinates at their targets for ``s``.
+    orientations : ndarray (N, 3, 3)
+        Rotation matrices, body to lab.
+    s : float
+        The parameter.
+    tangent : ndarray (n + 1,)
+        Unit tangent ``(t_x, t_s)`` in the path metric, oriented along the path.
+    negative_modes : int or None
+        Negative eigenvalues of ``K`` (None: the backend could not count them).
+    residual : float
+        Max over particles of ``|F_i|``, ``|M_i|`` (``F0``).
+    iterations : int
+        Corrector iterations it took.
+    factorizations : int
+        Factorisations it took (corrector and the one at the point).
+    """
+
+    positions: np.ndarray
+    orientations: np.ndarray
+    s: float
+    tangent: np.ndarray
+    negative_modes: int | None
+    residual: float
+    iterations: int = 0
+    factorizations: int = 0
+
+
+class System:
+    """The equilibrium equations ``G(x, s) = 0`` of one scene, on a fixed set of unknowns.
+
+    Parameters
+    ----------
+    tissue : Tissue
+        The scene's tissue (topology, stiffnesses; its state is not used).
+    loads_at : callable
+        ``loads_at(s) -> Loads``; every value must constrain the same unknowns.
+    planar : bool
+        Planar unknowns ``(x, y, theta_z)`` or six per particle.
+    linear_solver : str
+        A direct backend of :mod:`.linsolve` (or ``"auto"``).
+    workspace : Workspace
+        Kept layout, solver and symbolic analysis.
+    reference : Loads
+        Loads that decide the zero-mode pins (the loaded end of the path).
+    span : float
+        ``|stop - start|``: sets the finite-difference step in ``s``.
+    """
+
+    def __init__(self, tissue, loads_at: Callable[[float], Loads], planar: bool, linear_solver: str,
+                 workspace: Workspace, reference: Loads, span: float) -> None:
+        self.tissue, self.loads_at, self.planar = tissue.copy(), loads_at, planar
+        self.b = 3 if planar else 6
+        self.pos, self.rot = POSITION[self.b], ROTATION[self.b]
+        self.p = len(self.pos)
+        self.twist = (not planar) and optional_terms_needed(tissue)
+        self.free = dofs.free_unknowns(reference, tissue.n_particles, planar)
+        pins, _ = dofs.zero_mode_pins(tissue, reference, planar, self.free)
+        self.layout, self.solver = workspace.prepare(tissue, planar, self.free, linear_solver)
+        if not getattr(self.solver, "direct", False):
+            raise ValueError(f"continuation needs a direct linear solver (cholmod or superlu), not "
+                             f"{self.solver.name!r}: the inertia along the path comes from its factorisation")
+        self.clamp = self.layout.index[np.flatnonzero(pins.ravel())]
+        self.n = self.layout.n_free
+        self.h = 1e-6 * span
+        self.factorizations = 0
+        self._cache: dict[float, Loads] = {}
+        self._definite = True
+
+    # ----------------------------------------------------------------- loads
+    def loads(self, s: float) -> Loads:
+        """``loads_at(s)``, checked once per value (the last few kept)."""
+        s = float(s)
+        if s not in self._cache:
+            loads = self.loads_at(s)
+            if not isinstance(loads, Loads):
+                raise TypeError(f"loads_at({s!r}) returned {type(loads).__name__}, not Loads")
+            loads.check(self.tissue)
+            if not np.array_equal(dofs.free_unknowns(loads, self.tissue.n_particles, self.planar), self.free):
+                raise ValueError(f"loads_at({s!r}) constrains other unknowns than loads_at at the path's end: "
+                                 "the parameter may change loads and targets, not which coordinates are held")
+            if len(self._cache) > 8:
+                self._cache.pop(next(iter(self._cache)))
+            self._cache[s] = loads
+        return self._cache[s]
+
+    def place(self, positions: np.ndarray, s: float) -> np.ndarray:
+        """``positions`` with the coordinates prescribed by ``loads_at(s)`` at their targets."""
+        loads = self.loads(s)
+        return loads.prescribed(positions) if loads.has_targets else positions
+
+    # -------------------------------------------------------------- gradient
+    def _load_part(self, positions: np.ndarray, loads: Loads) -> np.ndarray:
+        """The loads' part of the gradient of ``Pi`` (N, b): ``-F_ext``, ``-M_ext``, anchors (eq ``fix1``)."""
+        G = np.zeros((len(positions), self.b))
+        G[:, : self.p] = -loads.forces[:, self.pos]
+        G[:, self.p :] = -loads.torques[:, self.rot]
+        if loads.has_anchors:
+            G[:, : self.p] += loads.anchor_stiffness[:, None] * (positions - loads.anchor_points)[:, self.pos]
+        return G
+
+    def terms(self, positions: np.ndarray, orientations: np.ndarray, order: int):
+        """Link terms (:func:`link_terms`) at a state."""
+        self.tissue.positions, self.tissue.orientations = positions, orientations
+        return link_terms(self.tissue, planar=self.planar, twist=self.twist, order=order)
+
+    def gradient_blocks(self, positions, orientations, s: float, terms=None) -> np.ndarray:
+        """``grad Pi`` per particle block (N, b) at a state and parameter."""
+        terms = self.terms(positions, orientations, 1) if terms is None else terms
+        return self.layout.gradient(terms.g) + self._load_part(positions, self.loads(s))
+
+    def residual(self, G: np.ndarray) -> float:
+        """Max over particles of ``|F_i|`` and ``|M_i|`` on the free unknowns (pins included)."""
+        Gm = G * self.free
+        f = np.sqrt((Gm[:, : self.p] ** 2).sum(axis=1)).max(initial=0.0)
+        m = np.sqrt((Gm[:, self.p :] ** 2).sum(axis=1)).max(initial=0.0)
+        return float(max(f, m))
+
+    def reduced(self, G: np.ndarray) -> np.ndarray:
+        """The free part of ``G`` as a vector, pinned zero-mode unknowns zeroed."""
+        g = self.layout.restrict(G)
+        g[self.clamp] = 0.0
+        return g
+
+    def g_s(self, positions, orientations, s: float) -> np.ndarray:
+        """``dG/ds`` on the free unknowns (pins zeroed): load change, plus a central
+        finite difference of the internal gradient where ``s`` moves prescribed coordinates."""
+        lo, hi = self.loads(s - self.h), self.loads(s + self.h)
+        moved = lo.has_targets and not np.array_equal(lo.targets, hi.targets, equal_nan=True)
+        if moved:
+            Ghi = self.gradient_blocks(self.place(positions, s + self.h), orientations, s + self.h)
+            Glo = self.gradient_blocks(self.place(positions, s - self.h), orientations, s - self.h)
+        else:
+            Ghi, Glo = self._load_part(positions, hi), self._load_part(positions, lo)
+        return self.reduced((Ghi - Glo) / (2.0 * self.h))
+
+    # ---------------------------------------------------------------- matrix
+    def factorise(self, positions, orientations, s: float):
+        """Factorise ``K`` at a state; ``(solve, negative_modes)``.
+
+        Cholesky first (success proves ``K`` positive definite), CHOLMOD's
+        LDL' (or the backend's indefinite factorisation) otherwise; the next
+        call starts with LDL' while ``K`` stays indefinite.
+
+        Raises
+        ------
+        FactorizationError
+            ``K`` is singular (a zero pivot).
+        """
+        terms = self.terms(positions, orientations, 2)
+        diag = None
+        loads = self.loads(s)
+        if loads.has_anchors:
+            diag = np.zeros(self.free.shape)
+            diag[:, : self.p] = loads.anchor_stiffness[:, None]
+        K = self.layout.matrix(terms.H, diag, self.clamp)
+        if self._definite:
+            self.factorizations += 1
+            try:
+                self.solver.factor(K, 0.0, pattern=self.layout)
+                return self.solver.solve, 0
+            except FactorizationError:
+                pass
+        self.factorizations += 1
+        solve, negative = self.solver.factor_indefinite(K, pattern=self.layout)
+        if negative is None and self.n <= DENSE_INERTIA_LIMIT:
+            negative = _dense_negative(K, self.layout.triangle)
+        self._definite = negative == 0
+        return solve, negative
+
+    # ----------------------------------------------------------------- state
+    def move(self, positions, orientations, dx: np.ndarray, s: float) -> tuple[np.ndarray, np.ndarray]:
+        """The state moved by the free-unknown increment ``dx`` (translations added, rotations by
+        the exponential map ``R <- exp([dtheta]x) R``), prescribed coordinates placed for ``s``."""
+        blocks = self.layout.expand(dx)
+        P = positions.copy()
+        P[:, self.pos] += blocks[:, : self.p]
+        theta = np.zeros_like(positions)
+        theta[:, self.rot] = blocks[:, self.p :]
+        return self.place(P, s), expmap(theta) @ orientations
+
+
+def _dense_negative(K, triangle: str) -> int:
+    """Negative eigenvalues of a small matrix (dense), for backends without inertia."""
+    A = K.toarray()
+    if triangle == "lower":
+        A = A + A.T - np.diag(np.diag(A))
+    w = np.linalg.eigvalsh(A)
+    return int((w < -1e-10 * max(np.abs(w).max(), 1.0)).sum())
+
+
+@dataclass
+class Border:
+    """The extra row of the bordered system: ``c_x . dx_total + c_s ds_total = sigma``."""
+
+    c_x: np.ndarray
+    c_s: float
+    sigma: float
+
+
+class Corrector:
+    """Newton on the bordered system from a predicted state (module docstring).
+
+    Parameters
+    ----------
+    system : System
+        The equations.
+    options : Options
+        Tolerance and iteration limit.
+    """
+
+    def __init__(self, system: System, options: Options) -> None:
+        self.system, self.options = system, options
+
+    def solve(self, base: PointData, dx0: np.ndarray, ds0: float, border: Border) -> PointData | None:
+        """Correct the prediction ``base + (dx0, ds0)`` onto ``G = 0`` and the border row.
+
+        Returns
+        -------
+        PointData or None
+            The converged point (its tangent not yet set), or None if the
+            corrector failed (diverged, singular, or not within ``max_corrector`` iterations).
+        """
+        sys = self.system
+        acc_x, acc_s = dx0.copy(), float(ds0)
+        s = base.s + acc_s
+        P, R = sys.move(base.positions, base.orientations, dx0, s)
+        last, spent = np.inf, sys.factorizations
+        for it in range(self.options.max_corrector + 1):
+            G = sys.gradient_blocks(P, R, s)
+            res = sys.residual(G)
+            N = float(border.c_x @ acc_x + border.c_s * acc_s - border.sigma)
+            if not np.isfinite(res) or (it > 1 and res > 1e3 * last):
+                return None
+            if res <= self.options.tol and abs(N) <= 1e-9 * max(abs(border.sigma), 1e-300):
+                return PointData(P, R, s, np.zeros(0), None, res, it, sys.factorizations - spent)
+            if it == self.options.max_corrector:
+                return None
+            last = res
+            try:
+                solve, _ = sys.factorise(P, R, s)
+            except FactorizationError:
+                return None
+            dx, ds = _bordered_step(solve, sys.reduced(G), sys.g_s(P, R, s), border, N)
+            if not (np.all(np.isfinite(dx)) and np.isfinite(ds)):
+                return None
+            acc_x += dx
+            acc_s += ds
+            s = base.s + acc_s
+            P, R = sys.move(P, R, dx, s)
+        return None
+
+
+def _bordered_step(solve, g: np.ndarray, gs: np.ndarray, border: Border, N: float) -> tuple[np.ndarray, float]:
+    """Block elimination of ``[[K, G_s], [c_x^T, c_s]] (dx, ds) = -(g, N)`` with one factorisation."""
+    ab = np.asarray(solve(np.column_stack([g, gs])))
+    a, b = ab[:, 0], ab[:, 1]
+    ds = (float(border.c_x @ a) - N) / (border.c_s - float(border.c_x @ b))
+    return -a - b * ds, ds
+
+
+class Tracer:
+    """Follows one branch: predictor, corrector, step size, critical points (module docstring).
+
+    Parameters
+    ----------
+    system : System
+        The equations.
+    options : Options
+        Numerical options.
+    weight : float
+        The metric's weight ``w`` of the state part.
+    stop : float
+        The parameter value to end at.
+    start : float
+        The parameter value the path started at.
+    """
+
+    def __init__(self, system: System, options: Options, weight: float, stop: float, start: float) -> None:
+        self.system, self.options, self.w = system, options, weight
+        self.stop, self.start = stop, start
+        self.direction = np.sign(stop - start)
+        self.corrector = Corrector(system, options)
+
+    # --------------------------------------------------------------- tangent
+    def finish(self, point: PointData, previous: np.ndarray) -> PointData:
+        """Factorise at a converged point: its inertia and its tangent, oriented along ``previous``."""
+        sys = self.system
+        spent = sys.factorizations
+        solve, negative = sys.factorise(point.positions, point.orientations, point.s)
+        z = -np.asarray(solve(sys.g_s(point.positions, point.orientations, point.s)))
+        t = np.concatenate([z, [1.0]]) / np.sqrt(self.w * z @ z + 1.0)
+        if self.inner(t, previous) < 0:
+            t = -t
+        point.tangent, point.negative_modes = t, negative
+        point.factorizations += sys.factorizations - spent
+        return point
+
+    def inner(self, a: np.ndarray, b: np.ndarray) -> float:
+        """The path metric ``w a_x . b_x + a_s b_s``."""
+        return float(self.w * a[:-1] @ b[:-1] + a[-1] * b[-1])
+
+    # -------------------------------------------------------------- one step
+    def step(self, point: PointData, sigma: float) -> PointData | None:
+        """A predictor-corrector step of arclength ``sigma`` from ``point`` (None: not converged)."""
+        t = point.tangent
+        border = Border(self.w * t[:-1], float(t[-1]), sigma)
+        new = self.corrector.solve(point, sigma * t[:-1], sigma * float(t[-1]), border)
+        return None if new is None else self.finish(new, t)
+
+    def land(self, point: PointData) -> PointData | None:
+        """The point at ``s = stop`` exactly, predicted along the tangent (None: not converged)."""
+        t = point.tangent
+        ds = self.stop - point.s
+        border = Border(np.zeros(len(t) - 1), 1.0, ds)
+        new = self.corrector.solve(point, ds / t[-1] * t[:-1], ds, border)
+        return None if new is None else self.finish(new, t)
+
+    def overshoots(self, point: PointData, sigma: float) -> bool:
+        """Would the predictor pass ``stop``?"""
+        return self.direction * (point.s + sigma * point.tangent[-1] - self.stop) > 0
+
+    # ------------------------------------------------------------- locating
+    def locate(self, point: PointData, sigma: float) -> PointData | None:
+        """Bisect in arclength between ``point`` (0) and its successor (``sigma``) for the change of inertia.
+
+        Returns the converged point nearest past the change (None if no bisection point converged).
+        """
+        lo, hi, best = 0.0, sigma, None
+        while hi - lo > self.options.locate_tol * sigma:
+            mid = 0.5 * (lo + hi)
+            trial = self.step(point, mid)
+            if trial is None or trial.negative_modes is None:
+                break
+            if trial.negative_modes == point.negative_modes:
+                lo = mid
+            else:
+                hi, best = mid, trial
+        return best
+
+    def kind(self, before: PointData, after: PointData) -> str:
+        """``"limit"`` if ``s`` turns back between the points (``t_s`` changes sign), else ``"bifurcation"``."""
+        return "limit" if before.tangent[-1] * after.tangent[-1] < 0 else "bifurcation"
+
+    # ----------------------------------------------------------------- trace
+    def trace(self, first: PointData, sigma: float, progress=None) -> tuple[list, list, str]:
+        """Follow the branch from ``first``; ``(points, critical, message)``.
+
+        ``critical`` lists ``(index, kind)`` of the located critical points in ``points``.
+        """
+        points, critical = [first], []
+        message = f"max_points={self.options.max_points} reached"
+        with progress_bar(self.options.max_points, "continuation", quiet=progress is False) as bar:
+            bar.update(1)
+            while len(points) < self.options.max_points:
+                point = points[-1]
+                landing = self.overshoots(point, sigma)
+                new = self.land(point) if landing else self.step(point, sigma)
+                if new is None:
+                    sigma *= 0.5
+                    if sigma < self.options.min_step:
+                        message = f"step size fell below min_step at s = {point.s:.6g} (corrector failed)"
+                        break
+                    continue
+                used = (self.stop - point.s) / point.tangent[-1] if landing else sigma
+                self.record(points, critical, new, used)
+                bar.update(1)
+                bar.set_postfix_str(f"s={new.s:.4g}")
+                if landing:
+                    message = "reached stop"
+                    break
+                if self.options.stable_only and new.negative_modes:
+                    message = f"lost stability at s = {new.s:.6g} (stable_only)"
+                    break
+                if self.direction * (self.start - new.s) > abs(self.stop - self.start):
+                    message = f"turned back beyond start by more than |stop - start| (s = {new.s:.6g})"
+                    break
+                sigma = self.adapt(sigma, new.iterations)
+        return points, critical, message
+
+    def record(self, points: list, critical: list, new: PointData, sigma: float) -> None:
+        """Append ``new``; first insert the located critical point if the inertia changed."""
+        point = points[-1]
+        changed = (new.negative_modes is not None and point.negative_modes is not None
+                   and new.negative_modes != point.negative_modes)
+        if changed:
+            spent = self.system.factorizations
+            found = self.locate(point, sigma)
+            if found is not None:
+                found.factorizations = self.system.factorizations - spent
+            kind = self.kind(point, new)
+            if found is not None:
+                points.append(found)
+            critical.append((len(points) - (0 if found is None else 1), kind))
+        points.append(new)
+
+    def adapt(self, sigma: float, iterations: int) -> float:
+        """The next step: longer after easy corrections, shorter after hard ones."""
+        factor = {0: 2.0, 1: 2.0, 2: 1.5, 3: 1.0, 4: 0.7}.get(iterations, 0.5)
+        return float(np.clip(sigma * factor, self.options.min_step, self.options.max_step))
+
+
+# ----------------------------------------------------------------------- entry
+def continuation(tissue, loads_at: Callable[[float], Loads], start: float, stop: float, *,
+                 step: float | None = None, max_points: int = 500, stable_only: bool = False,
+                 workspace: Workspace | None = None, progress: bool | None = None,
+                 measure: Callable | None = None, tol: float = 1e-10, planar: bool | None = False,
+                 linear_solver: str = "auto", max_corrector: int = 8, locate_tol: float = 1e-4):
+    """Follow the equilibria of ``tissue`` under ``loads_at(s)`` from ``s = start`` towards ``stop``.
+
+    Pseudo-arclength continuation of ``grad Pi(x; s) = 0`` (``Pi`` of
+    ``docs/design.md``; equilibrium as in the paper's section "Mechanical
+    equilibrium", eqs ``relaxF``, ``relaxM``) with a tangent predictor, a
+    Newton corrector on the bordered system (one factorisation of the
+    stiffness matrix per iteration) and adaptive steps; the stability of
+    every point from the inertia of its factorisation; limit points and
+    bifurcations located by bisection (module docstring).
+
+    Parameters
+    ----------
+    tissue : Tissue
+        The start (not modified); the path's first point is its equilibrium
+        under ``loads_at(start)`` (:func:`equitissue.equilibrate`, next to it).
+    loads_at : callable
+        ``loads_at(s) -> Loads``: the loads at parameter ``s`` (forces times
+        ``s``, ``scenes.stretch(tissue, -s)``, ...). Every value must hold the
+        same coordinates (the parameter moves loads and targets, not constraints).
+    start, stop : float
+        Parameter range; the path ends at ``stop`` exactly when it gets there.
+    step : float, optional
+        First parameter increment (same sign as ``stop - start`` or its magnitude);
+        default ``(stop - start) / 25``. Arclength steps then adapt between
+        ``step / 1000`` and ``4 step`` (in the path metric).
+    max_points : int, default 500
+        Most points recorded (located critical points included).
+    stable_only : bool, default False
+        Stop at the first unstable point (after locating where stability was lost).
+    workspace : Workspace, optional
+        Layout, solver and symbolic analysis kept between calls.
+    progress : bool, optional
+        False: no progress bar; None/True: a bar on a terminal (:mod:`equitissue.io.progress`).
+    measure : callable, optional
+        ``measure(tissue) -> float`` per point; default the mean displacement
+        of the loaded particles along their load (:func:`~.path.default_measure`).
+    tol : float, default 1e-10
+        Corrector tolerance: max over particles of ``|F_i|``, ``|M_i|`` (``F0``).
+    planar : bool or None, default False
+        Unknowns: six per particle (False: out-of-plane buckling is seen),
+        planar ``(x, y, theta_z)`` (True) or detected (None).
+    linear_solver : str, default "auto"
+        A direct backend (``"cholmod"``, ``"superlu"``); AMG cannot count the inertia.
+    max_corrector : int, default 8
+        Most corrector iterations per point.
+    locate_tol : float, default 1e-4
+        Bisection stops when the bracket is below this fraction of the step.
+
+    Returns
+    -------
+    Path
+        ``parameter``, ``measure``, ``stable``, ``negative_modes``,
+        ``limit_points``, ``bifurcations``, lazy ``states``, ``branch(i)``;
+        see :class:`~.path.Path`.
+
+    Raises
+    ------
+    ValueError
+        A bad argument (named), loads that change which coordinates are
+        held, or a non-direct linear solver.
+    ConvergenceError
+        No equilibrium at ``start`` (Newton did not converge), or its
+        stiffness matrix is singular (e.g. a free body whose rotations only
+        the loads stiffen, at zero load: start at a non-zero load or hold it).
+    NoEquilibriumError
+        A free body carries a net load.
+    """
+    from .path import Path, default_measure
+
+    start, stop, sigma_step = _check_arguments(tissue, loads_at, start, stop, step, max_points, tol, measure)
+    tissue.validate()
+    first_loads, last_loads = loads_at(start), loads_at(stop)
+    for name, value in (("loads_at(start)", first_loads), ("loads_at(stop)", last_loads)):
+        if not isinstance(value, Loads):
+            raise TypeError(f"{name} returned {type(value).__name__}, not Loads")
+        value.check(tissue)
+    if planar is None:
+        planar = dofs.is_planar(tissue, first_loads) and dofs.is_planar(tissue, last_loads)
+    system = System(tissue, loads_at, bool(planar), linear_solver, workspace or Workspace(), last_loads,
+                    abs(stop - start))
+    options = Options(tol, max_corrector, 0.0, 0.0, locate_tol, int(max_points), bool(stable_only))
+    first = _first_point(tissue, system, start, tol, linear_solver)
+    weight = _weight(first)
+    sigma = abs(sigma_step) * np.sqrt(weight * first.tangent[:-1] @ first.tangent[:-1] / first.tangent[-1] ** 2 + 1.0)
+    options.min_step, options.max_step = sigma / 1000.0, 4.0 * sigma
+    tracer = Tracer(system, options, weight, stop, start)
+    first = tracer.finish(first, np.concatenate([np.zeros(system.n), [np.sign(stop - start)]]))
+    points, critical, message = tracer.trace(first, sigma, progress)
+    measure = measure or default_measure(tissue, first_loads, last_loads)
+    return Path.from_points(tissue, points, critical, message, measure, tracer, sigma)
+
+
+def _first_point(tissue, system: System, s: float, tol: float, linear_solver: str) -> PointData:
+    """The equilibrium at ``s`` next to ``tissue`` (Newton, :func:`equitissue.equilibrate`),
+    with a provisional tangent ``(z, 1)`` unnormalised (the metric's weight is set from it)."""
+    from .equilibrate import equilibrate
+
+    result = equilibrate(tissue, system.loads(s), tol=tol, planar=system.planar, linear_solver=linear_solver,
+                         stability=False)
+    if not result.converged:
+        raise ConvergenceError(f"no equilibrium at start = {s!r}: {result.message}", result)
+    P, R = result.tissue.positions, result.tissue.orientations
+    G = system.gradient_blocks(P, R, s)
+    try:
+        solve, negative = system.factorise(P, R, s)
+    except FactorizationError as exc:
+        raise ConvergenceError(f"the stiffness matrix at start = {s!r} is singular ({exc}); a free body "
+                               "whose rigid rotations only the loads stiffen is singular at zero load: start "
+                               "at a non-zero load, or hold it (scenes.stretch, scenes.clamp)", result) from None
+    z = -np.asarray(solve(system.g_s(P, R, s)))
+    return PointData(P.copy(), R.copy(), s, np.concatenate([z, [1.0]]), negative, system.residual(G))
+
+
+def _weight(first: PointData) -> float:
+    """``w = 1 / |z_0|^2``: the start's tangent at 45 degrees in the path metric (1 if ``z_0 = 0``)."""
+    zz = float(first.tangent[:-1] @ first.tangent[:-1])
+    return 1.0 / zz if zz > 1e-300 else 1.0
+
+
+def _check_arguments(tissue, loads_at, start, stop, step, max_points, tol, measure) -> tuple[float, float, float]:
+    """Reject bad arguments with errors that name them; ``(start, stop, step)`` as floats."""
+    from ..tissue import Tissue
+
+    if not isinstance(tissue, Tissue):
+        raise TypeError(f"tissue must be a Tissue, not {type(tissue).__name__}")
+    if not callable(loads_at):
+        raise TypeError("loads_at must be a callable loads_at(s) -> Loads")
+    if measure is not None and not callable(measure):
+        raise TypeError("measure must be a callable measure(tissue) -> float, or None")
+    for name, value in (("start", start), ("stop", stop)):
+        if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer) \
+                or not np.isfinite(value):
+            raise ValueError(f"{name} must be a finite number, not {value!r}")
+    start, stop = float(start), float(stop)
+    if start == stop:
+        raise ValueError(f"start and stop must differ (both {start!r})")
+    if step is None:
+        step = (stop - start) / 25.0
+    if not (isinstance(step, int | float | np.floating | np.integer) and np.isfinite(step) and step != 0):
+        raise ValueError(f"step must be a finite non-zero number, not {step!r}")
+    if np.sign(step) != np.sign(stop - start) and step < 0:
+        raise ValueError(f"step {step!r} points away from stop ({start!r} -> {stop!r})")
+    if abs(step) > abs(stop - start):
+        raise ValueError(f"step {step!r} is longer than the range |stop - start| = {abs(stop - start)!r}")
+    if isinstance(max_points, bool) or not isinstance(max_points, int | np.integer) or max_points < 2:
+        raise ValueError(f"max_points must be an integer >= 2, not {max_points!r}")
+    if not (isinstance(tol, int | float | np.floating) and np.isfinite(tol) and tol > 0):
+        raise ValueError(f"tol must be a finite number > 0, not {tol!r}")
+    return start, stop, float(step)
+
+
+# ------------------------------------------------------------------ branching
+def null_mode(system: System, point: PointData, sweeps: int = 12) -> np.ndarray:
+    """The eigenvector of ``K``'s eigenvalue nearest zero at ``point`` (inverse iteration), unit length.
+
+    Parameters
+    ----------
+    system : System
+        The equations.
+    point : PointData
+        A point next to a bifurcation (``K`` nearly singular there).
+    sweeps : int
+        Inverse-iteration sweeps on the one factorisation.
+
+    Returns
+    -------
+    ndarray (n,)
+    """
+    solve, _ = system.factorise(point.positions, point.orientations, point.s)
+    v = np.random.default_rng(0).standard_normal(system.n)
+    for _ in range(sweeps):
+        v[system.clamp] = 0.0
+        v = np.asarray(solve(v)).ravel()
+        v /= np.linalg.norm(v)
+    return v
+
+
+def _tracer_for(path, loads_at, max_points: int | None) -> Tracer:
+    """The path's tracer (options as the path's), rebuilt from ``loads_at`` for a loaded path."""
+    old = path._tracer
+    if loads_at is None and old is None:
+        raise ValueError("this path was read from a file: branch(..., loads_at=...) needs the loads function")
+    if loads_at is None:
+        system, options, weight = old.system, old.options, old.w
+    else:
+        meta = path.meta
+        start, stop = meta["start"], meta["stop"]
+        system = System(path.reference, loads_at, bool(meta["planar"]), "auto", Workspace(), loads_at(stop),
+                        abs(stop - start))
+        sigma = meta["sigma"]
+        options = Options(meta["tol"], 8, sigma / 1000.0, 4.0 * sigma, 1e-4, 500, False)
+        weight = meta["weight"]
+    if max_points is not None:
+        options = Options(**{**options.__dict__, "max_points": int(max_points)})
+    return Tracer(system, options, weight, path.meta["stop"], path.meta["start"])
+
+
+def branch_paths(path, i: int, directions, loads_at, max_points, step, progress, measure) -> list:
+    """The branches bifurcating at point ``i`` of ``path`` (:meth:`~.path.Path.branch`)."""
+    from .path import Path, default_measure
+
+    tracer = _tracer_for(path, loads_at, max_points)
+    system = tracer.system
+    state = path.state(i)
+    along = np.concatenate([np.zeros(system.n), [np.sign(tracer.stop - tracer.start)]])
+    point = tracer.finish(PointData(state.positions, state.orientations, float(path.parameter[i]), along, None,
+                                    0.0), along)
+    phi = null_mode(system, point)
+    tx = point.tangent[:-1]
+    phi -= (phi @ tx) / max(tx @ tx, 1e-300) * tx
+    T = phi / np.sqrt(tracer.w * phi @ phi)
+    sigma = float(step) if step is not None else float(path.meta["sigma"])
+    if measure is None:
+        measure = getattr(path, "_measure", None) or default_measure(
+            path.reference, system.loads(tracer.start), system.loads(tracer.stop))
+    out = []
+    for d in directions:
+        first = _first_on_branch(tracer, point, d * T, sigma)
+        points, critical, message = tracer.trace(first, sigma, progress)
+        critical = [(j + 1, kind) for j, kind in critical]
+        branch = Path.from_points(path.reference, [point, *points], critical, message, measure, tracer, sigma)
+        out.append(branch)
+    return out
+
+
+def _first_on_branch(tracer: Tracer, point: PointData, T: np.ndarray, sigma: float) -> PointData:
+    """The corrector's point on the hyperplane ``w T . dx = sigma`` (halving ``sigma`` up to 5 times)."""
+    for _ in range(6):
+        border = Border(tracer.w * T, 0.0, sigma)
+        new = tracer.corrector.solve(point, sigma * T, 0.0, border)
+        if new is not None:
+            return tracer.finish(new, np.concatenate([T, [0.0]]))
+        sigma *= 0.5
+    raise ConvergenceError(f"no point found on the branch at s = {point.s:.6g} along the null mode")
