@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["link_colors", "plot_displacements", "plot_run", "plot_tissue", "strain_colorbar"]
+__all__ = ["link_colors", "path", "plot_displacements", "plot_run", "plot_tissue", "strain_colorbar"]
 
 
 def link_colors(strain: np.ndarray, scale: float | None = None) -> np.ndarray:
@@ -245,6 +245,57 @@ def plot_displacements(reference, tissue, ax=None, *, every: int = 1, title: str
     ax.set_aspect("equal")
     ax.set_xlabel("x (cell sizes, ~10 um)")
     ax.set_ylabel("y (cell sizes, ~10 um)")
+    if title:
+        ax.set_title(title)
+    return ax
+
+
+def path(path, ax=None, *, xlabel: str = "parameter s", ylabel: str = "measure", title: str | None = None):
+    """An equilibrium path: measure against parameter, stable parts solid, unstable ones dashed.
+
+    Limit points are marked with triangles, bifurcations with circles
+    (:class:`equitissue.Path`, :func:`equitissue.continuation`).
+
+    Parameters
+    ----------
+    path : Path
+        The continuation result.
+    ax : matplotlib Axes, optional
+        Where to draw; default a new 6 x 4.5 inch figure.
+    xlabel, ylabel : str
+        Axis labels (the parameter's and the measure's meaning and units).
+    title : str, optional
+        Axes title.
+
+    Returns
+    -------
+    matplotlib Axes
+        ``ax``.
+
+    Raises
+    ------
+    ImportError
+        matplotlib is not installed (extra ``plot``).
+    """
+    import matplotlib.pyplot as plt
+
+    if ax is None:
+        _, ax = plt.subplots(figsize=(6, 4.5))
+    s, m, stable = path.parameter, path.measure, path.stable
+    cuts = np.flatnonzero(stable[1:] != stable[:-1]) + 1
+    bounds = np.concatenate([[0], cuts, [len(s)]])
+    for lo, hi in zip(bounds[:-1], bounds[1:], strict=True):
+        seg = slice(max(lo - 1, 0), hi)  # overlap one point so the pieces join
+        ax.plot(s[seg], m[seg], "-" if stable[lo] else "--", color="C0" if stable[lo] else "C3",
+                label="stable" if stable[lo] else "unstable")
+    for idx, marker, name in ((path.limit_points, "v", "limit point"), (path.bifurcations, "o", "bifurcation")):
+        if len(idx):
+            ax.plot(s[idx], m[idx], marker, color="k", mfc="none", linestyle="none", label=name)
+    handles, labels = ax.get_legend_handles_labels()
+    unique = dict(zip(labels, handles, strict=True))
+    ax.legend(unique.values(), unique.keys(), frameon=False)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
     if title:
         ax.set_title(title)
     return ax
