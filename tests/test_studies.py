@@ -18,6 +18,7 @@ import pytest
 STUDIES = Path(__file__).resolve().parents[1] / "studies"
 sys.path.insert(0, str(STUDIES))
 
+import buckling  # noqa: E402
 import calibration_seeds  # noqa: E402
 import common  # noqa: E402
 import demo  # noqa: E402
@@ -190,3 +191,21 @@ def test_demo(tmp_path):
     out = tmp_path / "demo.png"
     demo.main(["--n", "100", "--out", str(out)])
     assert out.stat().st_size > 0
+
+
+def test_buckling_quick(results):
+    res = buckling.run(quick=True, workers=2, quiet=True)
+    check_outputs(res, results, "buckling", ("runs.jsonl", "runs.csv", "summary.csv"))
+    rows = {r["clamped"]: r for r in res["rows"]}
+    clamped, free = rows[True], rows[False]
+    # N = 100: the continuation's critical strain is 0.76 of Euler's clamped load from the measured EI, E2D
+    # (free span 8 cells: one link length more would give (8/9)^2 = 0.79) and 1.45 of the pinned one for
+    # free-rotating stripes, which are held over their width, so between pinned and clamped
+    assert 0.6 < clamped["ratio_clamped_mean"] < 1.0
+    assert free["ratio_pinned_mean"] > 1.0 and free["ratio_clamped_mean"] < 1.0
+    assert clamped["s_c_mean"] > free["s_c_mean"]
+    for r in (clamped, free):  # square-root law near threshold (measured 0.48, 0.49); one bump
+        assert r["amp_exponent_mean"] == pytest.approx(0.5, abs=0.05)
+        assert r["half_waves_mean"] == 1.0
+    for rec in res["records"]:
+        assert rec["result"]["branch_stable"]  # supercritical: the buckled branch is a minimum

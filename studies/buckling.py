@@ -1,0 +1,207 @@
+"""Euler buckling of a 3D sheet under displacement-controlled compression, by arclength continuation.
+
+A random sheet (3D, six unknowns per particle) is compressed along x by holding its 10% x-stripes
+at prescribed positions (``scenes.stretch`` with strain ``-s``), ends clamped (stripe rotations
+locked) or free to rotate (``lock_rotation=False``; the stripes still cannot tilt as a whole, being
+held in z over their width). ``et.continuation`` follows the flat branch until it loses stability
+(``stable_only``), locating the first bifurcation by bisection; ``Path.branch`` then follows the
+buckled branch (+z side of the null mode).
+
+Beam prediction, from the library's own measured moduli of the same sheet: ``EI`` from plate
+bending (eq ``flex``, :func:`equitissue.analysis.bending_modulus`, whole width) and the tangent
+``E2D`` (:func:`equitissue.analysis.tangent_uniaxial_moduli`, stripe gauge). Euler's load of the
+free span ``L`` (between the stripes' inner edges) is ``P_c = pi^2 EI / (K L)^2`` with ``K = 1/2``
+for clamped ends and ``K = 1`` for pinned ends; divided by the axial stiffness ``E2D W`` it is the
+span's critical strain, and ``s_c = (pi^2 EI / (E2D W (K L)^2)) L / D`` the scene's (``D`` the
+distance between the stripes' centroids, over which ``s`` is defined; the stripes do not deform).
+The free-rotating case is compared with both factors: its ends are neither pinned nor clamped.
+
+Post-buckling: the amplitude ``A = max |z|`` against ``s - s_c`` near threshold (log-log slope,
+expected 1/2), and its coefficient against the inextensible elastica's ``A = (2/pi) L
+sqrt(eps_span - eps_c)`` (both for the clamped ``(1 - cos)`` and the pinned ``sin`` mode). Mode
+shape: the number of half-waves of the null mode's mean z-profile along x (bins of one cell size
+over the free span; extrema above 10% of the largest).
+
+Run: ``python studies/buckling.py [--quick] [--workers N] [--out DIR]``.
+Writes ``results/buckling/`` (``--quick``: ``results/quick/buckling/``): ``runs.jsonl``,
+``runs.csv``, ``summary.csv`` (by N, k1, k2, ends), ``buckling.png`` and ``path_<case>.npz`` (the
+first seed's paths); prints a table.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+import equitissue as et
+from equitissue.analysis import bending_modulus, tangent_uniaxial_moduli
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import common  # noqa: E402
+
+NAME = "buckling"
+VALUES = ("s_c", "s_pred_clamped", "s_pred_pinned", "ratio_clamped", "ratio_pinned", "amp_exponent",
+          "amp_coefficient_ratio", "half_waves", "EI", "E2D", "points", "factorizations", "wall_time")
+FRACTION = 0.1
+
+
+def geometry(sheet) -> dict:
+    """Free span ``L`` (inner edges of the stripes), stripe centroid distance ``D``, width ``W``."""
+    low, high = et.scenes.stripes(sheet, "x", FRACTION)
+    x, y = sheet.positions[:, 0], sheet.positions[:, 1]
+    return dict(L=float(x[high].min() - x[low].max()), D=float(x[high].mean() - x[low].mean()),
+                W=float(y.max() - y.min()), low=low, high=high)
+
+
+def predictions(EI: float, E2D: float, geo: dict) -> dict:
+    """Euler's critical strain of the scene for clamped (K = 1/2) and pinned (K = 1) ends."""
+    eps = {K: np.pi**2 * EI / (E2D * geo["W"] * (K * geo["L"]) ** 2) for K in (0.5, 1.0)}
+    return dict(s_pred_clamped=eps[0.5] * geo["L"] / geo["D"], s_pred_pinned=eps[1.0] * geo["L"] / geo["D"])
+
+
+def half_waves(sheet, z: np.ndarray, geo: dict) -> int:
+    """Half-waves of the mean z-profile over the free span (extrema above 10% of the largest |z|)."""
+    x = sheet.positions[:, 0]
+    lo, hi = float(x[geo["low"]].max()), float(x[geo["high"]].min())
+    edges = np.linspace(lo, hi, max(int(round(hi - lo)), 3) + 1)
+    which = np.digitize(x, edges) - 1
+    prof = np.array([z[which == k].mean() for k in range(len(edges) - 1) if np.any(which == k)])
+    prof = np.concatenate([[0.0], prof, [0.0]])  # held stripes at z = 0
+    big = np.abs(prof) > 0.1 * np.abs(prof).max()
+    signs = np.sign(np.diff(prof))
+    turns = [k for k in range(1, len(signs)) if signs[k] != signs[k - 1] and big[k]]
+    return len(turns)
+
+
+def amplitude_fit(branch, s_c: float, geo: dict) -> dict:
+    """Log-log slope of ``A = max |z|`` against ``s - s_c`` and its coefficient over the elastica's."""
+    s = branch.parameter[1:]
+    A = np.array([np.abs(t.positions[:, 2]).max() for t in branch.states[1:]])
+    ds = s - s_c
+    keep = (ds > 0) & (A > 0)
+    if keep.sum() < 3:
+        return dict(amp_exponent=np.nan, amp_coefficient_ratio=np.nan)
+    slope, intercept = np.polyfit(np.log(ds[keep]), np.log(A[keep]), 1)
+    span_strain = ds[keep] * geo["D"] / geo["L"]  # the compression the free span takes beyond threshold
+    elastica = 2.0 / np.pi * geo["L"] * np.sqrt(span_strain)
+    return dict(amp_exponent=float(slope), amp_coefficient_ratio=float(np.median(A[keep] / elastica)))
+
+
+def task(n: int, seed: int, k1: float, k2: float, clamped: bool, save: str | None = None) -> dict:
+    """One sheet and one end condition: moduli, critical strain by continuation, the buckled branch."""
+    t0 = time.perf_counter()
+    sheet = et.random_sheet(n, seed=seed, k1=k1, k2=k2, k3=1.0)
+    geo = geometry(sheet)
+    EI = bending_modulus(sheet, fraction=FRACTION)["EI"]
+    E2D = tangent_uniaxial_moduli(sheet, fraction=FRACTION)["E2D"]
+    pred = predictions(EI, E2D, geo)
+    guess = pred["s_pred_clamped"] if clamped else pred["s_pred_pinned"]
+    loads_at = lambda s: et.scenes.stretch(sheet, -s, FRACTION, lock_rotation=clamped)  # noqa: E731
+    path = et.continuation(sheet, loads_at, 0.0, 4.0 * guess, step=guess / 8, stable_only=True, planar=False,
+                           progress=False)
+    if not len(path.bifurcations):
+        return dict(pred, EI=EI, E2D=E2D, s_c=np.nan, message=path.message, wall_time=time.perf_counter() - t0)
+    i = int(path.bifurcations[0])
+    s_c = float(path.parameter[i])
+    (branch,) = path.branch(i, directions=(1,), max_points=12)
+    mode = branch.states[1].positions[:, 2]
+    out = dict(pred, EI=EI, E2D=E2D, s_c=s_c, ratio_clamped=s_c / pred["s_pred_clamped"],
+               ratio_pinned=s_c / pred["s_pred_pinned"], half_waves=half_waves(sheet, mode, geo),
+               branch_stable=bool(branch.stable[1:].all()), points=len(path) + len(branch),
+               factorizations=int(path.factorizations.sum() + branch.factorizations.sum()),
+               L=geo["L"], D=geo["D"], W=geo["W"], **amplitude_fit(branch, s_c, geo),
+               wall_time=time.perf_counter() - t0)
+    if save:
+        path.save(Path(save) / f"path_{'clamped' if clamped else 'free'}_n{n}_k1{k1:g}_k2{k2:g}.npz")
+        branch.save(Path(save) / f"branch_{'clamped' if clamped else 'free'}_n{n}_k1{k1:g}_k2{k2:g}.npz")
+    return out
+
+
+def grid(quick: bool, out: Path) -> list[dict]:
+    if quick:
+        cases, seeds = [(100, 0.01, 0.01)], range(2)
+    else:  # N = 100 and 400 at k1 = k2 = 0.01: how the ratio to Euler moves with the span
+        cases, seeds = [(100, 0.01, 0.01), (400, 0.01, 0.01), (400, 0.1, 0.1), (400, 0.01, 1.0)], range(5)
+    return [dict(n=n, seed=s, k1=k1, k2=k2, clamped=c, save=str(out) if s == 0 else None)
+            for n, k1, k2 in cases for c in (True, False) for s in seeds]
+
+
+def figure(records: list[dict], out: Path):
+    """a: critical strain measured against predicted; b: a path and its buckled branch (first clamped run)."""
+    plt = common.pyplot()
+    fig, (a, b) = plt.subplots(1, 2, figsize=(12, 4.8))
+    for clamped, marker in ((True, "o"), (False, "s")):
+        sel = [r for r in records if r["params"]["clamped"] == clamped and np.isfinite(r["result"]["s_c"])]
+        key = "s_pred_clamped" if clamped else "s_pred_pinned"
+        a.plot([r["result"][key] for r in sel], [r["result"]["s_c"] for r in sel], marker, mfc="none",
+               label=f"{'clamped' if clamped else 'free rotation'} vs Euler K = {'1/2' if clamped else '1'}")
+    lim = a.get_xlim()
+    a.plot(lim, lim, "k:", lw=1, label="equality")
+    a.set_xlabel("Euler prediction from measured EI, E2D (strain)")
+    a.set_ylabel("critical strain by continuation")
+    a.legend(fontsize=7)
+    a.set_title("a  critical strain, every sheet and seed", fontsize=9)
+    first = sorted(out.glob("path_clamped_*.npz"))
+    if first:
+        path = et.Path.load(first[0])
+        branch = et.Path.load(first[0].with_name(first[0].name.replace("path_", "branch_")))
+        for p in (path, branch):  # plot.path with the amplitude as the measure
+            p.measure = np.array([np.abs(t.positions[:, 2]).max() for t in p.states])
+            et.plot.path(p, ax=b, ylabel="max |z| (cell sizes)")
+    b.set_xlabel("compressive strain s")
+    b.set_title("b  first clamped sheet: flat branch (z = 0) past the bifurcation, buckled branch", fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
+def run(quick: bool = False, out: Path | None = None, *, scheduler=None, workers: int | None = None,
+        quiet: bool = False) -> dict:
+    """Run the study (:mod:`common` outputs).
+
+    Parameters
+    ----------
+    quick : bool
+        Two N = 100 sheets, k1 = k2 = 0.01, both end conditions (seconds).
+    out : Path, optional
+        Output folder (default ``results/buckling/``, quick ``results/quick/buckling/``).
+    scheduler, workers, quiet
+        Sweep options (:func:`equitissue.sweep.run_sweep`).
+
+    Returns
+    -------
+    dict
+        ``records``, ``rows`` (summary by N, k1, k2, ends), ``out``, ``png``, ``files``, ``wall_time``.
+    """
+    study = common.Study(NAME, quick, out)
+    records = study.sweep(task, grid(quick, study.out), scheduler=scheduler, workers=workers, quiet=quiet)
+    rows = study.summary(records, ("n", "k1", "k2", "clamped"), VALUES)
+    study.files.extend(sorted(study.out.glob("*.npz")))
+    study.figure(figure(records, study.out))
+    return study.result(records=records, rows=rows)
+
+
+def table(rows: list[dict]) -> str:
+    lines = [f"{'N':>4} {'k1':>6} {'k2':>6} {'ends':>8} {'s_c':>20} {'s_c/clamped':>12} {'s_c/pinned':>11} "
+             f"{'A exponent':>11} {'A/elastica':>10} {'half-waves':>10}"]
+    for r in rows:
+        lines.append(f"{r['n']:>4} {r['k1']:>6g} {r['k2']:>6g} {'clamped' if r['clamped'] else 'free':>8} "
+                     f"{r['s_c_mean']:>9.3e} +- {r['s_c_std']:<7.1e} {r['ratio_clamped_mean']:>12.3f} "
+                     f"{r['ratio_pinned_mean']:>11.3f} {r['amp_exponent_mean']:>11.3f} "
+                     f"{r['amp_coefficient_ratio_mean']:>10.3f} {r['half_waves_mean']:>10.2f}")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> dict:
+    """Command line: ``--quick``, ``--out``, ``--scheduler``, ``--workers``; prints the table."""
+    args = common.parser(__doc__).parse_args(argv)
+    res = run(**common.sweep_options(args))
+    print(table(res["rows"]))
+    common.print_done(res)
+    return res
+
+
+if __name__ == "__main__":
+    main()
