@@ -138,13 +138,15 @@ def figure(records: list[dict], out: Path):
         key = "s_pred_clamped" if clamped else "s_pred_pinned"
         a.plot([r["result"][key] for r in sel], [r["result"]["s_c"] for r in sel], marker, mfc="none",
                label=f"{'clamped' if clamped else 'free rotation'} vs Euler K = {'1/2' if clamped else '1'}")
+    a.set_xscale("log")
+    a.set_yscale("log")
     lim = a.get_xlim()
     a.plot(lim, lim, "k:", lw=1, label="equality")
     a.set_xlabel("Euler prediction from measured EI, E2D (strain)")
     a.set_ylabel("critical strain by continuation")
     a.legend(fontsize=7)
     a.set_title("a  critical strain, every sheet and seed", fontsize=9)
-    first = sorted(out.glob("path_clamped_*.npz"))
+    first = sorted(out.glob("path_clamped_*.npz"), key=lambda f: ("_n400_k10.01_k20.01" not in f.name, f.name))
     if first:
         path = et.Path.load(first[0])
         branch = et.Path.load(first[0].with_name(first[0].name.replace("path_", "branch_")))
@@ -152,7 +154,8 @@ def figure(records: list[dict], out: Path):
             p.measure = np.array([np.abs(t.positions[:, 2]).max() for t in p.states])
             et.plot.path(p, ax=b, ylabel="max |z| (cell sizes)")
     b.set_xlabel("compressive strain s")
-    b.set_title("b  first clamped sheet: flat branch (z = 0) past the bifurcation, buckled branch", fontsize=9)
+    b.set_title(f"b  {first[0].stem if first else ''}: flat branch (z = 0), bifurcation, buckled branch",
+                fontsize=9)
     fig.tight_layout()
     return fig
 

@@ -285,7 +285,7 @@ def path(path, ax=None, *, xlabel: str = "parameter s", ylabel: str = "measure",
     cuts = np.flatnonzero(stable[1:] != stable[:-1]) + 1
     bounds = np.concatenate([[0], cuts, [len(s)]])
     for lo, hi in zip(bounds[:-1], bounds[1:], strict=True):
-        seg = slice(max(lo - 1, 0), hi)  # overlap one point so the pieces join
+        seg = slice(lo, min(hi + 1, len(s)))  # up to the next piece's first point (a located critical point)
         ax.plot(s[seg], m[seg], "-" if stable[lo] else "--", color="C0" if stable[lo] else "C3",
                 label="stable" if stable[lo] else "unstable")
     for idx, marker, name in ((path.limit_points, "v", "limit point"), (path.bifurcations, "o", "bifurcation")):

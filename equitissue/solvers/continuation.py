@@ -39,6 +39,7 @@ The result is a :class:`~.path.Path`.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -98,6 +99,8 @@ class PointData:
         Corrector iterations it took.
     factorizations : int
         Factorisations it took (corrector and the one at the point).
+    seconds : float
+        Wall time it took (failed attempts and, for a located point, the bisection included).
     """
 
     positions: np.ndarray
@@ -108,6 +111,7 @@ class PointData:
     residual: float
     iterations: int = 0
     factorizations: int = 0
+    seconds: float = 0.0
 
 
 class System:
@@ -434,6 +438,7 @@ class Tracer:
         """
         points, critical = [first], []
         message = f"max_points={self.options.max_points} reached"
+        clock = time.perf_counter()
         with progress_bar(self.options.max_points, "continuation", quiet=progress is False) as bar:
             bar.update(1)
             while len(points) < self.options.max_points:
@@ -447,7 +452,9 @@ class Tracer:
                         break
                     continue
                 used = (self.stop - point.s) / point.tangent[-1] if landing else sigma
+                new.seconds = time.perf_counter() - clock
                 self.record(points, critical, new, used)
+                clock = time.perf_counter()
                 bar.update(1)
                 bar.set_postfix_str(f"s={new.s:.4g}")
                 if landing:
@@ -468,10 +475,11 @@ class Tracer:
         changed = (new.negative_modes is not None and point.negative_modes is not None
                    and new.negative_modes != point.negative_modes)
         if changed:
-            spent = self.system.factorizations
+            spent, t0 = self.system.factorizations, time.perf_counter()
             found = self.locate(point, sigma)
             if found is not None:
                 found.factorizations = self.system.factorizations - spent
+                found.seconds = time.perf_counter() - t0
             kind = self.kind(point, new)
             if found is not None:
                 points.append(found)

@@ -31,7 +31,7 @@ from ..tissue import Tissue
 __all__ = ["Path", "default_measure"]
 
 _ARRAYS = ("parameter", "positions", "quaternions", "negative_modes", "measure", "limit_points", "bifurcations",
-           "iterations", "factorizations")
+           "iterations", "factorizations", "seconds")
 
 
 def default_measure(tissue: Tissue, first: Loads, last: Loads) -> Callable[[Tissue], float]:
@@ -107,6 +107,9 @@ class Path:
     iterations, factorizations : ndarray (m,) of int
         Corrector iterations and factorisations spent on each point (those of
         the bisection included in the located points).
+    seconds : ndarray (m,)
+        Wall time spent on each point (failed attempts included; for a located
+        point, its bisection; the first point's Newton solve not included).
     message : str
         Why the path ended (``"reached stop"``, ``"max_points=... reached"``, ...).
     reference : Tissue
@@ -127,6 +130,7 @@ class Path:
         self.bifurcations = np.asarray(arrays["bifurcations"], np.int64)
         self.iterations = np.asarray(arrays["iterations"], np.int64)
         self.factorizations = np.asarray(arrays["factorizations"], np.int64)
+        self.seconds = np.asarray(arrays["seconds"], float)
         self.message = message
         self.meta = dict(meta or {})
         self._tracer = tracer
@@ -173,6 +177,7 @@ class Path:
             "bifurcations": [i for i, k in critical if k == "bifurcation"],
             "iterations": [p.iterations for p in points],
             "factorizations": [p.factorizations for p in points],
+            "seconds": [p.seconds for p in points],
         }
         meta = {"start": tracer.start, "stop": tracer.stop, "planar": tracer.system.planar, "weight": tracer.w,
                 "sigma": sigma, "tol": tracer.options.tol}
@@ -330,4 +335,6 @@ class Path:
         if meta.get("format") != FORMAT_VERSION or meta.get("kind") != "path":
             raise EquitissueError(f"{path}: not a path file of format {FORMAT_VERSION}")
         reference = Tissue.from_arrays(arrays, "tissue/")
-        return cls(reference, {k: arrays[f"path/{k}"] for k in _ARRAYS}, meta["message"], meta["path"])
+        values = {k: arrays[f"path/{k}"] for k in _ARRAYS if f"path/{k}" in arrays}
+        values.setdefault("seconds", np.zeros(len(values["parameter"])))  # files written before it was kept
+        return cls(reference, values, meta["message"], meta["path"])
