@@ -54,6 +54,7 @@ from ..mechanics.terms import link_terms
 from . import dofs
 from .assembly import POSITION, ROTATION
 from .linsolve import FactorizationError
+from .threads import for_unknowns, limited
 from .workspace import Workspace
 
 __all__ = ["continuation"]
@@ -497,7 +498,8 @@ def continuation(tissue, loads_at: Callable[[float], Loads], start: float, stop:
                  step: float | None = None, max_points: int = 500, stable_only: bool = False,
                  workspace: Workspace | None = None, progress: bool | None = None,
                  measure: Callable | None = None, tol: float = 1e-10, planar: bool | None = False,
-                 linear_solver: str = "auto", max_corrector: int = 8, locate_tol: float = 1e-4):
+                 linear_solver: str = "auto", max_corrector: int = 8, locate_tol: float = 1e-4,
+                 threads: int | str | None = "auto"):
     """Follow the equilibria of ``tissue`` under ``loads_at(s)`` from ``s = start`` towards ``stop``.
 
     Pseudo-arclength continuation of ``grad Pi(x; s) = 0`` (``Pi`` of
@@ -545,6 +547,9 @@ def continuation(tissue, loads_at: Callable[[float], Loads], start: float, stop:
         Most corrector iterations per point.
     locate_tol : float, default 1e-4
         Bisection stops when the bracket is below this fraction of the step.
+    threads : int, "auto" or None
+        BLAS/OpenMP threads, as in :func:`equitissue.equilibrate` (``"auto"``:
+        one below ``threads.SINGLE_THREAD_BELOW`` unknowns).
 
     Returns
     -------
@@ -565,8 +570,6 @@ def continuation(tissue, loads_at: Callable[[float], Loads], start: float, stop:
     NoEquilibriumError
         A free body carries a net load.
     """
-    from .path import Path, default_measure
-
     start, stop, sigma_step = _check_arguments(tissue, loads_at, start, stop, step, max_points, tol, measure)
     tissue.validate()
     first_loads, last_loads = loads_at(start), loads_at(stop)
@@ -576,8 +579,19 @@ def continuation(tissue, loads_at: Callable[[float], Loads], start: float, stop:
         value.check(tissue)
     if planar is None:
         planar = dofs.is_planar(tissue, first_loads) and dofs.is_planar(tissue, last_loads)
-    system = System(tissue, loads_at, bool(planar), linear_solver, workspace or Workspace(), last_loads,
-                    abs(stop - start))
+    with limited(for_unknowns(tissue.n_particles * (3 if planar else 6), threads)):
+        system = System(tissue, loads_at, bool(planar), linear_solver, workspace or Workspace(), last_loads,
+                        abs(stop - start))
+        return _trace(tissue, system, start, stop, sigma_step, tol, linear_solver, locate_tol, max_corrector,
+                      max_points, stable_only, progress, measure, first_loads, last_loads)
+
+
+def _trace(tissue, system: System, start: float, stop: float, sigma_step: float, tol: float, linear_solver: str,
+           locate_tol: float, max_corrector: int, max_points: int, stable_only: bool, progress, measure,
+           first_loads: Loads, last_loads: Loads):
+    """The first point, the metric and the trace of :func:`continuation`; the :class:`~.path.Path`."""
+    from .path import Path, default_measure
+
     options = Options(tol, max_corrector, 0.0, 0.0, locate_tol, int(max_points), bool(stable_only))
     first = _first_point(tissue, system, start, tol, linear_solver)
     weight = _weight(first)
@@ -714,12 +728,13 @@ def branch_paths(path, i: int, directions, loads_at, max_points, step, progress,
         measure = getattr(path, "_measure", None) or default_measure(
             path.reference, system.loads(tracer.start), system.loads(tracer.stop))
     out = []
-    for d in directions:
-        first = _first_on_branch(tracer, point, d * T, sigma)
-        points, critical, message = tracer.trace(first, sigma, progress)
-        critical = [(j + 1, kind) for j, kind in critical]
-        branch = Path.from_points(path.reference, [point, *points], critical, message, measure, tracer, sigma)
-        out.append(branch)
+    with limited(for_unknowns(system.n, "auto")):
+        for d in directions:
+            first = _first_on_branch(tracer, point, d * T, sigma)
+            points, critical, message = tracer.trace(first, sigma, progress)
+            critical = [(j + 1, kind) for j, kind in critical]
+            out.append(Path.from_points(path.reference, [point, *points], critical, message, measure, tracer,
+                                        sigma))
     return out
 
 
