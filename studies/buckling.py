@@ -22,7 +22,8 @@ sqrt(eps_span - eps_c)`` (both for the clamped ``(1 - cos)`` and the pinned ``si
 shape: the number of half-waves of the null mode's mean z-profile along x (bins of one cell size
 over the free span; extrema above 10% of the largest).
 
-Run: ``python studies/buckling.py [--quick] [--workers N] [--out DIR]``.
+Run: ``python studies/buckling.py [--quick] [--workers N] [--out DIR]``; the cost benchmark
+(``studies/BENCHMARKS.md``): ``python studies/buckling.py --bench [--runs 3]``.
 Writes ``results/buckling/`` (``--quick``: ``results/quick/buckling/``): ``runs.jsonl``,
 ``runs.csv``, ``summary.csv`` (by N, k1, k2, ends), ``buckling.png`` and ``path_<case>.npz`` (the
 first seed's paths); prints a table.
@@ -30,6 +31,7 @@ first seed's paths); prints a table.
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from pathlib import Path
@@ -40,6 +42,7 @@ import equitissue as et
 from equitissue.analysis import bending_modulus, tangent_uniaxial_moduli
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+import bench_newton  # noqa: E402
 import common  # noqa: E402
 
 NAME = "buckling"
@@ -197,9 +200,79 @@ def table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def ldl_time(K, repeat: int = 5) -> float:
+    """Min wall time of one CHOLMOD simplicial LDL' refactorisation (what indefinite points cost)."""
+    import scipy.sparse as sp
+    from sksparse.cholmod import analyze
+
+    lower = sp.tril(K, format="csc")
+    factor = analyze(lower, mode="simplicial")
+    factor.cholesky_inplace(lower)
+    return bench_newton.best_of(lambda: factor.cholesky_inplace(lower), repeat)
+
+
+def bench_one(n: int, path_points: int) -> dict:
+    """One benchmark run on an N-particle sheet (k1 = k2 = 0.01, clamped compression, 6N)."""
+    sheet = et.random_sheet(n, seed=0, k1=0.01, k2=0.01)
+    loads_at = lambda s: et.scenes.stretch(sheet, -s, FRACTION)  # noqa: E731
+    K, _ = et.stiffness_matrix(sheet, loads_at(0.0), planar=False)
+    refactor, ldl = bench_newton.refactor_time(K), ldl_time(K)
+    probe = et.continuation(sheet, loads_at, 0.0, 0.05, step=0.001, stable_only=True, progress=False)
+    s_c = float(probe.parameter[probe.bifurcations[0]])
+    smooth = et.continuation(sheet, loads_at, 0.0, 0.8 * s_c, step=0.8 * s_c / 40, max_points=41,
+                             progress=False)
+    t0 = time.perf_counter()
+    located = et.continuation(sheet, loads_at, 0.0, 1.5 * s_c, step=s_c / 10, stable_only=True, progress=False)
+    located_wall = time.perf_counter() - t0
+    i = int(located.bifurcations[0])
+    out = dict(n=n, unknowns=K.shape[0], refactor_ms=1e3 * refactor, ldl_over_refactor=ldl / refactor, s_c=s_c,
+               smooth_points=len(smooth) - 1,
+               smooth_point_refactors=float(np.median(smooth.seconds[1:])) / refactor,
+               smooth_point_factorizations=float(np.median(smooth.factorizations[1:])),
+               locate_refactors=float(located.seconds[i]) / refactor,
+               locate_factorizations=int(located.factorizations[i]), located_path_wall=located_wall)
+    if path_points:
+        t0 = time.perf_counter()
+        long = et.continuation(sheet, loads_at, 0.0, 3.0 * s_c, step=3.0 * s_c / path_points,
+                               max_points=path_points, progress=False)
+        critical = np.concatenate([long.bifurcations, long.limit_points]).astype(int)
+        out.update(long_points=len(long), long_wall=time.perf_counter() - t0, long_critical=len(critical),
+                   long_wall_on_critical=float(long.seconds[critical].sum()), long_reached=float(long.parameter[-1]),
+                   long_message=long.message)
+    return out
+
+
+def bench(runs: int = 3) -> list[dict]:
+    """Cost per continuation point and per located bifurcation in refactorisation-equivalents
+    (one CHOLMOD supernodal numeric refactorisation of the start's 6N matrix,
+    ``bench_newton.refactor_time``), ``runs`` runs: min, median, max; and a 400-point path at N = 1100."""
+    rows = []
+    for n, points in ((400, 0), (1100, 400)):
+        samples = [bench_one(n, points) for _ in range(runs)]
+        row = {"n": n, "runs": runs}
+        for key, value in samples[0].items():
+            if isinstance(value, float) and key not in ("n",):
+                vals = sorted(s[key] for s in samples)
+                row[key] = (vals[0], float(np.median(vals)), vals[-1])
+            else:
+                row[key] = value
+        rows.append(row)
+    return rows
+
+
 def main(argv: list[str] | None = None) -> dict:
-    """Command line: ``--quick``, ``--out``, ``--scheduler``, ``--workers``; prints the table."""
-    args = common.parser(__doc__).parse_args(argv)
+    """Command line: ``--quick``, ``--out``, ``--scheduler``, ``--workers``, ``--bench``; prints the table."""
+    parser = common.parser(__doc__)
+    parser.add_argument("--bench", action="store_true", help="the cost benchmark instead of the study")
+    parser.add_argument("--runs", type=int, default=3, help="benchmark runs (min, median, max)")
+    args = parser.parse_args(argv)
+    if args.bench:
+        print("load average before:", os.getloadavg())
+        rows = bench(args.runs)
+        for r in rows:
+            print(r)
+        print("load average after:", os.getloadavg())
+        return {"bench": rows}
     res = run(**common.sweep_options(args))
     print(table(res["rows"]))
     common.print_done(res)

@@ -19,9 +19,11 @@ track of stability on the way (Keller's pseudo-arclength method):
   factorisation of ``K`` per iteration (the library's linear-solver layer,
   :mod:`.linsolve`: CHOLMOD's Cholesky where ``K`` is positive definite,
   its LDL' where not), two solves, ``K a = G`` and ``K b = G_s``, then
-  ``ds = (c_x . a - N) / (c_s - c_x . b)``, ``dx = -a - b ds``. ``G_s =
+  ``ds = (c_x . a - N) / (c_s - c_x . b)``, ``dx = -a - b ds``. The first
+  iterations are chord steps on the previous point's factorisation (and its
+  ``b``: one solve each) while they halve the residual; then Newton. ``G_s =
   dG/ds`` is the load change (dead loads, anchors) and, where ``s`` moves
-  prescribed coordinates (displacement control), a central finite difference
+  prescribed coordinates (displacement control), a forward finite difference
   of the gradient in ``s``. Rigid zero modes are pinned as the Newton solver
   pins them (:func:`.dofs.zero_mode_pins`); a clamped or displacement-
   controlled scene has none. Orientations move by the exponential map.
@@ -41,7 +43,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -61,8 +63,8 @@ __all__ = ["continuation"]
 
 #: Largest system whose inertia is counted by dense eigenvalues when the backend cannot count it.
 DENSE_INERTIA_LIMIT = 3000
-#: Corrector iterations the step-size rule aims at.
-TARGET_ITERATIONS = 3
+#: A chord step (previous point's factorisation) is kept up while it cuts the residual at least this much.
+CHORD_CONTRACTION = 0.5
 
 
 @dataclass
@@ -102,6 +104,9 @@ class PointData:
         Factorisations it took (corrector and the one at the point).
     seconds : float
         Wall time it took (failed attempts and, for a located point, the bisection included).
+    chord : tuple or None
+        ``(solve, b, token)``: the factorisation at this point, ``b = K^-1 G_s``, valid
+        while ``System.factorizations == token`` (the next corrector's chord steps).
     """
 
     positions: np.ndarray
@@ -113,6 +118,7 @@ class PointData:
     iterations: int = 0
     factorizations: int = 0
     seconds: float = 0.0
+    chord: tuple | None = None
 
 
 class System:
@@ -211,21 +217,20 @@ class System:
         g[self.clamp] = 0.0
         return g
 
-    def g_s(self, positions, orientations, s: float) -> np.ndarray:
-        """``dG/ds`` on the free unknowns (pins zeroed): load change, plus a central
-        finite difference of the internal gradient where ``s`` moves prescribed coordinates."""
-        lo, hi = self.loads(s - self.h), self.loads(s + self.h)
-        moved = lo.has_targets and not np.array_equal(lo.targets, hi.targets, equal_nan=True)
-        if moved:
+    def g_s(self, positions, orientations, s: float, G: np.ndarray) -> np.ndarray:
+        """``dG/ds`` on the free unknowns (pins zeroed), ``G`` the gradient blocks at ``(x, s)``:
+        the load change, and where ``s`` moves prescribed coordinates a forward finite
+        difference of the gradient (step ``1e-6 |stop - start|``; relative error ~1e-6, which
+        only the corrector's Jacobian and the predictor see, never the converged points)."""
+        here, ahead = self.loads(s), self.loads(s + self.h)
+        if here.has_targets and not np.array_equal(here.targets, ahead.targets, equal_nan=True):
             Ghi = self.gradient_blocks(self.place(positions, s + self.h), orientations, s + self.h)
-            Glo = self.gradient_blocks(self.place(positions, s - self.h), orientations, s - self.h)
-        else:
-            Ghi, Glo = self._load_part(positions, hi), self._load_part(positions, lo)
-        return self.reduced((Ghi - Glo) / (2.0 * self.h))
+            return self.reduced((Ghi - G) / self.h)
+        return self.reduced((self._load_part(positions, ahead) - self._load_part(positions, here)) / self.h)
 
     # ---------------------------------------------------------------- matrix
     def factorise(self, positions, orientations, s: float):
-        """Factorise ``K`` at a state; ``(solve, negative_modes)``.
+        """Factorise ``K`` at a state; ``(solve, negative_modes, G)`` with ``G`` the gradient blocks there.
 
         Cholesky first (success proves ``K`` positive definite), CHOLMOD's
         LDL' (or the backend's indefinite factorisation) otherwise; the next
@@ -243,11 +248,12 @@ class System:
             diag = np.zeros(self.free.shape)
             diag[:, : self.p] = loads.anchor_stiffness[:, None]
         K = self.layout.matrix(terms.H, diag, self.clamp)
+        G = self.layout.gradient(terms.g) + self._load_part(positions, loads)
         if self._definite:
             self.factorizations += 1
             try:
                 self.solver.factor(K, 0.0, pattern=self.layout)
-                return self.solver.solve, 0
+                return self.solver.solve, 0, G
             except FactorizationError:
                 pass
         self.factorizations += 1
@@ -255,7 +261,7 @@ class System:
         if negative is None and self.n <= DENSE_INERTIA_LIMIT:
             negative = _dense_negative(K, self.layout.triangle)
         self._definite = negative == 0
-        return solve, negative
+        return solve, negative, G
 
     # ----------------------------------------------------------------- state
     def move(self, positions, orientations, dx: np.ndarray, s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -314,7 +320,8 @@ class Corrector:
         acc_x, acc_s = dx0.copy(), float(ds0)
         s = base.s + acc_s
         P, R = sys.move(base.positions, base.orientations, dx0, s)
-        last, spent = np.inf, sys.factorizations
+        last, spent, chords = np.inf, sys.factorizations, 0
+        chord = base.chord if base.chord is not None and base.chord[2] == sys.factorizations else None
         for it in range(self.options.max_corrector + 1):
             G = sys.gradient_blocks(P, R, s)
             res = sys.residual(G)
@@ -325,12 +332,17 @@ class Corrector:
                 return PointData(P, R, s, np.zeros(0), None, res, it, sys.factorizations - spent)
             if it == self.options.max_corrector:
                 return None
+            if chord is not None and (chords == 0 or res <= CHORD_CONTRACTION * last):
+                dx, ds = _chord_step(chord, sys.reduced(G), border, N)
+                chords += 1
+            else:
+                chord = None
+                try:
+                    solve, _, G = sys.factorise(P, R, s)
+                except FactorizationError:
+                    return None
+                dx, ds = _bordered_step(solve, sys.reduced(G), sys.g_s(P, R, s, G), border, N)
             last = res
-            try:
-                solve, _ = sys.factorise(P, R, s)
-            except FactorizationError:
-                return None
-            dx, ds = _bordered_step(solve, sys.reduced(G), sys.g_s(P, R, s), border, N)
             if not (np.all(np.isfinite(dx)) and np.isfinite(ds)):
                 return None
             acc_x += dx
@@ -343,7 +355,17 @@ class Corrector:
 def _bordered_step(solve, g: np.ndarray, gs: np.ndarray, border: Border, N: float) -> tuple[np.ndarray, float]:
     """Block elimination of ``[[K, G_s], [c_x^T, c_s]] (dx, ds) = -(g, N)`` with one factorisation."""
     ab = np.asarray(solve(np.column_stack([g, gs])))
-    a, b = ab[:, 0], ab[:, 1]
+    return _eliminate(ab[:, 0], ab[:, 1], border, N)
+
+
+def _chord_step(chord: tuple, g: np.ndarray, border: Border, N: float) -> tuple[np.ndarray, float]:
+    """The bordered step with the previous point's factorisation and ``b = K^-1 G_s`` (one solve)."""
+    solve, b, _ = chord
+    return _eliminate(np.asarray(solve(g)).ravel(), b, border, N)
+
+
+def _eliminate(a: np.ndarray, b: np.ndarray, border: Border, N: float) -> tuple[np.ndarray, float]:
+    """``ds = (c_x . a - N) / (c_s - c_x . b)``, ``dx = -a - b ds`` (``a = K^-1 g``, ``b = K^-1 G_s``)."""
     ds = (float(border.c_x @ a) - N) / (border.c_s - float(border.c_x @ b))
     return -a - b * ds, ds
 
@@ -376,13 +398,14 @@ class Tracer:
         """Factorise at a converged point: its inertia and its tangent, oriented along ``previous``."""
         sys = self.system
         spent = sys.factorizations
-        solve, negative = sys.factorise(point.positions, point.orientations, point.s)
-        z = -np.asarray(solve(sys.g_s(point.positions, point.orientations, point.s)))
-        t = np.concatenate([z, [1.0]]) / np.sqrt(self.w * z @ z + 1.0)
+        solve, negative, G = sys.factorise(point.positions, point.orientations, point.s)
+        b = np.asarray(solve(sys.g_s(point.positions, point.orientations, point.s, G))).ravel()
+        t = np.concatenate([-b, [1.0]]) / np.sqrt(self.w * b @ b + 1.0)
         if self.inner(t, previous) < 0:
             t = -t
         point.tangent, point.negative_modes = t, negative
         point.factorizations += sys.factorizations - spent
+        point.chord = (solve, b, sys.factorizations)
         return point
 
     def inner(self, a: np.ndarray, b: np.ndarray) -> float:
@@ -415,12 +438,13 @@ class Tracer:
 
         Returns the converged point nearest past the change (None if no bisection point converged).
         """
-        lo, hi, best = 0.0, sigma, None
+        lo, hi, best, base = 0.0, sigma, None, point
         while hi - lo > self.options.locate_tol * sigma:
             mid = 0.5 * (lo + hi)
-            trial = self.step(point, mid)
+            trial = self.step(base, mid)
             if trial is None or trial.negative_modes is None:
                 break
+            base = replace(point, chord=trial.chord)  # the last trial's factorisation serves the next one's chord steps
             if trial.negative_modes == point.negative_modes:
                 lo = mid
             else:
@@ -489,7 +513,7 @@ class Tracer:
 
     def adapt(self, sigma: float, iterations: int) -> float:
         """The next step: longer after easy corrections, shorter after hard ones."""
-        factor = {0: 2.0, 1: 2.0, 2: 1.5, 3: 1.0, 4: 0.7}.get(iterations, 0.5)
+        factor = {0: 2.0, 1: 2.0, 2: 2.0, 3: 1.5, 4: 1.2, 5: 1.0, 6: 0.8}.get(iterations, 0.5)
         return float(np.clip(sigma * factor, self.options.min_step, self.options.max_step))
 
 
@@ -498,7 +522,7 @@ def continuation(tissue, loads_at: Callable[[float], Loads], start: float, stop:
                  step: float | None = None, max_points: int = 500, stable_only: bool = False,
                  workspace: Workspace | None = None, progress: bool | None = None,
                  measure: Callable | None = None, tol: float = 1e-10, planar: bool | None = False,
-                 linear_solver: str = "auto", max_corrector: int = 8, locate_tol: float = 1e-4,
+                 linear_solver: str = "auto", max_corrector: int = 12, locate_tol: float = 1e-4,
                  threads: int | str | None = "auto"):
     """Follow the equilibria of ``tissue`` under ``loads_at(s)`` from ``s = start`` towards ``stop``.
 
@@ -543,8 +567,9 @@ def continuation(tissue, loads_at: Callable[[float], Loads], start: float, stop:
         planar ``(x, y, theta_z)`` (True) or detected (None).
     linear_solver : str, default "auto"
         A direct backend (``"cholmod"``, ``"superlu"``); AMG cannot count the inertia.
-    max_corrector : int, default 8
-        Most corrector iterations per point.
+    max_corrector : int, default 12
+        Most corrector iterations per point (chord steps on the previous point's
+        factorisation, then Newton steps).
     locate_tol : float, default 1e-4
         Bisection stops when the bracket is below this fraction of the step.
     threads : int, "auto" or None
@@ -614,14 +639,13 @@ def _first_point(tissue, system: System, s: float, tol: float, linear_solver: st
     if not result.converged:
         raise ConvergenceError(f"no equilibrium at start = {s!r}: {result.message}", result)
     P, R = result.tissue.positions, result.tissue.orientations
-    G = system.gradient_blocks(P, R, s)
     try:
-        solve, negative = system.factorise(P, R, s)
+        solve, negative, G = system.factorise(P, R, s)
     except FactorizationError as exc:
         raise ConvergenceError(f"the stiffness matrix at start = {s!r} is singular ({exc}); a free body "
                                "whose rigid rotations only the loads stiffen is singular at zero load: start "
                                "at a non-zero load, or hold it (scenes.stretch, scenes.clamp)", result) from None
-    z = -np.asarray(solve(system.g_s(P, R, s)))
+    z = -np.asarray(solve(system.g_s(P, R, s, G))).ravel()
     return PointData(P.copy(), R.copy(), s, np.concatenate([z, [1.0]]), negative, system.residual(G))
 
 
@@ -680,7 +704,7 @@ def null_mode(system: System, point: PointData, sweeps: int = 12) -> np.ndarray:
     -------
     ndarray (n,)
     """
-    solve, _ = system.factorise(point.positions, point.orientations, point.s)
+    solve, _, _ = system.factorise(point.positions, point.orientations, point.s)
     v = np.random.default_rng(0).standard_normal(system.n)
     for _ in range(sweeps):
         v[system.clamp] = 0.0
@@ -702,7 +726,7 @@ def _tracer_for(path, loads_at, max_points: int | None) -> Tracer:
         system = System(path.reference, loads_at, bool(meta["planar"]), "auto", Workspace(), loads_at(stop),
                         abs(stop - start))
         sigma = meta["sigma"]
-        options = Options(meta["tol"], 8, sigma / 1000.0, 4.0 * sigma, 1e-4, 500, False)
+        options = Options(meta["tol"], 12, sigma / 1000.0, 4.0 * sigma, 1e-4, 500, False)
         weight = meta["weight"]
     if max_points is not None:
         options = Options(**{**options.__dict__, "max_points": int(max_points)})
