@@ -233,8 +233,8 @@ def bench_one(n: int, path_points: int) -> dict:
                locate_factorizations=int(located.factorizations[i]), located_path_wall=located_wall)
     if path_points:
         t0 = time.perf_counter()
-        long = et.continuation(sheet, loads_at, 0.0, 3.0 * s_c, step=3.0 * s_c / path_points,
-                               max_points=path_points, progress=False)
+        long = et.continuation(sheet, loads_at, 0.0, 10.0 * s_c, step=10.0 * s_c / (4 * path_points),
+                               max_points=path_points, progress=False)  # steps grow at most 4x: max_points ends it
         critical = np.concatenate([long.bifurcations, long.limit_points]).astype(int)
         out.update(long_points=len(long), long_wall=time.perf_counter() - t0, long_critical=len(critical),
                    long_wall_on_critical=float(long.seconds[critical].sum()), long_reached=float(long.parameter[-1]),

@@ -176,3 +176,14 @@ def test_bad_inputs_give_clear_errors():
 
     with pytest.raises(ValueError, match="constrains other unknowns"):
         et.continuation(t, switching, 0.0, 0.1, planar=True, progress=False)
+
+
+def test_free_body_under_dead_loads_matches_equilibrate_and_refuses_an_unloaded_start():
+    t = et.random_sheet(60, seed=0, k1=0.01, k2=0.01)
+    loads_at = lambda s: et.scenes.uniaxial(t, s * et.force_unit(t))  # noqa: E731 - a free sheet in tension
+    path = et.continuation(t, loads_at, 0.1, 1.0, planar=True, progress=False)
+    direct = et.equilibrate(t, loads_at(1.0))
+    assert path.stable.all() and path.parameter[-1] == 1.0
+    assert np.abs(path.states[-1].positions - direct.tissue.positions).max() < 1e-8  # same gauge
+    with pytest.raises(ValueError, match="carries no load"):
+        et.continuation(t, loads_at, 0.0, 1.0, planar=True, progress=False)

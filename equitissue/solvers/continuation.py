@@ -55,6 +55,7 @@ from ..mechanics.law import optional_terms_needed
 from ..mechanics.terms import link_terms
 from . import dofs
 from .assembly import POSITION, ROTATION
+from .gauge import remove_rigid_motion
 from .linsolve import FactorizationError
 from .threads import for_unknowns, limited
 from .workspace import Workspace
@@ -150,7 +151,7 @@ class System:
         self.p = len(self.pos)
         self.twist = (not planar) and optional_terms_needed(tissue)
         self.free = dofs.free_unknowns(reference, tissue.n_particles, planar)
-        pins, _ = dofs.zero_mode_pins(tissue, reference, planar, self.free)
+        pins, self.soft = dofs.zero_mode_pins(tissue, reference, planar, self.free)
         self.layout, self.solver = workspace.prepare(tissue, planar, self.free, linear_solver)
         if not getattr(self.solver, "direct", False):
             raise ValueError(f"continuation needs a direct linear solver (cholmod or superlu), not "
@@ -264,6 +265,15 @@ class System:
         return solve, negative, G
 
     # ----------------------------------------------------------------- state
+    def gauged(self, reference, positions, orientations, s: float) -> tuple[np.ndarray, np.ndarray]:
+        """A state in the rigid-motion gauge of ``reference`` (:func:`~.gauge.remove_rigid_motion`), as
+        :func:`equitissue.equilibrate` returns it; unchanged when nothing was pinned (no zero modes)."""
+        if not len(self.clamp):
+            return positions, orientations
+        state = remove_rigid_motion(reference, reference.with_state(positions, orientations), self.loads(s),
+                                    planar=self.planar)
+        return state.positions, state.orientations
+
     def move(self, positions, orientations, dx: np.ndarray, s: float) -> tuple[np.ndarray, np.ndarray]:
         """The state moved by the free-unknown increment ``dx`` (translations added, rotations by
         the exponential map ``R <- exp([dtheta]x) R``), prescribed coordinates placed for ``s``."""
@@ -607,6 +617,7 @@ def continuation(tissue, loads_at: Callable[[float], Loads], start: float, stop:
     with limited(for_unknowns(tissue.n_particles * (3 if planar else 6), threads)):
         system = System(tissue, loads_at, bool(planar), linear_solver, workspace or Workspace(), last_loads,
                         abs(stop - start))
+        _check_soft_rotations(system, first_loads, start)
         return _trace(tissue, system, start, stop, sigma_step, tol, linear_solver, locate_tol, max_corrector,
                       max_points, stable_only, progress, measure, first_loads, last_loads)
 
@@ -627,6 +638,17 @@ def _trace(tissue, system: System, start: float, stop: float, sigma_step: float,
     points, critical, message = tracer.trace(first, sigma, progress)
     measure = measure or default_measure(tissue, first_loads, last_loads)
     return Path.from_points(tissue, points, critical, message, measure, tracer, sigma)
+
+
+def _check_soft_rotations(system: System, loads: Loads, s: float) -> None:
+    """Refuse a start where a free body's rigid rotations, stiffened only by its dead loads
+    (:class:`~.dofs.SoftRotation`), carry no load: ``K`` is singular there and the tangent arbitrary."""
+    for group in system.soft:
+        if not np.any(loads.forces[group.members]):
+            raise ValueError(f"at start = {s!r} the free body of particles {group.members[:5].tolist()}... carries "
+                             "no load, but only its loads stiffen its rigid rotations: the stiffness matrix is "
+                             "singular there; start the path at a non-zero load, or hold the body "
+                             "(scenes.stretch, scenes.clamp)")
 
 
 def _first_point(tissue, system: System, s: float, tol: float, linear_solver: str) -> PointData:

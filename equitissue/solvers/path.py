@@ -3,8 +3,9 @@
 A path is a sequence of converged equilibria ``(x_i, s_i)`` of
 :func:`~.continuation.continuation`, with the stability of each (negative
 eigenvalues of the stiffness matrix there) and the located critical points.
-States are stored compactly (positions and unit quaternions of the
-orientations, seven numbers per particle and point) and rebuilt as
+States are in the rigid-motion gauge of the start, as :func:`equitissue.equilibrate`
+returns them (:func:`equitissue.remove_rigid_motion`; free bodies only), stored compactly
+(positions and unit quaternions of the orientations, seven numbers per particle and point) and rebuilt as
 :class:`~equitissue.Tissue` objects on access, so a path of thousands of
 points does not hold thousands of tissues. Saved as ``.npz`` in the
 library's format (``tissue/*`` for the reference tissue, ``path/*`` for the
@@ -163,14 +164,14 @@ class Path:
         Path
         """
         base = reference.copy()
-        values = []
-        for p in points:
-            base.positions, base.orientations = p.positions, p.orientations
+        values, states = [], [tracer.system.gauged(reference, p.positions, p.orientations, p.s) for p in points]
+        for P, R in states:
+            base.positions, base.orientations = P, R
             values.append(float(measure(base)))
         arrays = {
             "parameter": [p.s for p in points],
-            "positions": np.stack([p.positions for p in points]),
-            "quaternions": np.stack([Rotation.from_matrix(p.orientations).as_quat() for p in points]),
+            "positions": np.stack([P for P, _ in states]),
+            "quaternions": np.stack([Rotation.from_matrix(R).as_quat() for _, R in states]),
             "negative_modes": [-1 if p.negative_modes is None else p.negative_modes for p in points],
             "measure": values,
             "limit_points": [i for i, k in critical if k == "limit"],
