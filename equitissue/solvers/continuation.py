@@ -312,10 +312,12 @@ class Corrector:
         The equations.
     options : Options
         Tolerance and iteration limit.
+    weight : float
+        The path metric's weight ``w`` (a step longer than twice the predictor's is divergence).
     """
 
-    def __init__(self, system: System, options: Options) -> None:
-        self.system, self.options = system, options
+    def __init__(self, system: System, options: Options, weight: float = 1.0) -> None:
+        self.system, self.options, self.weight = system, options, weight
 
     def solve(self, base: PointData, dx0: np.ndarray, ds0: float, border: Border) -> PointData | None:
         """Correct the prediction ``base + (dx0, ds0)`` onto ``G = 0`` and the border row.
@@ -331,6 +333,7 @@ class Corrector:
         s = base.s + acc_s
         P, R = sys.move(base.positions, base.orientations, dx0, s)
         last, spent, chords = np.inf, sys.factorizations, 0
+        reach = max(float(np.sqrt(self.weight * dx0 @ dx0 + ds0 * ds0)), abs(border.sigma))
         chord = base.chord if base.chord is not None and base.chord[2] == sys.factorizations else None
         for it in range(self.options.max_corrector + 1):
             G = sys.gradient_blocks(P, R, s)
@@ -353,13 +356,18 @@ class Corrector:
                     return None
                 dx, ds = _bordered_step(solve, sys.reduced(G), sys.g_s(P, R, s, G), border, N)
             last = res
-            if not (np.all(np.isfinite(dx)) and np.isfinite(ds)):
+            if not (np.all(np.isfinite(dx)) and np.isfinite(ds)) or _too_far(self.weight, dx, ds, reach):
                 return None
             acc_x += dx
             acc_s += ds
             s = base.s + acc_s
             P, R = sys.move(P, R, dx, s)
         return None
+
+
+def _too_far(weight: float, dx: np.ndarray, ds: float, reach: float) -> bool:
+    """A corrector step longer than twice the predictor step ``reach`` (path metric): diverging, give up."""
+    return float(np.sqrt(weight * dx @ dx + ds * ds)) > 2.0 * reach
 
 
 def _bordered_step(solve, g: np.ndarray, gs: np.ndarray, border: Border, N: float) -> tuple[np.ndarray, float]:
@@ -401,7 +409,7 @@ class Tracer:
         self.system, self.options, self.w = system, options, weight
         self.stop, self.start = stop, start
         self.direction = np.sign(stop - start)
-        self.corrector = Corrector(system, options)
+        self.corrector = Corrector(system, options, weight)
 
     # --------------------------------------------------------------- tangent
     def finish(self, point: PointData, previous: np.ndarray) -> PointData:
