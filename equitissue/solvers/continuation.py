@@ -249,6 +249,7 @@ class System:
             diag = np.zeros(self.free.shape)
             diag[:, : self.p] = loads.anchor_stiffness[:, None]
         K = self.layout.matrix(terms.H, diag, self.clamp)
+        self.last_K = K
         G = self.layout.gradient(terms.g) + self._load_part(positions, loads)
         if self._definite:
             self.factorizations += 1
@@ -263,6 +264,40 @@ class System:
             negative = _dense_negative(K, self.layout.triangle)
         self._definite = negative == 0
         return solve, negative, G
+
+    def nearest_eigenvalue(self, solve, v: np.ndarray | None, sweeps: int = 4) -> tuple[float, np.ndarray]:
+        """Estimate of the eigenvalue of the last factorised ``K`` nearest zero, and its vector.
+
+        Inverse iteration (``sweeps`` solves with that factorisation) from ``v`` (warm start;
+        None: a fixed random vector), then the Rayleigh quotient. Continuous along the path, it
+        changes sign where the inertia changes; :meth:`Tracer.locate` interpolates it.
+
+        Parameters
+        ----------
+        solve : callable
+            The factorisation of the last ``K`` (:meth:`factorise`).
+        v : ndarray (n,) or None
+            Start vector.
+        sweeps : int
+            Inverse-iteration sweeps.
+
+        Returns
+        -------
+        mu : float
+            Rayleigh quotient (units of ``K``).
+        v : ndarray (n,)
+            Unit vector.
+        """
+        v = np.random.default_rng(0).standard_normal(self.n) if v is None else v.copy()
+        for _ in range(sweeps):
+            v[self.clamp] = 0.0
+            v = np.asarray(solve(v)).ravel()
+            v /= np.linalg.norm(v)
+        K = self.last_K
+        Kv = K @ v
+        if self.layout.triangle == "lower":
+            Kv = Kv + K.T @ v - K.diagonal() * v
+        return float(v @ Kv), v
 
     # ----------------------------------------------------------------- state
     def gauged(self, reference, positions, orientations, s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -365,6 +400,12 @@ class Corrector:
         return None
 
 
+def _secant(lo: float, hi: float, f_lo: float, f_hi: float) -> float:
+    """The zero of the line through ``(lo, f_lo)``, ``(hi, f_hi)``, kept within the bracket's middle 90%."""
+    x = lo - f_lo * (hi - lo) / (f_hi - f_lo)
+    return float(np.clip(x, lo + 0.05 * (hi - lo), hi - 0.05 * (hi - lo)))
+
+
 def _too_far(weight: float, dx: np.ndarray, ds: float, reach: float) -> bool:
     """A corrector step longer than twice the predictor step ``reach`` (path metric): diverging, give up."""
     return float(np.sqrt(weight * dx @ dx + ds * ds)) > 2.0 * reach
@@ -452,21 +493,33 @@ class Tracer:
 
     # ------------------------------------------------------------- locating
     def locate(self, point: PointData, sigma: float) -> PointData | None:
-        """Bisect in arclength between ``point`` (0) and its successor (``sigma``) for the change of inertia.
+        """Bracket the change of inertia between ``point`` (arclength 0) and its successor (``sigma``).
 
-        Returns the converged point nearest past the change (None if no bisection point converged).
+        Bisection on the inertia, accelerated by a safeguarded secant on the eigenvalue of ``K``
+        nearest zero (:meth:`System.nearest_eigenvalue`, continuous across the change): a secant
+        trial is used only when the two bracket ends' values have opposite signs, it is kept
+        inside the middle 90% of the bracket, and a trial that did not halve the bracket is
+        followed by a plain bisection, so at most twice the bisections are spent. The inertia
+        alone decides the bracket. Stops when the bracket is below ``locate_tol * sigma``.
+
+        Returns the converged point nearest past the change (None if no trial converged).
         """
         lo, hi, best, base = 0.0, sigma, None, point
+        f_lo = f_hi = v = None
+        bisect = True
         while hi - lo > self.options.locate_tol * sigma:
-            mid = 0.5 * (lo + hi)
+            width = hi - lo
+            mid = _secant(lo, hi, f_lo, f_hi) if not bisect else 0.5 * (lo + hi)
             trial = self.step(base, mid)
             if trial is None or trial.negative_modes is None:
                 break
             base = replace(point, chord=trial.chord)  # the last trial's factorisation serves the next one's chord steps
+            f, v = self.system.nearest_eigenvalue(trial.chord[0], v)
             if trial.negative_modes == point.negative_modes:
-                lo = mid
+                lo, f_lo = mid, f
             else:
-                hi, best = mid, trial
+                hi, f_hi, best = mid, f, trial
+            bisect = (hi - lo) > 0.5 * width or f_lo is None or f_hi is None or f_lo * f_hi >= 0
         return best
 
     def kind(self, before: PointData, after: PointData) -> str:
