@@ -16,8 +16,9 @@ span's critical strain, and ``s_c = (pi^2 EI / (E2D W (K L)^2)) L / D`` the scen
 distance between the stripes' centroids, over which ``s`` is defined; the stripes do not deform).
 The free-rotating case is compared with both factors: its ends are neither pinned nor clamped.
 
-Post-buckling: the amplitude ``A = max |z|`` against ``s - s_c`` near threshold (log-log slope,
-expected 1/2), and its coefficient against the inextensible elastica's ``A = (2/pi) L
+Post-buckling: the amplitude ``A = max |z|`` against ``s - s0`` near threshold (log-log slope,
+expected 1/2; ``s0`` from the normal form ``s = s0 + a A^2 + b A^4`` fitted to the branch), and its
+coefficient against the inextensible elastica's ``A = (2/pi) L
 sqrt(eps_span - eps_c)`` (both for the clamped ``(1 - cos)`` and the pinned ``sin`` mode). Mode
 shape: the number of half-waves of the null mode's mean z-profile along x (bins of one cell size
 over the free span; extrema above 10% of the largest).
@@ -47,7 +48,8 @@ import common  # noqa: E402
 
 NAME = "buckling"
 VALUES = ("s_c", "s_pred_clamped", "s_pred_pinned", "ratio_clamped", "ratio_pinned", "amp_exponent",
-          "amp_coefficient_ratio", "half_waves", "EI", "E2D", "points", "factorizations", "wall_time")
+          "amp_coefficient_ratio", "s0_minus_s_c", "half_waves", "branch_stable", "EI", "E2D", "points",
+          "factorizations", "wall_time")
 FRACTION = 0.1
 
 
@@ -80,17 +82,33 @@ def half_waves(sheet, z: np.ndarray, geo: dict) -> int:
 
 
 def amplitude_fit(branch, s_c: float, geo: dict) -> dict:
-    """Log-log slope of ``A = max |z|`` against ``s - s_c`` and its coefficient over the elastica's."""
+    """Post-buckling amplitude ``A = max |z|`` on the branch against the parameter.
+
+    The pitchfork's normal form ``s = s0 + a A^2 + b A^4`` is fitted (least squares) to the
+    branch points; the log-log slope of ``A`` against ``s - s0`` (expected 1/2) then does not
+    depend on the located ``s_c``, whose error (~1e-7) would dominate ``s - s_c`` at the first
+    branch points. The coefficient is the median of ``A`` over the elastica's
+    ``(2/pi) L sqrt((s - s0) D / L)`` (the free span's extra compression).
+    """
     s = branch.parameter[1:]
     A = np.array([np.abs(t.positions[:, 2]).max() for t in branch.states[1:]])
-    ds = s - s_c
+    if len(A) < 4:
+        return dict(amp_exponent=np.nan, amp_coefficient_ratio=np.nan, s0_minus_s_c=np.nan)
+    (s0, _, _), *_ = np.linalg.lstsq(np.column_stack([np.ones_like(A), A**2, A**4]), s, rcond=None)
+    ds = s - s0
     keep = (ds > 0) & (A > 0)
     if keep.sum() < 3:
-        return dict(amp_exponent=np.nan, amp_coefficient_ratio=np.nan)
-    slope, intercept = np.polyfit(np.log(ds[keep]), np.log(A[keep]), 1)
-    span_strain = ds[keep] * geo["D"] / geo["L"]  # the compression the free span takes beyond threshold
-    elastica = 2.0 / np.pi * geo["L"] * np.sqrt(span_strain)
-    return dict(amp_exponent=float(slope), amp_coefficient_ratio=float(np.median(A[keep] / elastica)))
+        return dict(amp_exponent=np.nan, amp_coefficient_ratio=np.nan, s0_minus_s_c=float(s0 - s_c))
+    slope, _ = np.polyfit(np.log(ds[keep]), np.log(A[keep]), 1)
+    elastica = 2.0 / np.pi * geo["L"] * np.sqrt(ds[keep] * geo["D"] / geo["L"])
+    return dict(amp_exponent=float(slope), amp_coefficient_ratio=float(np.median(A[keep] / elastica)),
+                s0_minus_s_c=float(s0 - s_c))
+
+
+def _first_unstable(branch) -> float:
+    """Parameter of the first unstable point of a branch after its start (NaN: stable throughout)."""
+    bad = np.flatnonzero(~branch.stable[1:])
+    return float(branch.parameter[1 + bad[0]]) if len(bad) else float("nan")
 
 
 def task(n: int, seed: int, k1: float, k2: float, clamped: bool, save: str | None = None) -> dict:
@@ -109,11 +127,12 @@ def task(n: int, seed: int, k1: float, k2: float, clamped: bool, save: str | Non
         return dict(pred, EI=EI, E2D=E2D, s_c=np.nan, message=path.message, wall_time=time.perf_counter() - t0)
     i = int(path.bifurcations[0])
     s_c = float(path.parameter[i])
-    (branch,) = path.branch(i, directions=(1,), max_points=12)
+    (branch,) = path.branch(i, directions=(1,), max_points=12, stable_only=False)
     mode = branch.states[1].positions[:, 2]
     out = dict(pred, EI=EI, E2D=E2D, s_c=s_c, ratio_clamped=s_c / pred["s_pred_clamped"],
                ratio_pinned=s_c / pred["s_pred_pinned"], half_waves=half_waves(sheet, mode, geo),
-               branch_stable=bool(branch.stable[1:].all()), points=len(path) + len(branch),
+               branch_stable=bool(branch.stable[1:].all()), branch_first_unstable=_first_unstable(branch),
+               points=len(path) + len(branch),
                factorizations=int(path.factorizations.sum() + branch.factorizations.sum()),
                L=geo["L"], D=geo["D"], W=geo["W"], **amplitude_fit(branch, s_c, geo),
                wall_time=time.perf_counter() - t0)

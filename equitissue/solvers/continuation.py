@@ -33,8 +33,13 @@ track of stability on the way (Keller's pseudo-arclength method):
   there (Sylvester's law: the negative pivots of LDL' are its negative
   eigenvalues; a successful Cholesky proves none). A change of the count
   between two points is a critical point (``det K`` changes sign); it is
-  located by bisection in arclength and classified as a limit point when
-  ``t_s`` changes sign there, a bifurcation otherwise.
+  located by bisection in arclength on the inertia (accelerated by a
+  safeguarded secant on the eigenvalue nearest zero) and classified as a
+  limit point when ``t_s`` changes sign there, a bifurcation otherwise.
+* **Branch switching** (:func:`branch_paths`): from a bifurcation, along the
+  null mode of ``K`` (inverse iteration), made orthogonal to the path's
+  tangent, on the hyperplane at one step's distance, both directions.
+* States are recorded in the start's rigid-motion gauge (:mod:`.gauge`).
 
 The result is a :class:`~.path.Path`.
 """
@@ -796,7 +801,7 @@ def null_mode(system: System, point: PointData, sweeps: int = 12) -> np.ndarray:
     return v
 
 
-def _tracer_for(path, loads_at, max_points: int | None) -> Tracer:
+def _tracer_for(path, loads_at, max_points: int | None, stable_only: bool | None) -> Tracer:
     """The path's tracer (options as the path's), rebuilt from ``loads_at`` for a loaded path."""
     old = path._tracer
     if loads_at is None and old is None:
@@ -812,15 +817,17 @@ def _tracer_for(path, loads_at, max_points: int | None) -> Tracer:
         options = Options(meta["tol"], 12, sigma / 1000.0, 4.0 * sigma, 1e-4, 500, False)
         weight = meta["weight"]
     if max_points is not None:
-        options = Options(**{**options.__dict__, "max_points": int(max_points)})
+        options = replace(options, max_points=int(max_points))
+    if stable_only is not None:
+        options = replace(options, stable_only=bool(stable_only))
     return Tracer(system, options, weight, path.meta["stop"], path.meta["start"])
 
 
-def branch_paths(path, i: int, directions, loads_at, max_points, step, progress, measure) -> list:
+def branch_paths(path, i: int, directions, loads_at, max_points, step, progress, measure, stable_only=None) -> list:
     """The branches bifurcating at point ``i`` of ``path`` (:meth:`~.path.Path.branch`)."""
     from .path import Path, default_measure
 
-    tracer = _tracer_for(path, loads_at, max_points)
+    tracer = _tracer_for(path, loads_at, max_points, stable_only)
     system = tracer.system
     state = path.state(i)
     along = np.concatenate([np.zeros(system.n), [np.sign(tracer.stop - tracer.start)]])

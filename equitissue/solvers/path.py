@@ -223,7 +223,7 @@ class Path:
     # ------------------------------------------------------------- branching
     def branch(self, i: int, *, directions: tuple[int, ...] = (1, -1), loads_at=None,
                max_points: int | None = None, step: float | None = None, progress: bool | None = None,
-               measure: Callable | None = None) -> list[Path]:
+               measure: Callable | None = None, stable_only: bool | None = None) -> list[Path]:
         """Switch onto the branch bifurcating at point ``i``, along its null mode, in both directions.
 
         The null mode is the eigenvector of the stiffness matrix's eigenvalue
@@ -248,6 +248,8 @@ class Path:
             As in :func:`~.continuation.continuation`.
         measure : callable, optional
             Default: the path's own measure when it was computed here, else the default measure.
+        stable_only : bool, optional
+            Stop each branch at its first unstable point; default the path's own setting.
 
         Returns
         -------
@@ -267,7 +269,8 @@ class Path:
             raise ValueError(f"point {i} does not exist (the path has {len(self)} points)")
         if any(d not in (1, -1) for d in directions):
             raise ValueError(f"directions must be 1 or -1, not {directions!r}")
-        return branch_paths(self, i % len(self), directions, loads_at, max_points, step, progress, measure)
+        return branch_paths(self, i % len(self), directions, loads_at, max_points, step, progress, measure,
+                            stable_only)
 
     # ------------------------------------------------------------------ files
     def save(self, path) -> FilePath:
