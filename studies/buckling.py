@@ -176,8 +176,7 @@ def figure(records: list[dict], out: Path):
             p.measure = np.array([np.abs(t.positions[:, 2]).max() for t in p.states])
             et.plot.path(p, ax=b, ylabel="max |z| (cell sizes)")
     b.set_xlabel("compressive strain s")
-    b.set_title(f"b  {first[0].stem if first else ''}: flat branch (z = 0), bifurcation, buckled branch",
-                fontsize=9)
+    b.set_title(f"b  {first[0].stem.replace('path_', '') if first else ''}: flat, bifurcation, buckled", fontsize=9)
     fig.tight_layout()
     return fig
 
