@@ -482,7 +482,7 @@ class Tracer:
         t = point.tangent
         border = Border(self.w * t[:-1], float(t[-1]), sigma)
         new = self.corrector.solve(point, sigma * t[:-1], sigma * float(t[-1]), border)
-        return None if new is None else self.finish(new, t)
+        return self.finished(new, t)
 
     def land(self, point: PointData) -> PointData | None:
         """The point at ``s = stop`` exactly, predicted along the tangent (None: not converged)."""
@@ -490,7 +490,16 @@ class Tracer:
         ds = self.stop - point.s
         border = Border(np.zeros(len(t) - 1), 1.0, ds)
         new = self.corrector.solve(point, ds / t[-1] * t[:-1], ds, border)
-        return None if new is None else self.finish(new, t)
+        return self.finished(new, t)
+
+    def finished(self, new: PointData | None, previous: np.ndarray) -> PointData | None:
+        """:meth:`finish` a corrected point; None if there is none or ``K`` is singular there."""
+        if new is None:
+            return None
+        try:
+            return self.finish(new, previous)
+        except FactorizationError:
+            return None
 
     def overshoots(self, point: PointData, sigma: float) -> bool:
         """Would the predictor pass ``stop``?"""
