@@ -187,3 +187,13 @@ def test_free_body_under_dead_loads_matches_equilibrate_and_refuses_an_unloaded_
     assert np.abs(path.states[-1].positions - direct.tissue.positions).max() < 1e-8  # same gauge
     with pytest.raises(ValueError, match="carries no load"):
         et.continuation(t, loads_at, 0.0, 1.0, planar=True, progress=False)
+
+
+def test_points_whose_corrector_fails_are_never_recorded():
+    t = truss()
+    loads_at = truss_loads(t)
+    # one corrector iteration allowed and long steps: most predictions cannot be corrected in time
+    path = et.continuation(t, loads_at, 0.0, 0.02, step=0.005, max_corrector=1, max_points=60, planar=True,
+                           progress=False)
+    assert max_residual(path, loads_at) < 1e-9
+    assert (path.iterations <= 1).all() and len(path) == 60  # tiny steps, each corrected in one iteration
