@@ -862,8 +862,8 @@ def branch_paths(path, i: int, directions, loads_at, max_points, step, progress,
 
 
 def _first_on_branch(tracer: Tracer, point: PointData, T: np.ndarray, sigma: float) -> PointData:
-    """The corrector's point on the hyperplane ``w T . dx = sigma`` (halving ``sigma`` up to 5 times)."""
-    for _ in range(6):
+    """The corrector's point on the hyperplane ``w T . dx = sigma`` (halving ``sigma`` up to 12 times)."""
+    for _ in range(13):
         border = Border(tracer.w * T, 0.0, sigma)
         new = tracer.corrector.solve(point, sigma * T, 0.0, border)
         if new is not None:
