@@ -120,6 +120,13 @@ def test_sheet_critical_strain_matches_the_eigenvalue_scan():
     assert path.stable[: path.bifurcations[0]].all()
 
 
+def test_superlu_counts_the_inertia_too():
+    t = column()
+    path = et.continuation(t, column_loads(t), 0.0, 0.2, planar=True, linear_solver="superlu", progress=False)
+    assert len(path.bifurcations) == 1
+    assert path.parameter[path.bifurcations[0]] == pytest.approx(euler_load(), rel=1e-4)
+
+
 def test_stable_only_stops_where_stability_is_lost():
     t = column()
     path = et.continuation(t, column_loads(t), 0.0, 0.2, planar=True, stable_only=True, progress=False)

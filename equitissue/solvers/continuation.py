@@ -166,7 +166,9 @@ class System:
         self.h = 1e-6 * span
         self.factorizations = 0
         self._cache: dict[float, Loads] = {}
-        self._definite = True
+        # only CHOLMOD's Cholesky fails on an indefinite matrix; SuperLU's LU succeeds and proves nothing
+        self._cholesky = getattr(self.solver, "name", "") == "cholmod"
+        self._definite = self._cholesky
 
     # ----------------------------------------------------------------- loads
     def loads(self, s: float) -> Loads:
@@ -238,9 +240,11 @@ class System:
     def factorise(self, positions, orientations, s: float):
         """Factorise ``K`` at a state; ``(solve, negative_modes, G)`` with ``G`` the gradient blocks there.
 
-        Cholesky first (success proves ``K`` positive definite), CHOLMOD's
-        LDL' (or the backend's indefinite factorisation) otherwise; the next
-        call starts with LDL' while ``K`` stays indefinite.
+        CHOLMOD: Cholesky first (success proves ``K`` positive definite), its
+        LDL' otherwise (the next call starts with LDL' while ``K`` stays
+        indefinite). Other direct backends: their indefinite factorisation,
+        the inertia by dense eigenvalues up to ``DENSE_INERTIA_LIMIT`` unknowns
+        (None beyond: critical points are then not detected).
 
         Raises
         ------
@@ -267,7 +271,7 @@ class System:
         solve, negative = self.solver.factor_indefinite(K, pattern=self.layout)
         if negative is None and self.n <= DENSE_INERTIA_LIMIT:
             negative = _dense_negative(K, self.layout.triangle)
-        self._definite = negative == 0
+        self._definite = self._cholesky and negative == 0
         return solve, negative, G
 
     def nearest_eigenvalue(self, solve, v: np.ndarray | None, sweeps: int = 4) -> tuple[float, np.ndarray]:
