@@ -31,7 +31,7 @@ from ..tissue import Tissue
 from .events import Event, EventKind, choose_event, waiting_time
 from .observers import Observers, Recorder
 from .params import PlasticityError
-from .rates import Rates, advance_rest_lengths, step_rates
+from .rates import Rates, advance_rest_lengths, insertion_candidates, insertion_rates, removal_rates
 from .reequilibrate import Reequilibrator, sparsity_pattern
 from .result import PlasticRun
 from .state import Counters, Setup, Snapshot, State, Targets, read_checkpoint, write_checkpoint
@@ -94,6 +94,7 @@ class Engine:
             why = "no equilibrium" if eq is None else eq.message
             raise PlasticityError(f"the initial state has no equilibrium under the loads: {why}", 0.0, 0, None,
                                   None)
+        solver.counters.phases.clear()  # phases per step: the initial equilibrium is not a step
         state = State(eq.tissue, eq.reactions, float(eq.energy))
         rng = np.random.Generator(np.random.PCG64(setup.seed))
         return cls(setup, state, rng, solver, Recorder(observe, eq.tissue, setup.loads))
@@ -155,7 +156,7 @@ class Engine:
             A copy: symbolic analyses of the current Workspace and the wall
             time of the current loop added.
         """
-        c = Counters(**vars(self.solver.counters))
+        c = self.solver.counters.copy()
         c.symbolic_analyses += self.solver.analyses
         c.wall_before += time.perf_counter() - self._wall0 if self._wall0 is not None else 0.0
         return c
@@ -204,6 +205,8 @@ class Engine:
             The re-equilibration failed (the last good state is checkpointed).
         """
         p, rng, now = self.setup.params, self.rng, self.state
+        t_start = time.perf_counter()
+        measured = self._measured()
         saved = rng.bit_generator.state
         rates = self._rates()
         if rates.total == 0.0 and targets.until is None:
@@ -227,13 +230,45 @@ class Engine:
         now.n_steps += 1
         now.n_events += int(event.kind.is_event)
         self._log(event, rates.total, eq, substeps)
+        self.solver.counters.add_phase("bookkeeping", time.perf_counter() - t_start - (self._measured() - measured))
         return event.kind is not EventKind.FINAL_ADVANCE
 
+    def _measured(self) -> float:
+        """Seconds counted so far in the named phases other than ``bookkeeping``."""
+        phases = self.solver.counters.phases
+        return sum(v for k, v in phases.items() if k != "bookkeeping")
+
     def _rates(self) -> Rates:
+        """Every rate of the current state (:func:`.rates.step_rates`), each part timed."""
+        tissue, params, counters = self.state.tissue, self.setup.params, self.solver.counters
         t0 = time.perf_counter()
-        rates = step_rates(self.state.tissue, self.setup.params)
-        self.solver.counters.rates_wall += time.perf_counter() - t0
+        removal, force = removal_rates(tissue, params)
+        t1 = time.perf_counter()
+        candidates = self.candidates(tissue)
+        t2 = time.perf_counter()
+        insertion, distance = insertion_rates(tissue, candidates, params)
+        rates = Rates(tissue.links, removal, force, candidates, insertion, distance)
+        t3 = time.perf_counter()
+        counters.add_phase("removal_rates", t1 - t0)
+        counters.add_phase("candidates", t2 - t1)
+        counters.add_phase("insertion_rates", t3 - t2)
+        counters.rates_wall += t3 - t0
         return rates
+
+    def candidates(self, tissue: Tissue) -> np.ndarray:
+        """The insertion candidates of ``tissue`` (:func:`.rates.insertion_candidates`).
+
+        Parameters
+        ----------
+        tissue : Tissue
+            The current equilibrium.
+
+        Returns
+        -------
+        ndarray (C, 2) of int
+            Candidate pairs, rows in lexicographic order.
+        """
+        return insertion_candidates(tissue, self.setup.params)
 
     def _insert(self, work: Tissue, a: int, b: int) -> None:
         """Add the stress-free link ``(a, b)`` to ``work`` (pattern grown first if needed)."""
@@ -250,7 +285,9 @@ class Engine:
         """
         tissue = eq.tissue
         if self.setup.params.remove_rigid_motion:
+            t0 = time.perf_counter()
             tissue = remove_rigid_motion(self.state.tissue, tissue, self.setup.loads)
+            self.solver.counters.add_phase("gauge", time.perf_counter() - t0)
         self.state.tissue, self.state.reactions, self.state.potential = tissue, eq.reactions, float(eq.energy)
 
     def _log(self, event: Event, total: float, eq: Equilibrium, substeps: int) -> None:

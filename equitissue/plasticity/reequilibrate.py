@@ -39,7 +39,7 @@ from ..solvers.stability import negative_curvature_step
 from ..solvers.stepping import follow
 from ..tissue import Tissue, pair_keys
 from .params import PlasticityParams
-from .state import Counters
+from .state import PHASES, Counters
 
 __all__ = ["ESCAPES", "Reequilibrator", "StepCost", "blend", "sparsity_pattern"]
 
@@ -211,12 +211,23 @@ class Reequilibrator:
             dt = time.perf_counter() - t0
             self.counters.equilibrate_wall += dt
             self.cost.wall += dt
+        self._add_phases(eq.timings, dt)
         factorizations = eq.stats.get("factorizations", 0)
         self.counters.newton_iterations += eq.iterations
         self.counters.factorizations += factorizations
         self.cost.iterations += eq.iterations
         self.cost.factorizations += factorizations
         return eq
+
+    def _add_phases(self, timings: dict, wall: float) -> None:
+        """Add one solve's phase timings to the run's counters (the untimed rest as ``newton_other``)."""
+        counted = 0.0
+        for name, seconds in timings.items():
+            key = f"newton_{name}"
+            if key in PHASES and key != "newton_other":
+                self.counters.add_phase(key, seconds)
+                counted += seconds
+        self.counters.add_phase("newton_other", max(wall - counted, 0.0))
 
     def relax(self, last: Tissue, work: Tissue, removed: int) -> tuple[Equilibrium | None, int]:
         """Re-equilibrate after a step (the three tiers of the module docstring).

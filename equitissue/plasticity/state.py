@@ -37,7 +37,7 @@ from __future__ import annotations
 import json
 import math
 import warnings
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -51,11 +51,20 @@ from ..tissue import Tissue
 from .observers import Observers, Recorder
 from .params import PlasticityParams
 
-__all__ = ["FORMAT", "Counters", "Setup", "Snapshot", "State", "Targets", "read_checkpoint",
+__all__ = ["FORMAT", "PHASES", "Counters", "Setup", "Snapshot", "State", "Targets", "read_checkpoint",
            "read_targets", "write_checkpoint"]
 
 #: Checkpoint format written (format 1 is still read).
 FORMAT = 2
+
+#: Phases of a step whose wall time :class:`Counters` keeps: the removal rates, the insertion
+#: candidates (Delaunay), the insertion rates, the re-equilibration's own phases (``newton_``
+#: plus the solver's ``Record`` phases; ``newton_other``: set-up of the solve, its residual check
+#: with the paper-form forces and its result), the rigid-motion gauge and the rest of the step
+#: (``bookkeeping``: copies, rest-length advance, samples, event log).
+PHASES = ("removal_rates", "candidates", "insertion_rates", "newton_setup", "newton_kernels", "newton_assembly",
+          "newton_factorization", "newton_solve", "newton_line_search", "newton_projection", "newton_stability",
+          "newton_other", "gauge", "bookkeeping")
 
 
 @dataclass(frozen=True, eq=False)
@@ -258,6 +267,8 @@ class Counters:
         Wall time in re-equilibration and in rate computation, s.
     wall_before : float
         Wall time of the run before the current loop started, s.
+    phases : dict of str to float
+        Wall time per phase of a step, s (:data:`PHASES`; not reproducible).
     """
 
     newton_iterations: int = 0
@@ -267,6 +278,37 @@ class Counters:
     equilibrate_wall: float = 0.0
     rates_wall: float = 0.0
     wall_before: float = 0.0
+    phases: dict = field(default_factory=dict)
+
+    def add_phase(self, name: str, seconds: float) -> None:
+        """Add ``seconds`` of wall time to the phase ``name`` (one of :data:`PHASES`).
+
+        Parameters
+        ----------
+        name : str
+            The phase.
+        seconds : float
+            Wall time, s.
+
+        Raises
+        ------
+        ValueError
+            ``name`` is not one of :data:`PHASES`.
+        """
+        if name not in PHASES:
+            raise ValueError(f"unknown phase {name!r}; phases are {PHASES}")
+        self.phases[name] = self.phases.get(name, 0.0) + float(seconds)
+
+    def copy(self) -> Counters:
+        """An independent copy (the phase dict copied too).
+
+        Returns
+        -------
+        Counters
+        """
+        c = Counters(**vars(self))
+        c.phases = dict(self.phases)
+        return c
 
     def stats(self, n_events: int, n_steps: int, pattern_links: int) -> dict:
         """The ``stats`` of :class:`~equitissue.plasticity.PlasticRun`.
@@ -293,7 +335,8 @@ class Counters:
                     equilibrate_wall_per_step=self.equilibrate_wall / steps,
                     rates_wall_per_step=self.rates_wall / steps,
                     pattern_rebuilds=self.pattern_rebuilds, symbolic_analyses=self.symbolic_analyses,
-                    pattern_links=pattern_links)
+                    pattern_links=pattern_links,
+                    phase_wall_per_step={k: v / steps for k, v in self.phases.items()})
 
 
 @dataclass(eq=False)
