@@ -29,6 +29,7 @@ from ..solvers import Equilibrium
 from ..solvers.gauge import remove_rigid_motion
 from ..tissue import Tissue
 from .events import Event, EventKind, choose_event, waiting_time
+from .neighbours import PlanarDelaunay
 from .observers import Observers, Recorder
 from .params import PlasticityError
 from .rates import Rates, advance_rest_lengths, insertion_candidates, insertion_rates, removal_rates
@@ -63,6 +64,7 @@ class Engine:
         self.setup, self.state, self.rng = setup, state, rng
         self.solver, self.recorder = solver, recorder
         self._wall0: float | None = None
+        self._delaunay: PlanarDelaunay | None = None  # the last step's triangulation (not checkpointed: same edges)
 
     # ------------------------------------------------------------ creation
     @classmethod
@@ -266,9 +268,15 @@ class Engine:
         Returns
         -------
         ndarray (C, 2) of int
-            Candidate pairs, rows in lexicographic order.
+            Candidate pairs, rows in lexicographic order; in the plane from the triangulation
+            kept across steps (:class:`.neighbours.PlanarDelaunay`: the same edges as Qhull's).
         """
-        return insertion_candidates(tissue, self.setup.params)
+        params = self.setup.params
+        if params.neighbour_dims != 2:
+            return insertion_candidates(tissue, params)
+        if self._delaunay is None:
+            self._delaunay = PlanarDelaunay()
+        return insertion_candidates(tissue, params, self._delaunay.edges(tissue.positions))
 
     def _insert(self, work: Tissue, a: int, b: int) -> None:
         """Add the stress-free link ``(a, b)`` to ``work`` (pattern grown first if needed)."""

@@ -158,7 +158,7 @@ def _nearby_segments(xy: np.ndarray, cand: np.ndarray, links: np.ndarray) -> tup
     return ci, li
 
 
-def insertion_candidates(tissue: Tissue, params: PlasticityParams) -> np.ndarray:
+def insertion_candidates(tissue: Tissue, params: PlasticityParams, edges: np.ndarray | None = None) -> np.ndarray:
     """Unlinked Delaunay neighbours closer than ``d_max`` (C, 2), ``i < j``.
 
     The candidates of eq ``link_insert`` (section "Plasticity"); in 2D
@@ -172,6 +172,11 @@ def insertion_candidates(tissue: Tissue, params: PlasticityParams) -> np.ndarray
     params : PlasticityParams
         Resolved parameters (:meth:`PlasticityParams.resolved`): ``d_max``,
         ``neighbour_dims``, ``reject_crossing``.
+    edges : ndarray (E, 2) of int, optional
+        Every Delaunay edge of ``tissue.positions`` (in ``neighbour_dims``), rows ``i < j``,
+        unique, lexicographic, as ``delaunay_links(positions, inf, dims)`` returns them (e.g.
+        kept across steps by :class:`equitissue.plasticity.neighbours.PlanarDelaunay`);
+        default: triangulated here.
 
     Returns
     -------
@@ -180,7 +185,7 @@ def insertion_candidates(tissue: Tissue, params: PlasticityParams) -> np.ndarray
     """
     dims = params.neighbour_dims or 3
     n = tissue.n_particles
-    every = delaunay_links(tissue.positions, math.inf, dims=dims)
+    every = delaunay_links(tissue.positions, math.inf, dims=dims) if edges is None else edges
     pairs = every[np.linalg.norm(tissue.positions[every[:, 1]] - tissue.positions[every[:, 0]], axis=1)
                   < params.d_max]
     if not tissue.n_links or not len(pairs):
