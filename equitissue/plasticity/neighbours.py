@@ -40,13 +40,14 @@ def _orient(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
     return (b[..., 0] - a[..., 0]) * (c[..., 1] - a[..., 1]) - (b[..., 1] - a[..., 1]) * (c[..., 0] - a[..., 0])
 
 
-def _incircle(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """In-circle determinant: > 0 when ``d`` lies inside the circle through CCW ``a, b, c``."""
-    ad, bd, cd = a - d, b - d, c - d
-    la, lb, lc = (ad**2).sum(-1), (bd**2).sum(-1), (cd**2).sum(-1)
-    return (la * (bd[..., 0] * cd[..., 1] - bd[..., 1] * cd[..., 0])
-            - lb * (ad[..., 0] * cd[..., 1] - ad[..., 1] * cd[..., 0])
-            + lc * (ad[..., 0] * bd[..., 1] - ad[..., 1] * bd[..., 0]))
+def _incircle(x: np.ndarray, y: np.ndarray, a, b, c, d) -> np.ndarray:
+    """In-circle determinants: > 0 when ``d`` lies inside the circle through CCW ``a, b, c`` (index arrays)."""
+    adx, ady = x[a] - x[d], y[a] - y[d]
+    bdx, bdy = x[b] - x[d], y[b] - y[d]
+    cdx, cdy = x[c] - x[d], y[c] - y[d]
+    return ((adx * adx + ady * ady) * (bdx * cdy - bdy * cdx) - (bdx * bdx + bdy * bdy) * (adx * cdy - ady * cdx)
+            + (cdx * cdx + cdy * cdy) * (adx * bdy - ady * bdx)), np.maximum(
+        np.maximum(adx * adx + ady * ady, bdx * bdx + bdy * bdy), cdx * cdx + cdy * cdy)
 
 
 class PlanarDelaunay:
@@ -55,27 +56,28 @@ class PlanarDelaunay:
     Parameters
     ----------
     max_flips : int
-        Most Lawson flips to repair a triangulation before triangulating afresh.
+        Most repairs (flips, hull changes) per call before triangulating afresh.
 
     Attributes
     ----------
     rebuilds, flips, kept : int
-        Fresh Qhull triangulations; edge flips; calls answered from the kept triangulation.
+        Fresh Qhull triangulations; repairs; calls answered from the kept triangulation.
     """
 
     def __init__(self, max_flips: int = 200) -> None:
         self.max_flips = int(max_flips)
         self.simplices: np.ndarray | None = None
         self.neighbors: np.ndarray | None = None
+        self._edges = np.zeros((0, 2), dtype=np.int64)
+        self._dirty: set[int] = set()
         self.rebuilds = self.flips = self.kept = 0
 
     # ----------------------------------------------------------- public
     def edges(self, positions: np.ndarray) -> np.ndarray:
         """All Delaunay edges of ``positions[:, :2]``, rows ``(i, j)``, ``i < j``, unique, lexicographic.
 
-        The same array as ``equitissue.build.delaunay_links(positions, inf, dims=2)`` when Qhull's
-        triangulation is the unique Delaunay triangulation (general position; otherwise this
-        function uses Qhull itself).
+        The same array as ``equitissue.build.delaunay_links(positions, inf, dims=2)`` (module
+        docstring: whenever a test is too close to call, Qhull itself is used).
 
         Parameters
         ----------
@@ -85,134 +87,150 @@ class PlanarDelaunay:
         Returns
         -------
         ndarray (E, 2) of int64
+
+        Raises
+        ------
+        ValueError
+            ``positions`` is not (N, 2) or (N, 3) or not finite.
         """
-        xy = np.ascontiguousarray(np.asarray(positions, dtype=float)[:, :2])
+        pts = np.asarray(positions, dtype=float)
+        if pts.ndim != 2 or pts.shape[1] not in (2, 3) or not np.isfinite(pts).all():
+            raise ValueError(f"positions must be finite, of shape (N, 2) or (N, 3), got shape {pts.shape}")
+        xy = np.ascontiguousarray(pts[:, :2])
         n = len(xy)
         if n <= 3:
             i, j = np.triu_indices(n, k=1)
             return np.column_stack([i, j]).astype(np.int64)
-        if self.simplices is None or self.simplices.max() >= n or not self._update(xy):
+        if self.simplices is None or self.simplices.max() >= n or len(self._vertices) != n or not self._update(xy):
             self._triangulate(xy)
         else:
             self.kept += 1
-        return self._edge_array(n)
+            self._edges = self._edge_array(n)
+        return self._edges
 
-    # ----------------------------------------------------------- internals
+    # ----------------------------------------------------------- fresh triangulations
     def _triangulate(self, xy: np.ndarray) -> None:
         """Qhull, as :func:`equitissue.build.delaunay_links`; kept only if every point is a vertex."""
         self.rebuilds += 1
+        self.simplices = None
         try:
             tri = Delaunay(xy)
         except QhullError:
-            tri = Delaunay(xy, qhull_options="QJ")
-            self._qhull_edges(tri, len(xy))
-            self.simplices = None
+            self._edges = self._qhull_edges(Delaunay(xy, qhull_options="QJ"), len(xy))
             return
+        self._edges = self._qhull_edges(tri, len(xy))
         s, nb = tri.simplices.astype(np.int64), tri.neighbors.astype(np.int64)
         neg = _orient(xy[s[:, 0]], xy[s[:, 1]], xy[s[:, 2]]) < 0
         s[neg] = s[neg][:, [0, 2, 1]]
         nb[neg] = nb[neg][:, [0, 2, 1]]
-        self._qhull_edges(tri, len(xy))
-        if len(np.unique(s)) != len(xy):  # a point left out (duplicate): no incremental updates
-            self.simplices = None
-            return
-        self.simplices, self.neighbors = s, nb
+        self._vertices = np.unique(s)
+        if len(self._vertices) == len(xy):  # else a point was left out (a duplicate): no incremental updates
+            self.simplices, self.neighbors = s, nb
 
-    def _qhull_edges(self, tri: Delaunay, n: int) -> None:
-        """The edges exactly as :func:`equitissue.build._delaunay_pairs` reads them from Qhull."""
+    @staticmethod
+    def _qhull_edges(tri: Delaunay, n: int) -> np.ndarray:
+        """The edges exactly as :func:`equitissue.build.delaunay_links` reads them from Qhull."""
         indptr, indices = tri.vertex_neighbor_vertices
         i = np.repeat(np.arange(n, dtype=np.int64), np.diff(indptr))
         j = indices.astype(np.int64)
-        pairs = np.column_stack([i, j])[i < j]
-        keys = np.unique(pair_keys(pairs, n))
-        self._edges = np.column_stack([keys // n, keys % n]).astype(np.int64)
+        keys = np.unique(pair_keys(np.column_stack([i, j])[i < j], n))
+        return np.column_stack([keys // n, keys % n]).astype(np.int64)
 
     def _edge_array(self, n: int) -> np.ndarray:
-        if self.simplices is None:
-            return self._edges
-        s = self.simplices
-        pairs = np.concatenate([s[:, [0, 1]], s[:, [1, 2]], s[:, [2, 0]]])
-        keys = np.unique(pair_keys(pairs, n))
-        self._edges = np.column_stack([keys // n, keys % n]).astype(np.int64)
-        return self._edges
+        """Edges of the kept triangulation, each once (hull edges, and interior edges from their lower triangle)."""
+        s, nb = self.simplices, self.neighbors
+        t, k = np.nonzero(nb < np.arange(len(s))[:, None])  # neighbour -1 (hull) or a lower index
+        a, b = s[t, (k + 1) % 3], s[t, (k + 2) % 3]
+        keys = np.sort(np.minimum(a, b) * n + np.maximum(a, b))
+        return np.column_stack([keys // n, keys % n])
 
-    def _scale(self, xy: np.ndarray) -> float:
-        return float(np.ptp(xy, axis=0).max()) or 1.0
-
+    # ----------------------------------------------------------- repairs
     def _update(self, xy: np.ndarray) -> bool:
         """Make the kept triangulation Delaunay for ``xy``; False if Qhull must decide.
 
         Rounds of repairs until one changes nothing: a boundary triangle whose inner vertex
-        crossed its hull edge is dropped (the vertex joins the hull), a hull vertex that turned
-        reflex gets the triangle that fills its notch, and edges that are not locally Delaunay are
-        flipped. Anything else (an inverted inner triangle, a test within the margin) gives up.
+        crossed its hull edge is dropped (the vertex joins the hull), an ear whose tip crossed
+        its inner edge is dropped and the tip inserted where it went, a hull vertex that turned
+        reflex gets the triangle that fills its notch, and edges that are not locally Delaunay
+        are flipped. Anything else (an inverted inner triangle, a test within the margin) gives
+        up. The first round tests everything; later rounds only the triangles repairs changed.
         """
-        ops = 0
+        x, y = xy[:, 0], xy[:, 1]
+        scope, ops = np.arange(len(self.simplices)), 0
+        untested: set[int] | None = None  # triangles whose edges await the in-circle test (None: all)
         while True:
-            alive = self.simplices[:, 0] >= 0
-            inverted = self._inverted(xy, alive)
-            if inverted is None:
+            self._dirty = set()
+            inverted = self._inverted(xy, scope)
+            hull = self._hull(xy)
+            if inverted is None or hull is None:
                 return False
-            hull = self._hull(xy, alive)
-            if hull is None:
+            if len(inverted):
+                done = self._drop(xy, inverted, hull[0])
+            elif hull[1]:
+                done = self._fill(hull[1])
+            else:
+                test = np.arange(len(self.simplices)) if untested is None else np.array(sorted(untested), np.int64)
+                bad = self._non_delaunay(x, y, test, every=untested is None)
+                if bad is None:
+                    return False
+                if not bad:
+                    break
+                untested = set()
+                done = self._flips(xy, bad)
+            ops += done
+            if done < 0 or ops > self.max_flips:
                 return False
-            bad = [] if len(inverted) or len(hull[1]) else self._non_delaunay(xy, np.flatnonzero(alive))
-            if bad is None:
-                return False
-            if not (len(inverted) or len(hull[1]) or bad):
-                break
-            self._touched = set()
-            ops += self._drop(xy, inverted, hull[0]) if len(inverted) else (
-                self._fill(hull[1]) if len(hull[1]) else self._flips(xy, bad))
-            if ops < 0 or ops > self.max_flips:
-                return False
+            if untested is not None:
+                untested |= self._dirty
+            scope = np.array(sorted(self._dirty), dtype=np.int64)
         self._compact()
         self.flips += ops
         return True
 
-    def _inverted(self, xy: np.ndarray, alive: np.ndarray) -> np.ndarray | None:
-        """Triangles that are clearly inverted; None if any is within the margin of flat."""
-        s = self.simplices[alive]
+    def _inverted(self, xy: np.ndarray, scope: np.ndarray) -> np.ndarray | None:
+        """Triangles of ``scope`` that are clearly inverted; None if any is within the margin of flat."""
+        scope = scope[self.simplices[scope, 0] >= 0]
+        s = self.simplices[scope]
         a, b, c = xy[s[:, 0]], xy[s[:, 1]], xy[s[:, 2]]
-        edge2 = np.maximum.reduce([((b - a) ** 2).sum(1), ((c - b) ** 2).sum(1), ((a - c) ** 2).sum(1)])
+        edge2 = np.maximum(np.maximum(((b - a) ** 2).sum(1), ((c - b) ** 2).sum(1)), ((a - c) ** 2).sum(1))
         o = _orient(a, b, c)
         if np.any(np.abs(o) <= MARGIN * edge2):
             return None
-        return np.flatnonzero(alive)[o < 0]
+        return scope[o < 0]
 
-    def _hull(self, xy: np.ndarray, alive: np.ndarray):
+    def _hull(self, xy: np.ndarray):
         """``(hull vertices, reflex hull corners)``; None if the hull is not one simple polygon or
         a corner is within the margin of straight. A corner is ``(t1, k1, t2, k2)``: the triangles
-        and slots of its incoming and outgoing hull edges."""
+        and slots of its incoming and outgoing hull edges (independent corners only)."""
         s, nb = self.simplices, self.neighbors
-        t, k = np.nonzero((nb < 0) & alive[:, None])
+        t, k = np.nonzero(nb < 0)
+        alive = s[t, 0] >= 0
+        t, k = t[alive], k[alive]
         u, v = s[t, (k + 1) % 3], s[t, (k + 2) % 3]  # hull edge u -> v, counter-clockwise
-        n = len(xy)
         if len(np.unique(u)) != len(u):
             return None  # a vertex starts two hull edges: not a simple polygon
-        at = np.full(n, -1)
+        at = np.full(len(xy), -1)
         at[u] = np.arange(len(u))
-        nxt = at[v]  # index of the hull edge that follows each hull edge
+        nxt = at[v]  # the hull edge that follows each hull edge
         if np.any(nxt < 0):
             return None
         w = v[nxt]
-        turn = _orient(xy[u], xy[v], xy[w])
-        size = np.maximum(((xy[v] - xy[u]) ** 2).sum(1), ((xy[w] - xy[v]) ** 2).sum(1))
+        e1, e2 = xy[v] - xy[u], xy[w] - xy[v]
+        turn = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+        size = np.maximum((e1**2).sum(1), (e2**2).sum(1))
         if np.any(np.abs(turn) <= MARGIN * size):
             return None
-        e1, e2 = xy[v] - xy[u], xy[w] - xy[v]
-        winding = np.arctan2(_orient(xy[u], xy[v], xy[w]), (e1 * e2).sum(1)).sum()
-        if abs(winding - 2 * np.pi) > 1e-6:
+        if abs(np.arctan2(turn, (e1 * e2).sum(1)).sum() - 2 * np.pi) > 1e-6:
             return None  # not one simple counter-clockwise polygon
-        reflex = np.flatnonzero(turn < 0)
         corners, used = [], set()
-        for i in reflex.tolist():  # independent corners this round
+        for i in np.flatnonzero(turn < 0).tolist():
             j = int(nxt[i])
-            if int(v[i]) in used or int(u[i]) in used or int(w[i]) in used:
+            here = (int(u[i]), int(v[i]), int(w[i]))
+            if used.intersection(here):
                 continue
-            used.update((int(u[i]), int(v[i]), int(w[i])))
+            used.update(here)
             corners.append((int(t[i]), int(k[i]), int(t[j]), int(k[j])))
-        return np.unique(u), corners
+        return u, corners
 
     def _drop(self, xy: np.ndarray, inverted: np.ndarray, hull_vertices: np.ndarray) -> int:
         """Repair inverted boundary triangles; -1 if one cannot be repaired this way.
@@ -221,15 +239,15 @@ class PlanarDelaunay:
         the hull); an ear (two hull edges) whose tip crossed its inner edge is dropped and the tip
         inserted into the triangle it moved into (:meth:`_insert`).
         """
-        s, nb = self.simplices, self.neighbors
         on_hull = set(hull_vertices.tolist())
         for t in inverted.tolist():
+            s, nb = self.simplices, self.neighbors
             slots = np.flatnonzero(nb[t] < 0)
             if len(slots) == 2:
                 if not self._ear(xy, t, int(3 - slots.sum())):
                     return -1
                 continue
-            if len(slots) != 1 or int(s[t, slots[0]]) in on_hull:
+            if len(slots) != 1 or int(s[t, slots[0]]) in on_hull or t in self._dirty:
                 return -1
             k = int(slots[0])
             for j in ((k + 1) % 3, (k + 2) % 3):
@@ -237,6 +255,7 @@ class PlanarDelaunay:
                 if other >= 0:
                     row = nb[other]
                     row[row == t] = -1
+                    self._dirty.add(int(other))
             on_hull.add(int(s[t, k]))  # the inner vertex is a hull vertex now
             s[t] = -1
             nb[t] = -1
@@ -246,7 +265,7 @@ class PlanarDelaunay:
         """Drop the ear ``t`` (inner edge opposite its slot ``j``) and insert its tip into the triangle beyond."""
         s, nb = self.simplices, self.neighbors
         v, x = int(s[t, j]), int(nb[t, j])
-        if x < 0 or x in self._touched:
+        if x < 0 or x in self._dirty or t in self._dirty:
             return False
         row = nb[x]
         row[row == t] = -1
@@ -272,7 +291,7 @@ class PlanarDelaunay:
             if nbr >= 0:
                 row = self.neighbors[nbr]
                 row[row == x] = new
-        self._touched.update((x, b_, c_))
+        self._dirty.update((x, b_, c_))
         return True
 
     def _fill(self, corners: list[tuple[int, int, int, int]]) -> int:
@@ -287,22 +306,48 @@ class PlanarDelaunay:
             new_nb.append((t2, t1, -1))
             nb[t1, k1] = index
             nb[t2, k2] = index
+            self._dirty.update((t1, t2, index))
         self.simplices = np.vstack([s, np.array(new_s, dtype=np.int64)])
         self.neighbors = np.vstack([nb, np.array(new_nb, dtype=np.int64)])
         return len(corners)
 
+    def _non_delaunay(self, x: np.ndarray, y: np.ndarray, scope: np.ndarray,
+                      every: bool = False) -> list[tuple[int, int]] | None:
+        """Interior edges of the triangles ``scope`` that are not locally Delaunay, as (triangle, opposite slot).
+
+        With ``every`` (``scope`` is every triangle) each edge is tested once.
+
+        None when a test is within the margin of degenerate (Qhull decides then).
+        """
+        s, nb = self.simplices, self.neighbors
+        scope = scope[s[scope, 0] >= 0]
+        t = np.repeat(scope, 3)
+        k = np.tile(np.arange(3), len(scope))
+        other = nb[t, k]
+        keep = other >= 0
+        if every:
+            keep &= other > t  # every edge once
+        t, k, other = t[keep], k[keep], other[keep]
+        m = np.argmax(nb[other] == t[:, None], axis=1)  # the neighbour's slot opposite the shared edge
+        det, r2 = _incircle(x, y, s[t, 0], s[t, 1], s[t, 2], s[other, m])
+        if np.any(np.abs(det) <= MARGIN * r2 * r2):
+            return None
+        fail = det > 0
+        return list(zip(t[fail].tolist(), k[fail].tolist(), strict=True))
+
     def _flips(self, xy: np.ndarray, bad: list[tuple[int, int]]) -> int:
         """Flip independent non-Delaunay edges (the next round checks again); -1 if one cannot be flipped."""
-        touched: set[int] = set()
-        done = 0
+        done, skipped = 0, []
         for t, k in bad:
             u = int(self.neighbors[t, k])
-            if t in touched or u in touched:
+            if t in self._dirty or u in self._dirty:
+                skipped.append(t)  # next round: tested again (it may still need a flip)
                 continue
             if not self._flip(xy, t, k):
                 return -1
-            touched.update((t, u))
+            self._dirty.update((t, u))
             done += 1
+        self._dirty.update(skipped)
         return done
 
     def _compact(self) -> None:
@@ -314,90 +359,6 @@ class PlanarDelaunay:
         new[np.flatnonzero(alive)] = np.arange(int(alive.sum()))
         self.simplices = self.simplices[alive]
         self.neighbors = new[self.neighbors[alive]]  # -1 maps to new[-1] = -1
-
-    def _non_delaunay(self, xy: np.ndarray, tris: np.ndarray) -> list[tuple[int, int]] | None:
-        """Interior edges of triangles ``tris`` that are not locally Delaunay, as (triangle, opposite vertex).
-
-        None when a test is within the margin of degenerate (Qhull decides then).
-        """
-        tris = tris[tris >= 0]
-        s, nb = self.simplices, self.neighbors
-        t = np.repeat(tris, 3)
-        k = np.tile(np.arange(3), len(tris))
-        other = nb[t, k]
-        inner = other >= 0
-        t, k, other = t[inner], k[inner], other[inner]
-        # the vertex of the neighbour not shared with t: the one whose opposite neighbour is t
-        m = np.argmax(nb[other] == t[:, None], axis=1)
-        d = xy[s[other, m]]
-        a, b, c = xy[s[t, 0]], xy[s[t, 1]], xy[s[t, 2]]
-        det = _incircle(a, b, c, d)
-        r2 = np.maximum.reduce([((a - d) ** 2).sum(1), ((b - d) ** 2).sum(1), ((c - d) ** 2).sum(1)])
-        if np.any(np.abs(det) <= MARGIN * r2 * r2):
-            return None
-        fail = det > 0
-        return list(zip(t[fail].tolist(), k[fail].tolist(), strict=True))
-
-    def _flips(self, xy: np.ndarray, bad: list[tuple[int, int]]) -> int:
-        """Flip independent non-Delaunay edges (the next round checks again); -1 if one cannot be flipped."""
-        touched: set[int] = set()
-        done = 0
-        for t, k in bad:
-            u = int(self.neighbors[t, k])
-            if t in touched or u in touched:
-                continue
-            if not self._flip(xy, t, k):
-                return -1
-            touched.update((t, u))
-            done += 1
-        return done
-
-    def _compact(self) -> None:
-        """Remove dropped triangles and renumber the neighbour references."""
-        alive = self.simplices[:, 0] >= 0
-        if alive.all():
-            return
-        new = np.full(len(alive) + 1, -1)
-        new[np.flatnonzero(alive)] = np.arange(int(alive.sum()))
-        self.simplices = self.simplices[alive]
-        self.neighbors = new[self.neighbors[alive]]  # -1 maps to new[-1] = -1
-
-    def _non_delaunay(self, xy: np.ndarray, tris: np.ndarray) -> list[tuple[int, int]] | None:
-        """Interior edges of triangles ``tris`` that are not locally Delaunay, as (triangle, opposite vertex).
-
-        None when a test is within the margin of degenerate (Qhull decides then).
-        """
-        tris = tris[tris >= 0]
-        s, nb = self.simplices, self.neighbors
-        t = np.repeat(tris, 3)
-        k = np.tile(np.arange(3), len(tris))
-        other = nb[t, k]
-        inner = other >= 0
-        t, k, other = t[inner], k[inner], other[inner]
-        # the vertex of the neighbour not shared with t: the one whose opposite neighbour is t
-        m = np.argmax(nb[other] == t[:, None], axis=1)
-        d = xy[s[other, m]]
-        a, b, c = xy[s[t, 0]], xy[s[t, 1]], xy[s[t, 2]]
-        det = _incircle(a, b, c, d)
-        r2 = np.maximum.reduce([((a - d) ** 2).sum(1), ((b - d) ** 2).sum(1), ((c - d) ** 2).sum(1)])
-        if np.any(np.abs(det) <= MARGIN * r2 * r2):
-            return None
-        fail = det > 0
-        return list(zip(t[fail].tolist(), k[fail].tolist(), strict=True))
-
-    def _hull_convex(self, xy: np.ndarray) -> bool:
-        """True if every hull vertex still turns strictly left (the hull polygon is strictly convex)."""
-        s, nb = self.simplices, self.neighbors
-        t, k = np.nonzero(nb < 0)
-        u, v = s[t, (k + 1) % 3], s[t, (k + 2) % 3]  # hull edge u -> v, counter-clockwise
-        nxt = np.full(len(xy), -1)
-        nxt[u] = v
-        w = nxt[v]
-        if np.any(w < 0):
-            return False
-        turn = _orient(xy[u], xy[v], xy[w])
-        size = np.maximum(((xy[v] - xy[u]) ** 2).sum(1), ((xy[w] - xy[v]) ** 2).sum(1))
-        return bool(np.all(turn > MARGIN * size))
 
     def _flip(self, xy: np.ndarray, t: int, k: int) -> bool:
         """Flip the edge of triangle ``t`` opposite its vertex ``k`` (False if the quadrilateral is not convex)."""
