@@ -39,6 +39,7 @@ from ..solvers.stability import negative_curvature_step
 from ..solvers.stepping import follow
 from ..tissue import Tissue, pair_keys
 from .params import PlasticityParams
+from .regauge import FreeSheetMemory
 from .state import PHASES, Counters
 
 __all__ = ["ESCAPES", "Reequilibrator", "StepCost", "blend", "sparsity_pattern"]
@@ -125,6 +126,12 @@ def blend(target: Tissue, old_rest: np.ndarray, removed: int, s: float) -> Tissu
     return t
 
 
+def _unloaded(loads: Loads) -> bool:
+    """True when ``loads`` hold nothing: no force, torque, anchor, constraint or target."""
+    return not (loads.has_anchors or loads.is_constrained or loads.has_targets or np.any(loads.forces)
+                or np.any(loads.torques))
+
+
 class Reequilibrator:
     """Equilibrium after each step, on one Workspace, with the run's statistics.
 
@@ -158,6 +165,8 @@ class Reequilibrator:
         self.pattern = pattern
         self._keys = pair_keys(pattern, self.loads.n_particles)
         self.workspace = Workspace(pattern_links=pattern, reuse_factor=self.params.reuse_factor)
+        if _unloaded(self.loads):  # free sheet: the kept factor also across a change of zero-mode pins
+            self.workspace.memory = FreeSheetMemory()
 
     @property
     def analyses(self) -> int:

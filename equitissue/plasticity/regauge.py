@@ -1,0 +1,139 @@
+"""The kept factorisation on free sheets: chord steps across a change of the zero-mode pins.
+
+A free sheet (no loads, anchors or constraints: Figs. 7 and 8) has rigid-body zero modes, which
+Newton removes by pinning a few unknowns per connected component, chosen by pivoted QR of the
+component's rigid modes (:func:`equitissue.solvers.dofs.zero_mode_pins`). The choice depends on
+the positions, so after most events it differs from the one the kept factorisation was made with,
+and :class:`~equitissue.solvers.factor_memory.FactorMemory` then refuses the chord step: on free
+sheets every event cost a refactorisation (issue 13).
+
+Two pin sets of the same component give solutions of the same singular system that differ only
+by a rigid motion. :class:`FreeSheetMemory` therefore solves with the kept factor in its own pins
+and moves the result along the rigid modes ``V`` so that it vanishes on the new pins:
+
+* the right-hand side on the new pins (zeroed by Newton) is recovered from the balance of the
+  internal forces of a free body, ``V^T g = 0`` (translation and rotation invariance of the link
+  energy, docs/design.md section 1), and set to zero on the kept pins;
+* the kept factor (with its Woodbury correction for changed links) solves it;
+* ``y <- y + V c`` with ``V_pins c = -y_pins`` per component.
+
+The step is a chord step like any other: Newton keeps it only if it cuts the residual by the
+workspace's ``chord_contraction`` and refactorises otherwise, so equilibria are reached to the same
+tolerance. It is used only when the run has no loads at all, and only when every component keeps
+its number of pins (no particle detached since the factorisation).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from ..solvers.dofs import rigid_modes
+from ..solvers.factor_memory import Chord, FactorMemory
+
+__all__ = ["FreeSheetMemory", "RegaugedChord"]
+
+
+class RegaugedChord:
+    """A kept factor's chord solve, moved from its own zero-mode pins to the current ones.
+
+    Parameters
+    ----------
+    base : Chord
+        The kept factorisation (with its Woodbury correction) in its own pins.
+    old, new : ndarray of int
+        The kept and the current pinned free unknowns.
+    groups : list of tuple
+        Per connected component with pins, ``(rows, V, at_old, at_new)``: its free unknowns,
+        its rigid modes there (rows x k), and the positions of its kept and current pins in
+        ``rows``.
+    """
+
+    def __init__(self, base: Chord, old: np.ndarray, new: np.ndarray, groups: list) -> None:
+        self.base, self.old, self.new, self.groups = base, old, new, groups
+
+    def solve(self, rhs: np.ndarray) -> np.ndarray:
+        """``K^-1 rhs`` on the current pins (``rhs`` zero there, as Newton passes it).
+
+        Parameters
+        ----------
+        rhs : ndarray (n,)
+            Minus the gradient of ``Pi`` on the free unknowns, zero on the current pins.
+
+        Returns
+        -------
+        ndarray (n,)
+            The chord direction, zero on the current pins.
+
+        Raises
+        ------
+        numpy.linalg.LinAlgError
+            A singular pin block or Woodbury capacitance matrix.
+        """
+        rhs = np.array(rhs, dtype=float)
+        for rows, V, _, at_new in self.groups:  # the balance V^T g = 0 gives g on the new pins
+            rest = np.ones(len(rows), bool)
+            rest[at_new] = False
+            rhs[rows[at_new]] = np.linalg.solve(V[at_new].T, -V[rest].T @ rhs[rows[rest]])
+        rhs[self.old] = 0.0
+        y = np.asarray(self.base.solve(rhs), dtype=float).copy()
+        for rows, V, _, at_new in self.groups:
+            y[rows] += V @ np.linalg.solve(V[at_new], -y[rows[at_new]])
+        return y
+
+
+class FreeSheetMemory(FactorMemory):
+    """:class:`~equitissue.solvers.factor_memory.FactorMemory` whose chord steps survive a change of pins.
+
+    For runs without any loads (module docstring); otherwise identical to its base class
+    (checkpoint state included).
+    """
+
+    def chord(self, layout, clamp: np.ndarray, tissue, solver, planar: bool, twist: bool):
+        """A chord for the current state, across a change of the zero-mode pins when needed.
+
+        Parameters
+        ----------
+        layout, clamp, tissue, solver, planar, twist :
+            As :meth:`FactorMemory.chord`.
+
+        Returns
+        -------
+        Chord or RegaugedChord or None
+            None when the kept factorisation does not apply.
+        """
+        clamp = np.asarray(clamp, dtype=np.int64)
+        if (self.layout is not layout or self.clamp is None or len(clamp) != len(self.clamp)
+                or np.array_equal(clamp, self.clamp) or layout.n_free != tissue.n_particles * layout.b):
+            return super().chord(layout, clamp, tissue, solver, planar, twist)
+        groups = self._groups(tissue, layout.b, planar, clamp)
+        if groups is None:
+            return None
+        base = super().chord(layout, self.clamp, tissue, solver, planar, twist)
+        return None if base is None else RegaugedChord(base, self.clamp, clamp, groups)
+
+    def _groups(self, tissue, b: int, planar: bool, clamp: np.ndarray) -> list | None:
+        """Per component holding pins: its unknowns, rigid modes and pin positions (None: pins moved between
+        components, or a component's pin count changed)."""
+        n = tissue.n_particles
+        adjacency = coo_matrix((np.ones(tissue.n_links), (tissue.links[:, 0], tissue.links[:, 1])), shape=(n, n))
+        _, label = connected_components(adjacency, directed=False)
+        old_comp, new_comp = label[self.clamp // b], label[clamp // b]
+        comps = np.unique(np.concatenate([old_comp, new_comp]))
+        groups = []
+        for c in comps.tolist():
+            members = np.flatnonzero(label == c)
+            old_here, new_here = self.clamp[old_comp == c], clamp[new_comp == c]
+            V = rigid_modes(tissue.positions[members], planar)
+            k = V.shape[2]
+            if len(old_here) != len(new_here) or len(new_here) != min(k, len(members) * b):
+                return None
+            if np.array_equal(old_here, new_here):
+                continue  # this component's pins did not move
+            rows = (members[:, None] * b + np.arange(b)).ravel()
+            V = V.reshape(len(rows), k)
+            if len(new_here) != k:
+                return None
+            groups.append((rows, V, np.searchsorted(rows, old_here), np.searchsorted(rows, new_here)))
+        return groups

@@ -1,0 +1,125 @@
+"""Plasticity at tissue scale (issue 13): the kept Delaunay triangulation, the kept factorisation on
+free sheets, the per-phase timings and the benchmark's quick mode."""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import equitissue as et
+from equitissue.build import delaunay_links
+from equitissue.plasticity import Plasticity, PlasticityParams
+from equitissue.plasticity.neighbours import PlanarDelaunay
+from equitissue.plasticity.reequilibrate import Reequilibrator, sparsity_pattern
+from equitissue.plasticity.regauge import FreeSheetMemory
+from equitissue.plasticity.state import PHASES, Counters
+from equitissue.solvers.factor_memory import FactorMemory
+
+HERE = Path(__file__).parent
+sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(HERE.parent / "studies"))
+from test_checkpoint import assert_same_run  # noqa: E402
+
+
+# ------------------------------------------------------------ kept Delaunay
+@pytest.mark.parametrize(("n", "jitter", "seed"), [(300, 3e-4, 0), (300, 3e-3, 1), (1000, 1e-3, 2), (200, 3e-2, 3)])
+def test_kept_triangulation_gives_qhulls_edges_at_every_step(n, jitter, seed):
+    """Random moves of every particle (small: kept and flipped; large: hull repairs and Qhull reruns)."""
+    points = et.random_sheet(n, seed=seed).positions.copy()
+    rng = np.random.default_rng(seed)
+    tri = PlanarDelaunay()
+    for _ in range(25):
+        points[:, :2] += rng.normal(scale=jitter, size=(n, 2))
+        assert np.array_equal(tri.edges(points), delaunay_links(points, math.inf, dims=2))
+    assert tri.kept > 0  # it was actually used, not only Qhull
+
+
+def test_kept_triangulation_repairs_hull_changes():
+    """Points pushed across the hull and pulled inside it: repaired without Qhull, same edges."""
+    sheet = et.random_sheet(200, seed=4).positions.copy()
+    tri = PlanarDelaunay()
+    tri.edges(sheet)
+    centre = sheet[:, :2].mean(axis=0)
+    radius = np.linalg.norm(sheet[:, :2] - centre, axis=1)
+    outer = np.argsort(radius)[-12:]
+    for factor in (1.02, 0.97, 1.01):
+        sheet[outer, :2] = centre + factor * (sheet[outer, :2] - centre)
+        assert np.array_equal(tri.edges(sheet), delaunay_links(sheet, math.inf, dims=2))
+    assert tri.kept >= 1 and tri.flips > 0
+
+
+def test_kept_triangulation_rejects_bad_positions():
+    with pytest.raises(ValueError, match="finite"):
+        PlanarDelaunay().edges(np.full((5, 3), np.nan))
+    with pytest.raises(ValueError, match="shape"):
+        PlanarDelaunay().edges(np.zeros((5, 4)))
+
+
+# ------------------------------------------------ kept factor on free sheets
+def test_free_sheets_use_the_regauged_memory_and_loaded_ones_do_not():
+    sheet = et.random_sheet(60, seed=1)
+    params = PlasticityParams().resolved(sheet)
+    free = Reequilibrator(params, et.Loads(sheet), sparsity_pattern(sheet, params), Counters())
+    clamped = Reequilibrator(params, et.scenes.clamp(sheet), sparsity_pattern(sheet, params), Counters())
+    assert isinstance(free.workspace.memory, FreeSheetMemory)
+    assert type(clamped.workspace.memory) is FactorMemory
+
+
+def test_free_sheet_reuses_the_factor_and_reaches_the_same_equilibria():
+    """Fewer factorisations than one per event, and the same states as plain Newton (to tolerance)."""
+    sheet = et.random_sheet(150, seed=2)
+    kept = Plasticity(PlasticityParams()).run(sheet, events=25, seed=5, progress=False)
+    plain = Plasticity(PlasticityParams(reuse_factor=False)).run(sheet, events=25, seed=5, progress=False)
+    assert kept.stats["factorizations_per_step"] < 0.6 < plain.stats["factorizations_per_step"]
+    assert np.array_equal(kept.events["kind"], plain.events["kind"])
+    assert np.array_equal(kept.tissue.links, plain.tissue.links)
+    np.testing.assert_allclose(kept.tissue.positions, plain.tissue.positions, atol=1e-7)
+    assert np.all(kept.events["residual"] <= PlasticityParams().tol)
+
+
+def test_free_sheet_resume_is_bit_identical(tmp_path):
+    sheet = et.random_sheet(120, seed=3)
+    full = Plasticity().run(sheet, events=40, seed=2, progress=False)
+    Plasticity().run(sheet, events=20, seed=2, progress=False, checkpoint=tmp_path / "ck.npz")
+    resumed = Plasticity.resume(tmp_path / "ck.npz", events=40)
+    assert_same_run(full, resumed)
+
+
+# ------------------------------------------------------------ phase timings
+def test_phase_timings_cover_the_step():
+    sheet = et.random_sheet(100, seed=1)
+    run = Plasticity().run(sheet, events=20, seed=1, progress=False)
+    phases = run.stats["phase_wall_per_step"]
+    assert set(phases) <= set(PHASES) and {"candidates", "newton_solve", "gauge", "bookkeeping"} <= set(phases)
+    assert all(v >= 0 for v in phases.values())
+    total = sum(phases.values()) * run.n_steps
+    assert 0.5 * run.stats["wall_time"] < total <= 1.01 * run.stats["wall_time"]
+
+
+def test_unknown_phase_is_an_error():
+    with pytest.raises(ValueError, match="unknown phase 'solving'"):
+        Counters().add_phase("solving", 1.0)
+
+
+# ------------------------------------------------------------ benchmark
+def test_bench_plasticity_quick(tmp_path, monkeypatch):
+    import bench_plasticity
+    import common
+
+    monkeypatch.setattr(common, "RESULTS", tmp_path)
+    res = bench_plasticity.run(quick=True, quiet=True)
+    assert res["out"] == tmp_path / "quick" / "bench_plasticity"
+    assert not (tmp_path / "bench_plasticity").exists()
+    assert {p.name for p in res["files"]} == {"runs.csv", "summary.csv", "summary.md"}
+    assert all(p.stat().st_size > 0 for p in res["files"])
+    assert [(r["scene"], r["runs"]) for r in res["rows"]] == [("fig5", 3), ("fig8", 3)]
+    for r in res["runs"]:
+        assert r["events"] == 40 and r["cost"] > 0 and r["events_per_s"] > 0
+        phases = sum(r[f"cost_{p}"] for p in PHASES)
+        assert 0.5 * r["cost"] < phases <= 1.01 * r["cost"]  # the phases account for the step
+    with pytest.raises(ValueError, match="scene must be one of"):
+        bench_plasticity.scene("fig6", 50)
