@@ -151,11 +151,20 @@ def _nearby_segments(xy: np.ndarray, cand: np.ndarray, links: np.ndarray) -> tup
     half_l = 0.5 * np.linalg.norm(xy[links[:, 1]] - xy[links[:, 0]], axis=1)
     mid_c = 0.5 * (xy[cand[:, 0]] + xy[cand[:, 1]])
     half_c = 0.5 * np.linalg.norm(xy[cand[:, 1]] - xy[cand[:, 0]], axis=1)
-    near = cKDTree(mid_l).query_ball_point(mid_c, half_c + half_l.max())
-    counts = np.fromiter((len(x) for x in near), dtype=np.int64, count=len(cand))
-    ci = np.repeat(np.arange(len(cand)), counts)
-    li = np.fromiter((j for x in near for j in x), dtype=np.int64, count=int(counts.sum()))
+    if len(links) < len(cand):  # few links to test (those that are not Delaunay edges): loop over them
+        li, ci = _ball_pairs(mid_c, mid_l, half_l + half_c.max())
+    else:
+        ci, li = _ball_pairs(mid_l, mid_c, half_c + half_l.max())
     return ci, li
+
+
+def _ball_pairs(points: np.ndarray, centres: np.ndarray, radii: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Index pairs (centre, point) with ``|point - centre| <= radius`` of the centre (k-d tree over ``points``)."""
+    near = cKDTree(points).query_ball_point(centres, radii)
+    counts = np.fromiter((len(x) for x in near), dtype=np.int64, count=len(centres))
+    first = np.repeat(np.arange(len(centres)), counts)
+    second = np.fromiter((j for x in near for j in x), dtype=np.int64, count=int(counts.sum()))
+    return first, second
 
 
 def insertion_candidates(tissue: Tissue, params: PlasticityParams, edges: np.ndarray | None = None) -> np.ndarray:
@@ -186,12 +195,16 @@ def insertion_candidates(tissue: Tissue, params: PlasticityParams, edges: np.nda
     dims = params.neighbour_dims or 3
     n = tissue.n_particles
     every = delaunay_links(tissue.positions, math.inf, dims=dims) if edges is None else edges
-    pairs = every[np.linalg.norm(tissue.positions[every[:, 1]] - tissue.positions[every[:, 0]], axis=1)
-                  < params.d_max]
-    if not tissue.n_links or not len(pairs):
-        return pairs
-    linked = np.isin(pair_keys(tissue.links, n), pair_keys(every, n))
-    pairs = pairs[~np.isin(pair_keys(pairs, n), pair_keys(tissue.links[linked], n))]
+    close = np.linalg.norm(tissue.positions[every[:, 1]] - tissue.positions[every[:, 0]], axis=1) < params.d_max
+    if not tissue.n_links or not close.any():
+        return every[close]
+    # ``every`` is sorted by pair key (lexicographic rows, i < j): mark the linked ones by bisection
+    every_keys, link_keys = pair_keys(every, n), pair_keys(tissue.links, n)
+    at = np.minimum(np.searchsorted(every_keys, link_keys), len(every_keys) - 1)
+    linked = every_keys[at] == link_keys
+    taken = np.zeros(len(every), dtype=bool)
+    taken[at[linked]] = True
+    pairs = every[close & ~taken]
     if dims == 2 and params.reject_crossing and len(pairs) and not linked.all():
         # Delaunay edges never cross each other: only links that are not
         # Delaunay edges can cross a candidate
