@@ -12,6 +12,10 @@ Modules, one job each (design notes: ``docs/design.md``):
 * :mod:`.events`: the Gillespie draw of a step and :class:`EventKind`;
 * :mod:`.reequilibrate`: equilibrium after a step (Newton, negative
   curvature escapes, continuation) on one Workspace;
+* :mod:`.neighbours`: the Delaunay triangulation of the insertion
+  candidates, kept and repaired from step to step (the same edges as Qhull);
+* :mod:`.regauge`: the kept factorisation on free sheets, across a change of
+  the zero-mode pins;
 * :mod:`.engine`: the event loop;
 * :mod:`.state`: the run's state and its checkpoint format;
 * :mod:`.run`: :class:`Plasticity` (run, resume); :mod:`.result`:
@@ -39,8 +43,11 @@ The model
 * Insertion between every unlinked pair of Delaunay (Voronoi) neighbours
   closer than ``d_max`` at rate ``B (1 - d/d_max) (1 - alpha + alpha (u.p)^2)``
   (eqs ``link_insert``, ``link_insert2``). New links are stress free
-  (:meth:`Tissue.add_links`). Neighbours are found by
-  :func:`equitissue.build.delaunay_links` in the plane for sheets.
+  (:meth:`Tissue.add_links`). Neighbours are the Delaunay edges of
+  :func:`equitissue.build.delaunay_links`; in the plane the triangulation is
+  kept from step to step and repaired by edge flips
+  (:class:`.neighbours.PlanarDelaunay`, Qhull again whenever a test is too
+  close to call), which gives the same edges as triangulating afresh.
 * Gillespie: the waiting time is exponential with the total rate ``R``,
   ``P(tau) = R exp(-R tau)`` (the paper's formula is misprinted), the event
   is drawn with probability proportional to its rate. When ``R = 0`` and the
@@ -61,7 +68,11 @@ The model
   (``reuse_factor``): Newton's first steps after an event are chord steps
   with it, corrected exactly for the changed link by the Woodbury identity
   (:mod:`equitissue.solvers.chord`), and it refactorises only when a step fails to
-  cut the residual tenfold (about one event in six at N = 1100). The
+  cut the residual tenfold (about one event in six at N = 1100). On a free
+  sheet (no loads at all) the zero-mode pins Newton chooses move from event to
+  event; the kept factor then serves across the change of pins
+  (:class:`.regauge.FreeSheetMemory`: solved in its own pins, moved along the
+  rigid modes onto the new ones). The
   convergence test (``tol``, checked again with the paper-form forces) is
   the same either way. When Newton stalls, up to six steps along a negative
   curvature direction are tried, then continuation (:mod:`.reequilibrate`).
