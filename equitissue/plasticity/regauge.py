@@ -120,20 +120,16 @@ class FreeSheetMemory(FactorMemory):
         adjacency = coo_matrix((np.ones(tissue.n_links), (tissue.links[:, 0], tissue.links[:, 1])), shape=(n, n))
         _, label = connected_components(adjacency, directed=False)
         old_comp, new_comp = label[self.clamp // b], label[clamp // b]
-        comps = np.unique(np.concatenate([old_comp, new_comp]))
+        moved = np.unique(label[np.setxor1d(self.clamp, clamp) // b])  # components whose pins changed
         groups = []
-        for c in comps.tolist():
+        for c in moved.tolist():
             members = np.flatnonzero(label == c)
             old_here, new_here = self.clamp[old_comp == c], clamp[new_comp == c]
             V = rigid_modes(tissue.positions[members], planar)
             k = V.shape[2]
-            if len(old_here) != len(new_here) or len(new_here) != min(k, len(members) * b):
-                return None
-            if np.array_equal(old_here, new_here):
-                continue  # this component's pins did not move
+            if len(old_here) != k or len(new_here) != k:
+                return None  # a component gained or lost zero modes (e.g. a particle detached)
             rows = (members[:, None] * b + np.arange(b)).ravel()
-            V = V.reshape(len(rows), k)
-            if len(new_here) != k:
-                return None
-            groups.append((rows, V, np.searchsorted(rows, old_here), np.searchsorted(rows, new_here)))
+            groups.append((rows, V.reshape(len(rows), k), np.searchsorted(rows, old_here),
+                           np.searchsorted(rows, new_here)))
         return groups
