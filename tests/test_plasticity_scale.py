@@ -69,9 +69,11 @@ def test_free_sheets_use_the_regauged_memory_and_loaded_ones_do_not():
     assert type(clamped.workspace.memory) is FactorMemory
 
 
-def test_free_sheet_reuses_the_factor_and_reaches_the_same_equilibria():
+@pytest.mark.parametrize("build", [lambda: et.random_sheet(150, seed=2), lambda: et.random_ball(120, seed=1)],
+                         ids=["planar sheet", "3D ball"])
+def test_free_sheet_reuses_the_factor_and_reaches_the_same_equilibria(build):
     """Fewer factorisations than one per event, and the same states as plain Newton (to tolerance)."""
-    sheet = et.random_sheet(150, seed=2)
+    sheet = build()
     kept = Plasticity(PlasticityParams()).run(sheet, events=25, seed=5, progress=False)
     plain = Plasticity(PlasticityParams(reuse_factor=False)).run(sheet, events=25, seed=5, progress=False)
     assert kept.stats["factorizations_per_step"] < 0.6 < plain.stats["factorizations_per_step"]
