@@ -125,3 +125,79 @@ def test_bench_plasticity_quick(tmp_path, monkeypatch):
         assert 0.5 * r["cost"] < phases <= 1.01 * r["cost"]  # the phases account for the step
     with pytest.raises(ValueError, match="scene must be one of"):
         bench_plasticity.scene("fig6", 50)
+
+
+# ------------------------------------------------------------ local relaxation
+def test_neighbourhood_counts_link_hops():
+    from types import SimpleNamespace
+
+    from equitissue.plasticity.reequilibrate import neighbourhood
+
+    links = np.array([[0, 1], [1, 2], [2, 3], [3, 4], [5, 6]])
+    chain = SimpleNamespace(links=links, n_particles=7, n_links=len(links))  # what neighbourhood reads
+    assert neighbourhood(chain, (2, 2), 0).tolist() == [False, False, True, False, False, False, False]
+    assert np.flatnonzero(neighbourhood(chain, (2, 2), 1)).tolist() == [1, 2, 3]
+    assert np.flatnonzero(neighbourhood(chain, (0, 6), 2)).tolist() == [0, 1, 2, 5, 6]
+
+
+@pytest.fixture(scope="module")
+def clamped():
+    sheet = et.random_sheet(150, seed=3)
+    stretched = et.equilibrate(sheet, et.scenes.uniaxial(sheet, force=1.5 * et.force_unit(sheet))).tissue
+    return stretched, et.scenes.clamp(stretched)
+
+
+def test_local_relaxation_moves_only_the_neighbourhood(clamped):
+    from equitissue.plasticity.reequilibrate import neighbourhood
+
+    tissue, loads = clamped
+    start = et.equilibrate(tissue, loads, tol=1e-9).tissue  # the run's own start (it equilibrates first)
+    run = Plasticity(PlasticityParams(local_hops=2)).run(start, loads, events=1, seed=7, progress=False)
+    ev = run.events
+    a, b = int(ev["a"][0]), int(ev["b"][0])
+    before = start.copy()
+    if ev["kind"][0] == 1:  # an insertion: the hops count along the new link too
+        before.add_links(np.array([[a, b]]), k1=0.01, k2=0.01, k3=1.0, f_star=1.0)
+    near = neighbourhood(before, (a, b), 2)
+    moved = np.any(run.tissue.positions != start.positions, axis=1)
+    assert moved[near].any() and not moved[~near].any()
+
+
+def test_local_solve_reports_the_anchor_forces_as_reactions(clamped):
+    """The temporary holds of a local solve are not reactions of the run's loads."""
+    tissue, loads = clamped
+    start = et.equilibrate(tissue, loads, tol=1e-9).tissue
+    params = PlasticityParams(local_hops=1).resolved(start)
+    solver = Reequilibrator(params, loads, sparsity_pattern(start, params), Counters())
+    a, b = (int(x) for x in start.links[0])
+    eq, substeps = solver.relax_local(start, start, 0, (a, b))
+    assert eq.converged and substeps == 0
+    np.testing.assert_array_equal(eq.reactions, loads.anchor_forces(eq.tissue.positions))
+
+
+def test_local_relaxation_resumes_bit_for_bit(clamped, tmp_path):
+    tissue, loads = clamped
+    params = PlasticityParams(local_hops=3)
+    full = Plasticity(params).run(tissue, loads, events=30, seed=2, progress=False)
+    Plasticity(params).run(tissue, loads, events=15, seed=2, progress=False, checkpoint=tmp_path / "ck.npz")
+    assert_same_run(full, Plasticity.resume(tmp_path / "ck.npz", events=30))
+
+
+def test_local_relaxation_bad_input(clamped):
+    tissue, loads = clamped
+    for bad in (0, -1, 2.5, True):
+        with pytest.raises(ValueError, match="local_hops"):
+            PlasticityParams(local_hops=bad)
+    with pytest.raises(ValueError, match="local_hops needs loads without fixed"):
+        Plasticity(PlasticityParams(local_hops=2)).run(tissue, loads.copy().fix([0]), events=1, progress=False)
+
+
+def test_fig5_local_quick(tmp_path, monkeypatch):
+    import common
+    import fig5_local
+
+    monkeypatch.setattr(common, "RESULTS", tmp_path)
+    res = fig5_local.run(quick=True)
+    assert res["out"] == tmp_path / "quick" / "fig5_local" and not (tmp_path / "fig5_local").exists()
+    assert [r["hops"] for r in res["rows"]] == ["global", 3, 1]
+    assert all(r["events"] > 10 and np.isfinite(r["tau"]) for r in res["runs"])

@@ -222,7 +222,10 @@ class Engine:
         if event.kind is EventKind.INSERTION:
             self._insert(work, event.a, event.b)
         t_new = targets.until if event.kind is EventKind.FINAL_ADVANCE else now.time + wait
-        eq, substeps = self.solver.relax(now.tissue, work, event.removed)
+        if p.local_hops is not None and event.kind.is_event:
+            eq, substeps = self.solver.relax_local(now.tissue, work, event.removed, (event.a, event.b))
+        else:
+            eq, substeps = self.solver.relax(now.tissue, work, event.removed)
         if eq is None or not eq.converged:
             rng.bit_generator.state = saved
             self._fail(eq, event, targets, path)

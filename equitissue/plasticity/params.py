@@ -138,6 +138,13 @@ class PlasticityParams:
         Re-equilibrate with chord steps from the last factorisation, corrected
         for the changed link (:mod:`equitissue.solvers.chord`), refactorising only when
         they stop contracting; kept in checkpoints.
+    local_hops : int or None
+        None (default): after every event the whole tissue is re-equilibrated.
+        ``k``: only the particles within ``k`` link hops of the event's two
+        particles move (the others are held where they are, as in the authors'
+        code, which relaxes 3 hops), to ``tol``; waits without an event
+        (capped, final) still relax everything. Needs loads without fixed
+        translations or rotations (anchors are fine).
 
     Raises
     ------
@@ -146,7 +153,8 @@ class PlasticityParams:
         non-finite rate or ``hardening``, a non-positive or non-finite
         ``d_max``, ``d0``, ``f_star``, ``tol``, a negative ``sigma``, a zero
         or non-finite ``polarity``, a non-positive ``max_wait`` or
-        ``max_iter``, or ``neighbour_dims`` not None, 2 or 3.
+        ``max_iter``, ``neighbour_dims`` not None, 2 or 3, or ``local_hops``
+        not None or an integer >= 1.
     """
 
     removal_rate: float = 1.0 / 60.0
@@ -169,6 +177,7 @@ class PlasticityParams:
     linear_solver: str = "auto"
     remove_rigid_motion: bool = True
     reuse_factor: bool = True
+    local_hops: int | None = None
 
     def __post_init__(self) -> None:
         if self.force_rule not in FORCE_RULES:
@@ -191,6 +200,9 @@ class PlasticityParams:
         object.__setattr__(self, "polarity", tuple(float(x) for x in self.polarity))
         if not (isinstance(self.max_iter, (int, np.integer)) and self.max_iter > 0):
             raise ValueError(f"max_iter must be a positive integer, got {self.max_iter!r}")
+        if self.local_hops is not None and not (isinstance(self.local_hops, (int, np.integer))
+                                                and not isinstance(self.local_hops, bool) and self.local_hops >= 1):
+            raise ValueError(f"local_hops must be None or an integer >= 1, got {self.local_hops!r}")
 
     @property
     def p(self) -> np.ndarray:

@@ -29,6 +29,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
 
 from ..build import delaunay_links
 from ..errors import NoEquilibriumError
@@ -42,7 +43,7 @@ from .params import PlasticityParams
 from .regauge import FreeSheetMemory
 from .state import PHASES, Counters
 
-__all__ = ["ESCAPES", "Reequilibrator", "StepCost", "blend", "sparsity_pattern"]
+__all__ = ["ESCAPES", "Reequilibrator", "StepCost", "blend", "neighbourhood", "sparsity_pattern"]
 
 #: Negative-curvature steps tried before continuation.
 ESCAPES = 6
@@ -89,6 +90,34 @@ def sparsity_pattern(tissue: Tissue, params: PlasticityParams) -> np.ndarray:
     keys = np.unique(pair_keys(both, tissue.n_particles))
     n = np.int64(tissue.n_particles)
     return np.column_stack([keys // n, keys % n])
+
+
+def neighbourhood(tissue: Tissue, around: tuple[int, int], hops: int) -> np.ndarray:
+    """Particles within ``hops`` link hops of the particles ``around`` (N,) bool.
+
+    Parameters
+    ----------
+    tissue : Tissue
+        Its links define the hops.
+    around : tuple of int
+        Starting particles (an event's two ends).
+    hops : int
+        Link hops, >= 0.
+
+    Returns
+    -------
+    ndarray (N,) of bool
+        True within reach (``around`` included).
+    """
+    n = tissue.n_particles
+    adjacency = sp.coo_matrix((np.ones(2 * tissue.n_links), (np.concatenate([tissue.links[:, 0], tissue.links[:, 1]]),
+                                                            np.concatenate([tissue.links[:, 1], tissue.links[:, 0]]))),
+                              shape=(n, n)).tocsr()
+    reach = np.zeros(n, dtype=bool)
+    reach[list(around)] = True
+    for _ in range(hops):
+        reach = reach | (adjacency @ reach.astype(float) > 0)
+    return reach
 
 
 def blend(target: Tissue, old_rest: np.ndarray, removed: int, s: float) -> Tissue:
@@ -191,13 +220,16 @@ class Reequilibrator:
         self._use(sparsity_pattern(tissue, self.params))
         self.counters.pattern_rebuilds += 1
 
-    def solve(self, tissue: Tissue) -> Equilibrium | None:
+    def solve(self, tissue: Tissue, loads: Loads | None = None) -> Equilibrium | None:
         """Equilibrate ``tissue`` (warm start: its own state); None if no equilibrium exists.
 
         Parameters
         ----------
         tissue : Tissue
             The state to relax (not modified).
+        loads : Loads, optional
+            Other loads than the run's for this solve (then on a fresh Workspace, so the run's
+            kept pattern and factorisation stay as they are).
 
         Returns
         -------
@@ -210,9 +242,10 @@ class Reequilibrator:
         # gauge: fixed once per committed step (Engine._commit); no stability report per event (it
         # would cost a factorisation each); descent on Pi with the escapes below, as the runs were defined
         try:
-            eq = equilibrate(tissue, self.loads, tol=p.tol, max_iter=p.max_iter, linear_solver=p.linear_solver,
-                             workspace=self.workspace, validate=False, gauge=False, stability=False,
-                             follow_saddles=False)
+            eq = equilibrate(tissue, self.loads if loads is None else loads, tol=p.tol, max_iter=p.max_iter,
+                             linear_solver=p.linear_solver,
+                             workspace=self.workspace if loads is None else Workspace(reuse_factor=False),
+                             validate=False, gauge=False, stability=False, follow_saddles=False)
         except NoEquilibriumError as exc:
             self.failure = str(exc)
             return None
@@ -237,6 +270,47 @@ class Reequilibrator:
                 self.counters.add_phase(key, seconds)
                 counted += seconds
         self.counters.add_phase("newton_other", max(wall - counted, 0.0))
+
+    def relax_local(self, last: Tissue, work: Tissue, removed: int, around: tuple[int, int]
+                    ) -> tuple[Equilibrium | None, int]:
+        """Re-equilibrate only the particles within ``params.local_hops`` link hops of ``around``.
+
+        The others are held where they are (fixed translations and rotations added to the
+        run's loads for this solve), as the authors' code relaxes a neighbourhood of each event.
+        The reactions returned are those of the run's own loads (its anchor springs, eq
+        ``fix1``), not of the temporary holds. Falls back to :meth:`relax` (the whole tissue)
+        when the local solve does not converge.
+
+        Parameters
+        ----------
+        last, work, removed :
+            As :meth:`relax`.
+        around : tuple of int
+            The event's two particles.
+
+        Returns
+        -------
+        eq : Equilibrium or None
+            As :meth:`relax`.
+        substeps : int
+            0 for a converged local solve; else :meth:`relax`'s count.
+        """
+        self.cost = StepCost()
+        target = work.copy()
+        if removed >= 0:
+            target.remove_links([removed])
+        held = ~neighbourhood(work, around, self.params.local_hops)
+        loads = self.loads.copy().fix(np.flatnonzero(held)).lock_rotation(np.flatnonzero(held))
+        eq = self.solve(target, loads)
+        if eq is None or not eq.converged:
+            cost = self.cost
+            result = self.relax(last, work, removed)
+            self.cost.iterations += cost.iterations
+            self.cost.factorizations += cost.factorizations
+            self.cost.wall += cost.wall
+            return result
+        eq.reactions = self.loads.anchor_forces(eq.tissue.positions)
+        return eq, 0
 
     def relax(self, last: Tissue, work: Tissue, removed: int) -> tuple[Equilibrium | None, int]:
         """Re-equilibrate after a step (the three tiers of the module docstring).

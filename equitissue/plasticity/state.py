@@ -136,6 +136,9 @@ class Setup:
         tissue.validate()
         loads = Loads(tissue) if loads is None else loads.copy()
         loads.check(tissue)
+        if params.local_hops is not None and loads.is_constrained:
+            raise ValueError("PlasticityParams.local_hops needs loads without fixed translations or rotations "
+                             "(anchors are fine): the reactions of local solves are the anchor forces")
         for name in STIFFNESSES:
             if tissue.link_defaults.get(name) is None:
                 raise ValueError(f"tissue has per-link {name}: new links need a default (tissue.link_defaults)")
