@@ -35,7 +35,7 @@ NAME = "fig5_local"
 HOPS = (None, 3, 1)
 
 
-def one(n: int, seed: int, hops: int | None, until: float, f_star: float) -> dict:
+def one(n: int, seed: int, hops: int | None, until: float, f_star: float, tol: float = 1e-9) -> dict:
     """One relaxation run; tau and plateau of its held force.
 
     Parameters
@@ -48,25 +48,27 @@ def one(n: int, seed: int, hops: int | None, until: float, f_star: float) -> dic
         Simulated time, s.
     f_star : float
         ``F*`` in ``F0``.
+    tol : float
+        Newton tolerance of every re-equilibration (``PlasticityParams.tol``, ``F0``).
 
     Returns
     -------
     dict
-        ``hops``, ``seed``, ``tau``, ``plateau``, ``events``, ``wall``.
+        ``hops``, ``tol``, ``seed``, ``tau``, ``plateau``, ``events``, ``wall``.
     """
     tissue, loads, _ = f5.scene(n, seed, "fig2")
-    params = PlasticityParams(f_star=f_star * et.force_unit(tissue), local_hops=hops)
+    params = PlasticityParams(f_star=f_star * et.force_unit(tissue), local_hops=hops, tol=tol)
     t0 = time.perf_counter()
     run = Plasticity(params).run(tissue, loads, until=until, seed=seed, progress=False,
                                  observe=Observers(interval=1.0, positions=False))
     held = run.samples["group_force"][:, 1, 0]
     plateau, tau, _, _ = f5.fit(run.samples["time"], held / held[0])
-    return dict(hops="global" if hops is None else hops, seed=seed, tau=tau, plateau=plateau, events=run.n_events,
-                wall=time.perf_counter() - t0)
+    return dict(hops="global" if hops is None else hops, tol=tol, seed=seed, tau=tau, plateau=plateau,
+                events=run.n_events, wall=time.perf_counter() - t0)
 
 
 def run(quick: bool = False, out: Path | None = None, *, seeds: int = 3, until: float = 60.0,
-        f_star: float = 1.0 / 3.0) -> dict:
+        f_star: float = 1.0 / 3.0, hops: tuple = HOPS, tol: float = 1e-9) -> dict:
     """All settings of :data:`HOPS` over ``seeds`` seeds; writes ``runs.csv`` and ``summary.csv``.
 
     Parameters
@@ -81,6 +83,10 @@ def run(quick: bool = False, out: Path | None = None, *, seeds: int = 3, until: 
         Simulated time per run, s.
     f_star : float
         ``F*`` in ``F0``.
+    hops : tuple
+        Settings of ``local_hops`` (None: global).
+    tol : float
+        Newton tolerance (``F0``); the authors' code relaxes to about 3e-2 per particle.
 
     Returns
     -------
@@ -90,14 +96,14 @@ def run(quick: bool = False, out: Path | None = None, *, seeds: int = 3, until: 
     n = 100 if quick else 400
     seeds, until = (2, 5.0) if quick else (seeds, until)
     out = common.output_dir(NAME, quick, out)
-    runs = [one(n, s, h, until, f_star) for h in HOPS for s in range(1, seeds + 1)]
+    runs = [one(n, s, h, until, f_star, tol) for h in hops for s in range(1, seeds + 1)]
     rows = []
-    for h in HOPS:
+    for h in hops:
         label = "global" if h is None else h
         group = [r for r in runs if r["hops"] == label]
         tau = np.array([r["tau"] for r in group])
         plateau = np.array([r["plateau"] for r in group])
-        rows.append(dict(hops=label, n=n, f_star=f_star, until=until, runs=len(group),
+        rows.append(dict(hops=label, tol=tol, n=n, f_star=f_star, until=until, runs=len(group),
                          tau_mean=float(np.nanmean(tau)), tau_std=float(np.nanstd(tau, ddof=1)),
                          plateau_mean=float(np.nanmean(plateau)), plateau_std=float(np.nanstd(plateau, ddof=1)),
                          events_mean=float(np.mean([r["events"] for r in group]))))
@@ -115,8 +121,11 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--until", type=float, default=60.0)
     ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--hops", default="global,3,1", help="comma-separated local_hops settings (global: None)")
+    ap.add_argument("--tol", type=float, default=1e-9, help="Newton tolerance of every re-equilibration (F0)")
     args = ap.parse_args(argv)
-    res = run(args.quick, args.out, seeds=args.seeds, until=args.until)
+    hops = tuple(None if h == "global" else int(h) for h in args.hops.split(","))
+    res = run(args.quick, args.out, seeds=args.seeds, until=args.until, hops=hops, tol=args.tol)
     for r in res["rows"]:
         print(r, flush=True)
     return res
