@@ -258,7 +258,15 @@ class Problem:
         return out
 
     def turn(self, members: np.ndarray, rotation: np.ndarray) -> None:
-        """Turn particles ``members`` rigidly by the rotation vector ``rotation`` (3,) about their centroid."""
+        """Turn particles rigidly about their centroid (positions and orientations).
+
+        Parameters
+        ----------
+        members : ndarray of int
+            The particles (a connected component).
+        rotation : ndarray (3,)
+            Rotation vector (rad, lab frame).
+        """
         Q = expmap(rotation)
         r = self.tissue.positions[members]
         c = r.mean(axis=0)

@@ -142,7 +142,21 @@ def steihaug(matvec: Callable, precondition: Callable, g: np.ndarray, radius: fl
 
 
 def model_decrease(matvec: Callable, g: np.ndarray, s: np.ndarray) -> float:
-    """The model's change ``g.s + s.K s/2`` (negative for a decrease)."""
+    """The model's change ``g.s + s.K s/2`` (negative for a decrease).
+
+    Parameters
+    ----------
+    matvec : callable
+        ``v -> K v``.
+    g : ndarray (n,)
+        The gradient.
+    s : ndarray (n,)
+        The step.
+
+    Returns
+    -------
+    float
+    """
     return float(g @ s + 0.5 * (s @ matvec(s)))
 
 
