@@ -39,6 +39,7 @@ from equitissue.solvers import threads
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import common  # noqa: E402
+from bench_newton import refactor_time  # noqa: E402
 
 METHODS = ("line-search", "trust-region")
 
@@ -55,20 +56,9 @@ def cases(quick: bool) -> list[dict]:
 
 
 def refactorisation(tissue, loads, planar: bool) -> float:
-    """Best of 3 CHOLMOD numeric refactorisations of the matrix at ``tissue`` (s)."""
-    import scipy.sparse as sp
-    from sksparse.cholmod import analyze
-
+    """Best of 3 CHOLMOD numeric refactorisations of the matrix at ``tissue`` (s; ``bench_newton.refactor_time``)."""
     K, _ = et.stiffness_matrix(tissue, loads, planar=planar)
-    lower = sp.tril(K, format="csc")
-    beta = 1e-8 * float(np.abs(K.diagonal()).mean())  # free sample: shift off the rigid modes
-    factor = analyze(lower, mode="supernodal")
-    best = np.inf
-    for _ in range(3):
-        t0 = time.perf_counter()
-        factor.cholesky_inplace(lower, beta=beta)
-        best = min(best, time.perf_counter() - t0)
-    return best
+    return refactor_time(K, repeat=3)
 
 
 def solve(sheet, loads, method: str) -> dict:

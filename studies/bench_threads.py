@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import csv
 import os
+import sys
 import time
 from pathlib import Path
 
@@ -29,21 +30,14 @@ import numpy as np
 import equitissue as et
 from equitissue.solvers import threads
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_newton import refactor_time  # noqa: E402
+
 
 def _refactorisation(tissue, loads, planar: bool) -> float:
-    import scipy.sparse as sp
-    from sksparse.cholmod import analyze
-
+    """Best of 3 CHOLMOD numeric refactorisations of the matrix at ``tissue`` (s; ``bench_newton.refactor_time``)."""
     K, _ = et.stiffness_matrix(tissue, loads, planar=None if planar else False)
-    lower = sp.tril(K, format="csc")
-    beta = 1e-8 * float(np.abs(K.diagonal()).mean())  # free sample: shift off the rigid modes
-    f = analyze(lower, mode="supernodal")
-    best = np.inf
-    for _ in range(3):
-        t0 = time.perf_counter()
-        f.cholesky_inplace(lower, beta=beta)
-        best = min(best, time.perf_counter() - t0)
-    return best
+    return refactor_time(K, repeat=3)
 
 
 def measure(n: int, planar: bool, repeat: int) -> dict:
