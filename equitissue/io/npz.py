@@ -93,17 +93,74 @@ def save(path, tissue: Tissue, *, loads: Loads | None = None, result=None, param
                           "method": result.method}
     arrays["meta"] = np.array(_to_json(meta))
     path.parent.mkdir(parents=True, exist_ok=True)
+    write_atomic(path, lambda fh: np.savez(fh, **arrays))
+    return path
+
+
+def write_atomic(path: Path, write) -> None:
+    """Write ``path`` through ``write(fh)`` into a temporary file in the same folder, then rename it.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The file (its folder must exist).
+    write : callable
+        ``write(fh)`` writes the contents to the binary file ``fh``.
+
+    Raises
+    ------
+    OSError
+        The file cannot be written (nothing is left behind).
+    """
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, **arrays)
+            write(fh)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
-    return path
+
+
+def read_arrays(path, required: tuple[str, ...], kind: str = "equitissue file") -> tuple[dict, dict]:
+    """Every array of the ``.npz`` file ``path`` and its JSON ``meta``.
+
+    Parameters
+    ----------
+    path : path
+        The file.
+    required : tuple of str
+        Fields (besides ``meta``) the file must hold.
+    kind : str, default "equitissue file"
+        What the file should be, for the error message.
+
+    Returns
+    -------
+    arrays : dict
+        Name -> array, ``meta`` included.
+    meta : dict
+        The decoded metadata.
+
+    Raises
+    ------
+    EquitissueError
+        Missing, truncated or corrupt file, or a required field missing.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise EquitissueError(f"{path}: no such file")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            files = set(data.files)
+            if "meta" not in files or not all(k in files for k in required):
+                raise EquitissueError(f"{path}: not an {kind} (missing fields)")
+            meta = json.loads(str(data["meta"]))
+            arrays = {k: data[k] for k in files}
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError, KeyError) as exc:
+        raise _corrupt(path, exc) from None
+    return arrays, meta
 
 
 def _plain(value):
@@ -150,17 +207,7 @@ def load(path) -> dict:
         If the file is missing, truncated, corrupt or not an equitissue file.
     """
     path = Path(path)
-    if not path.exists():
-        raise EquitissueError(f"{path}: no such file")
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            files = set(data.files)
-            if "meta" not in files or not all(f"tissue/{k}" in files for k in Tissue.FIELDS):
-                raise EquitissueError(f"{path}: not an equitissue file (missing fields)")
-            meta = json.loads(str(data["meta"]))
-            arrays = {k: data[k] for k in files}
-    except (zipfile.BadZipFile, OSError, ValueError, EOFError, KeyError) as exc:
-        raise _corrupt(path, exc) from None
+    arrays, meta = read_arrays(path, tuple(f"tissue/{k}" for k in Tissue.FIELDS))
     if meta.get("format") != FORMAT_VERSION:
         from .. import __version__
 

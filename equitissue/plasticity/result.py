@@ -11,16 +11,12 @@ eq ``linklength``) and run statistics; :meth:`PlasticRun.save` writes them
 from __future__ import annotations
 
 import json
-import os
-import tempfile
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import BinaryIO
 
 import numpy as np
 
-from ..io.npz import save
+from ..io.npz import save, write_atomic
 from ..loads import Loads
 from ..tissue import Tissue
 from .observers import Observers
@@ -93,8 +89,8 @@ class PlasticRun:
         """
         d = Path(directory)
         d.mkdir(parents=True, exist_ok=True)
-        _atomic(d / "samples.npz", lambda fh: np.savez(fh, **self.samples))
-        _atomic(d / "events.npz", lambda fh: np.savez(fh, **self.events))
+        write_atomic(d / "samples.npz", lambda fh: np.savez(fh, **self.samples))
+        write_atomic(d / "events.npz", lambda fh: np.savez(fh, **self.events))
         save(d / "tissue.npz", self.tissue, loads=self.loads, params=self.params.to_json(), seed=self.seed)
         from .. import __version__
 
@@ -103,19 +99,5 @@ class PlasticRun:
                 "time": self.time, "n_events": self.n_events, "n_steps": self.n_steps,
                 "reason": self.reason, "stats": self.stats}
         text = json.dumps(info, indent=1, default=float).encode()
-        _atomic(d / "run.json", lambda fh: fh.write(text))
+        write_atomic(d / "run.json", lambda fh: fh.write(text))
         return d
-
-
-def _atomic(path: Path, write: Callable[[BinaryIO], object]) -> None:
-    """Write ``path`` through ``write(fh)`` into a temporary file in the same folder, then rename it."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            write(fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise

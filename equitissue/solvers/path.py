@@ -14,10 +14,6 @@ path; :mod:`equitissue.io.npz`).
 
 from __future__ import annotations
 
-import json
-import os
-import tempfile
-import zipfile
 from collections.abc import Callable, Sequence
 from pathlib import Path as FilePath
 
@@ -25,7 +21,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..errors import EquitissueError
-from ..io.npz import FORMAT_VERSION, _corrupt, _to_json
+from ..io.npz import FORMAT_VERSION, _to_json, read_arrays, write_atomic
 from ..loads import Loads
 from ..tissue import Tissue
 
@@ -296,14 +292,7 @@ class Path:
                 "path": self.meta}
         arrays["meta"] = np.array(_to_json(meta))
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                np.savez(fh, **arrays)
-            os.replace(tmp, path)
-        except BaseException:
-            FilePath(tmp).unlink(missing_ok=True)
-            raise
+        write_atomic(path, lambda fh: np.savez(fh, **arrays))
         return path
 
     @classmethod
@@ -326,16 +315,7 @@ class Path:
             Missing, corrupt, or not a path file.
         """
         path = FilePath(path)
-        if not path.exists():
-            raise EquitissueError(f"{path}: no such file")
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                if "meta" not in data.files or "path/parameter" not in data.files:
-                    raise EquitissueError(f"{path}: not an equitissue path file (missing fields)")
-                meta = json.loads(str(data["meta"]))
-                arrays = {k: data[k] for k in data.files}
-        except (zipfile.BadZipFile, OSError, ValueError, EOFError, KeyError) as exc:
-            raise _corrupt(path, exc) from None
+        arrays, meta = read_arrays(path, ("path/parameter",), "equitissue path file")
         if meta.get("format") != FORMAT_VERSION or meta.get("kind") != "path":
             raise EquitissueError(f"{path}: not a path file of format {FORMAT_VERSION}")
         reference = Tissue.from_arrays(arrays, "tissue/")
