@@ -33,7 +33,7 @@ _DAMPING = (1e-10, 1e-8, 1e-6, 1e-4, 1e-2)
 
 
 def descent_direction(prob: Problem, H: np.ndarray, g: np.ndarray, rtol: float, start: str,
-                      clamp: np.ndarray, saddles: bool = False) -> tuple[np.ndarray, str]:
+                      clamp: np.ndarray, saddles: bool = False, exact=None) -> tuple[np.ndarray, str]:
     """The Newton direction ``-K^-1 g``, down the fallback ladder from ``start``.
 
     Parameters
@@ -53,6 +53,9 @@ def descent_direction(prob: Problem, H: np.ndarray, g: np.ndarray, rtol: float, 
     saddles : bool, default False
         Where the exact Hessian is indefinite, return its exact Newton step
         (mode ``"indefinite"``) instead of descending.
+    exact : scipy.sparse matrix, optional
+        The exact Hessian already assembled from ``H`` with ``clamp`` (not
+        assembled again).
 
     Returns
     -------
@@ -76,8 +79,11 @@ def descent_direction(prob: Problem, H: np.ndarray, g: np.ndarray, rtol: float, 
         if mode != "exact" and Hp is None:
             with record.phase("projection"):
                 Hp = project_psd(H)
-        with record.phase("assembly"):
-            K = prob.layout.matrix(H if mode == "exact" else Hp, prob.anchor_diag, clamp)
+        if mode == "exact" and exact is not None:
+            K = exact
+        else:
+            with record.phase("assembly"):
+                K = prob.layout.matrix(H if mode == "exact" else Hp, prob.anchor_diag, clamp)
         shifts = [0.0] if mode != "damped" else [s * float(np.abs(K.diagonal()).mean()) for s in _DAMPING]
         for shift in shifts:
             step = _solve(prob, K, shift, g, rtol, clamp)

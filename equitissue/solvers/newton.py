@@ -331,20 +331,24 @@ class Newton:
         rtol = float(np.clip(1e-2 * res / max(self.res0, 1e-300), 1e-12, 1e-4))
         start = self.point()
         self.chord, self.newton_res, self.secant_steps = None, res, []
+        hessian = self.options.hessian
+        K = None
+        if hessian == "exact":
+            with self.record.phase("assembly"):
+                K = prob.layout.matrix(self.terms.H, prob.anchor_diag, clamp)
         if self.trust_active and not soft:  # the kept factorisation still preconditions: no new one
-            if self.trust_iteration(g, None, clamp, start, res) is None:
+            if self.trust_iteration(K, g, None, start, res) is None:
                 return None
         self.trust_active = False
-        hessian = self.options.hessian
         trust = self.options.globalization == "trust-region" and hessian == "exact"
         for rung in ([hessian] if hessian == "projected" else ["exact", "projected"]):
             try:
                 step, mode = descent_direction(prob, self.terms.H, g, rtol, rung, clamp,
-                                               saddles=self.saddles and not soft)
+                                               saddles=self.saddles and not soft, exact=K)
             except FactorizationError as exc:
                 return Reason.DIVERGED_LINEAR_SOLVE, str(exc)
             if trust and mode in ("projected", "damped") and not soft:
-                return self.trust_iteration(g, step, clamp, start, res)
+                return self.trust_iteration(K, g, step, start, res)
             step = soft_rotation_step(step, g_true, soft)
             blocks, full = self.limited(prob.layout.expand(step))
             if mode == "indefinite":
@@ -360,7 +364,7 @@ class Newton:
                 return None
         return self.failure(res)
 
-    def trust_iteration(self, g, fallback, clamp, start, res: float) -> tuple[Reason, str] | None:
+    def trust_iteration(self, K, g, fallback, start, res: float) -> tuple[Reason, str] | None:
         """A trust-region step on the exact Hessian (:mod:`.trust`); the stop reason if none was found.
 
         The exact Hessian is indefinite here; the factorisation just made
@@ -369,21 +373,19 @@ class Newton:
 
         Parameters
         ----------
+        K : scipy.sparse matrix
+            The exact Hessian on the free unknowns, clamped ones held.
         g : ndarray (n,)
             Reduced gradient.
         fallback : ndarray (n,) or None
             The step of the factorised (positive definite) matrix, which sets
             the first radius; None: a kept factorisation preconditions.
-        clamp : ndarray of int
-            Clamped free unknowns.
         start : Point
             The state the step starts from.
         res : float
             Current residual.
         """
         prob, record = self.prob, self.record
-        with record.phase("assembly"):
-            K = prob.layout.matrix(self.terms.H, prob.anchor_diag, clamp)
         matvec = symmetric_operator(K, prob.layout.triangle)
         if self.trust.radius is None or not self.trust.radius > 0:
             self.trust.radius = float(np.sqrt(max(-(g @ fallback), 0.0)))
