@@ -21,7 +21,6 @@ links get their parameters from a :data:`LinkRule`. Register a user type with
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
@@ -91,9 +90,24 @@ class Change:
     value: float = float("nan")
 
 
-#: Parameters of new links: ``rule(tissue, pairs)`` with ``pairs`` an (P, 2)
-#: int array returns ``{"k1", "k2", "k3", "f_star": ndarray (P,)}``.
-LinkRule = Callable[[Tissue, np.ndarray], dict[str, np.ndarray]]
+class LinkRule(Protocol):
+    """Parameters of new links: ``rule(tissue, pairs) -> {"k1", "k2", "k3", "f_star": ndarray (P,)}``."""
+
+    def __call__(self, tissue: Tissue, pairs: np.ndarray) -> dict[str, np.ndarray]:
+        """The parameters of the new links ``pairs``.
+
+        Parameters
+        ----------
+        tissue : Tissue
+            The tissue the links are added to.
+        pairs : ndarray (P, 2) of int
+            The new links' particles.
+
+        Returns
+        -------
+        dict of str to ndarray (P,)
+        """
+        ...
 
 
 def default_link_rule(tissue: Tissue, pairs: np.ndarray) -> dict[str, np.ndarray]:
@@ -136,7 +150,23 @@ class EventType(Protocol):
         ...
 
     def apply(self, ctx: Context, index: int, tissue: Tissue, rng: np.random.Generator) -> Change:
-        """Perform candidate ``index`` on ``tissue``."""
+        """Perform candidate ``index`` on ``tissue``.
+
+        Parameters
+        ----------
+        ctx : Context
+            The state the rates were computed in.
+        index : int
+            The chosen candidate (position in the array :meth:`rates` returned).
+        tissue : Tissue
+            Working copy of the current equilibrium, rest lengths advanced; edit it.
+        rng : numpy.random.Generator
+            The run's generator (draws here follow the step's own draws).
+
+        Returns
+        -------
+        Change
+        """
         ...
 
     def to_json(self) -> dict:

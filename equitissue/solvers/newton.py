@@ -45,7 +45,7 @@ __all__ = ["Newton", "Workspace", "newton"]
 
 _EPS = np.finfo(float).eps
 _MAX_SECANT = 30  # most Broyden updates on one factorisation
-_CG_REFRESH = 25  # CG iterations beyond which a trust-region step refactorises its preconditioner
+_CG_REFRESH = 25  # most CG iterations of a trust-region step; more (or the cap reached) refactorises next
 
 
 def newton(
@@ -65,6 +65,7 @@ def newton(
     gauge: bool = True,
     follow_saddles: bool = True,
     globalization: str = "trust-region",
+    corotational: bool = True,
 ) -> Equilibrium:
     """Minimise ``Pi`` by Newton's method; see :func:`equitissue.equilibrate`.
 
@@ -113,6 +114,11 @@ def newton(
         Where the Hessian is indefinite: a trust-region step on it that
         follows negative curvature (:mod:`.trust`), or (the earlier method)
         the PSD-projected / damped step with a line search.
+    corotational : bool, default True
+        A step that turns particles by more than
+        :data:`~.corotation.MIN_ROTATION` moves positions along the turned
+        links (:mod:`.corotation`; same tangent as the linear step, so the
+        quadratic phase is unchanged); False: linear position updates.
 
     Returns
     -------
@@ -140,7 +146,8 @@ def newton(
                             hessian=hessian, max_rotation=max_rotation, max_link_change=max_link_change,
                             max_time=max_time, callback=callback,
                             workspace=Workspace() if workspace is None else workspace, gauge=gauge,
-                            follow_saddles=follow_saddles, globalization=globalization)
+                            follow_saddles=follow_saddles, globalization=globalization,
+                            corotational=bool(corotational))
     return Newton(tissue, loads, options).solve()
 
 
@@ -392,7 +399,7 @@ class Newton:
         for _ in range(30):
             with record.phase("solve"):
                 cg = steihaug(matvec, lambda r: prob.solver.solve(r, 1e-12), g, self.trust.radius,
-                              rtol=min(0.1, np.sqrt(res)))
+                              rtol=min(0.1, np.sqrt(res)), max_iter=_CG_REFRESH)
             record.stats["trust_cg_iterations"] += cg.iterations
             blocks, _ = self.limited(prob.layout.expand(cg.step))
             s = prob.layout.restrict(blocks)
@@ -407,9 +414,10 @@ class Newton:
             if self.trust.update(rho, shrink * cg.m_norm, cg.on_boundary and shrink == 1.0):
                 record.stats["trust_steps"] += 1
                 self.terms = terms
-                # stay on the kept factorisation while CG finds negative curvature cheaply;
-                # an interior CG solution suggests a positive definite Hessian: try Cholesky next
-                self.trust_active = cg.reason != "converged" and cg.iterations <= _CG_REFRESH
+                # stay on the kept factorisation while CG finds negative curvature within the cap;
+                # an interior CG solution suggests a positive definite Hessian (try Cholesky next),
+                # and a CG run to the cap a preconditioner gone stale (refactorise)
+                self.trust_active = cg.reason not in ("converged", "max_iter")
                 return None
             record.stats["trust_rejections"] += 1
             prob.move(start.positions, start.orientations, blocks, 0.0)

@@ -22,13 +22,15 @@ from ..mechanics.law import optional_terms_needed
 from ..mechanics.terms import link_terms
 from . import dofs
 from .assembly import POSITION, ROTATION
+from .corotation import MIN_ROTATION, Corotation
 from .workspace import Workspace
 
 __all__ = ["NewtonOptions", "Point", "Problem", "Record"]
 
 _COUNTERS = ("factorizations", "failed_factorizations", "projected_steps", "damped_steps", "line_search_trials",
              "soft_rotation_clamps", "limited_steps", "chord_steps", "chord_rejections", "indefinite_steps",
-             "indefinite_factorizations", "trust_steps", "trust_rejections", "trust_cg_iterations", "balancing_turns")
+             "indefinite_factorizations", "trust_steps", "trust_rejections", "trust_cg_iterations", "balancing_turns",
+             "corotational_moves")
 
 
 @dataclass
@@ -68,6 +70,9 @@ class NewtonOptions:
         Where the Hessian is indefinite, a trust-region step on the exact
         Hessian that uses its negative curvature (:mod:`.trust`), or the
         PSD-projected / damped descent step with a line search.
+    corotational : bool
+        Steps that turn particles move positions along the turned links
+        (:mod:`.corotation`) instead of linearly.
     """
 
     tol: float = 1e-10
@@ -83,6 +88,7 @@ class NewtonOptions:
     gauge: bool = True
     follow_saddles: bool = True
     globalization: str = "trust-region"
+    corotational: bool = True
 
 
 @dataclass
@@ -194,6 +200,9 @@ class Problem:
             self.layout, self.solver = workspace.prepare(tissue, planar, self.user_free, options.linear_solver)
             self.pin_index = self.layout.index[np.flatnonzero(self.pins.ravel())]
         self.reuse = workspace.reuse_factor and self.solver.direct
+        self.corotation = None
+        if options.corotational and len(tissue.links):
+            self.corotation = Corotation(tissue.links, tissue.n_particles, self.user_free[:, : self.p], planar)
         n = tissue.n_particles
         self.ext = np.zeros((n, self.b))
         self.ext[:, : self.p] = loads.forces[:, self.pos]
@@ -306,6 +315,10 @@ class Problem:
         """
         dr = np.zeros_like(P0)
         dr[:, self.pos] = alpha * step[:, : self.p]
+        if self._corotates(step, alpha):
+            w = self.corotation.link_rotations(step, alpha)
+            dr[:, self.pos] += self.corotation.correction(P0[:, self.pos], dr[:, self.pos], w)
+            self.record.stats["corotational_moves"] += 1
         if self._floor is not None:  # shortest-link lower bound, relative to the state at P0
             if P0 is not self._floor_origin:
                 self._floor_origin, self._floor_base = P0, self._floor
@@ -324,8 +337,16 @@ class Problem:
         dth[:, self.rot] = alpha * step[:, self.p :]
         self.tissue.orientations = expmap(dth) @ R0
 
+    def _corotates(self, step: np.ndarray, alpha: float) -> bool:
+        """Whether ``alpha * step`` moves positions corotationally (:mod:`.corotation`)."""
+        return self.corotation is not None and alpha != 0.0 and abs(alpha) * self.rotation(step) > MIN_ROTATION
+
     def link_change(self, step: np.ndarray, limit: float) -> float:
         """Largest relative change of a link vector, ``|dr_B - dr_A| / d``, a step causes.
+
+        For a corotational step (:mod:`.corotation`) the change is the step's
+        deformation of the link, ``|de - w x e| / d``: turning is not limited here
+        (``max_rotation`` does that).
 
         Exact when it exceeds ``limit``; otherwise possibly only an upper bound
         (``2 max |dr| / d_min``, with ``d_min`` a lower bound of the current
@@ -345,6 +366,12 @@ class Problem:
         """
         if not len(self.tissue.links):
             return 0.0
+        if self._corotates(step, 1.0):  # the deformation the step makes, its turn taken out
+            x = self.tissue.positions[:, self.pos]
+            w = self.corotation.link_rotations(step, 1.0)
+            change = self.corotation.deformation(x, step[:, : self.p], w)
+            length2 = (self.corotation.vectors(x) ** 2).sum(axis=1)
+            return float(np.sqrt(((change**2).sum(axis=1) / length2).max()))
         if self._floor is None:
             d = self.layout.link_differences(self.tissue.positions[:, self.pos])
             self._floor = float(np.sqrt((d**2).sum(axis=1).min()))
