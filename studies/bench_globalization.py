@@ -5,12 +5,18 @@ path strongly nonlinear: in-plane shear of the 1100-cell sheet (k1 = k2 =
 0.01 k3) at 5 / 10 / 20 F0, and 3D plate bending of a 1e4-cell sheet with
 tip loads 1e-4 / 1e-3 / 1e-2 F0; plus, so that nothing gets slower, the
 paper's scenes that were already easy (uniaxial F0 and shear F0 at 1100
-cells, plate bending 0.01 F0 at 400). Each case is solved with
-``globalization="line-search"`` (PSD-projected / damped steps with a line
-search on ``Pi``: the method before) and ``"trust-region"`` (the default:
-Steihaug-CG on the exact Hessian), alternately, ``--repeat`` times, each
-with a fresh workspace and the library defaults otherwise (tol 1e-10, load
-stepping only if the direct solve fails). After each solve one CHOLMOD
+cells, plate bending 0.01 F0 at 400). Each case is solved by three methods
+(:data:`METHODS`), alternately, ``--repeat`` times, each with a fresh
+workspace and the library defaults otherwise (tol 1e-10, load stepping only
+if the direct solve fails): ``line-search`` (PSD-projected / damped steps
+with a line search on ``Pi``, linear position updates: the method of the
+first sessions), ``trust-region`` (Steihaug-CG on the exact Hessian, linear
+position updates) and ``default`` (trust region with corotational position
+updates, :mod:`equitissue.solvers.corotation`). Large shear has several
+stable equilibria; for the shear cases the equilibrium connected to the
+start along the load path is computed once (increments of ``PATH_STEP``
+F0, each solved from the last) and every result says whether it is that
+one (``on_path``: ``Pi`` equal to 1e-9 relative). After each solve one CHOLMOD
 numeric refactorisation of the final state's matrix is timed (best of 3);
 the cost is reported as wall time over the median of those refactorisations
 (both methods, one unit per case: refactorisation-equivalents), min /
@@ -41,7 +47,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import common  # noqa: E402
 from bench_newton import refactor_time  # noqa: E402
 
-METHODS = ("line-search", "trust-region")
+#: Method name -> options of ``equilibrate``.
+METHODS = {"line-search": dict(globalization="line-search", corotational=False),
+           "trust-region": dict(corotational=False),
+           "default": {}}
+#: Load increment (F0) of the load path that decides which of several equilibria is the one asked for.
+PATH_STEP = 0.25
 
 
 def cases(quick: bool) -> list[dict]:
@@ -64,18 +75,34 @@ def refactorisation(tissue, loads, planar: bool) -> float:
 def solve(sheet, loads, method: str) -> dict:
     """One timed solve, and one refactorisation timed at its final state."""
     t0 = time.perf_counter()
-    r = et.equilibrate(sheet, loads, globalization=method, workspace=et.Workspace())
+    r = et.equilibrate(sheet, loads, workspace=et.Workspace(), **METHODS[method])
     wall = time.perf_counter() - t0
     refactor = refactorisation(r.tissue, loads, r.planar)
     return dict(wall_s=wall, refactor_s=refactor, iterations=r.iterations,
                 factorizations=r.stats["factorizations"] + r.stats["failed_factorizations"],
-                load_steps=r.stats.get("load_steps", 0), converged=r.converged, stable=r.stable)
+                load_steps=r.stats.get("load_steps", 0), converged=r.converged, stable=r.stable,
+                energy=float(r.energy))
+
+
+def load_path_energy(sheet, scene: str, load: float) -> float | None:
+    """``Pi`` of the equilibrium reached by loading in increments of ``PATH_STEP`` F0 (None if one fails)."""
+    unit, current = et.force_unit(sheet), sheet
+    for f in np.arange(PATH_STEP, load + 1e-9, PATH_STEP):
+        full = getattr(et.scenes, scene)(sheet, force=f * unit)
+        loads = et.Loads(current, forces=full.forces, free_translation=full.free_translation,
+                         free_rotation=full.free_rotation)
+        r = et.equilibrate(current, loads, continuation=False)
+        if not r.converged:
+            return None
+        current = r.tissue
+    return float(et.energy(current) - np.sum(full.forces * current.positions))
 
 
 def measure(case: dict, repeat: int) -> list[dict]:
     """Both methods, alternately, ``repeat`` times; one row per method."""
     sheet = et.random_sheet(case["n"], seed=0, k1=0.01, k2=0.01)
     loads = getattr(et.scenes, case["scene"])(sheet, force=case["load"] * et.force_unit(sheet))
+    path = load_path_energy(sheet, case["scene"], case["load"]) if case["scene"] == "shear" else None
     runs = {m: [] for m in METHODS}
     for _ in range(repeat):
         for m in METHODS:
@@ -93,7 +120,9 @@ def measure(case: dict, repeat: int) -> list[dict]:
                          iterations=last["iterations"], factorizations=last["factorizations"],
                          load_steps=last["load_steps"],
                          converged=all(x["converged"] for x in runs[m]),
-                         stable=all(x["stable"] for x in runs[m])))
+                         stable=all(x["stable"] for x in runs[m]),
+                         on_path=None if path is None else all(
+                             abs(x["energy"] - path) <= 1e-9 * abs(path) for x in runs[m])))
     return rows
 
 
@@ -116,7 +145,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
                   f"refact-eq (min/median/max), {row['wall_median_s']:.3f} s, "
                   f"refact {row['refactor_median_ms']:.2f} ms, "
                   f"{row['iterations']} it, {row['factorizations']} factorisations, {row['load_steps']} load steps, "
-                  f"converged={row['converged']}, stable={row['stable']}", flush=True)
+                  f"converged={row['converged']}, stable={row['stable']}, on load path={row['on_path']}", flush=True)
     load1 = os.getloadavg()
     print(f"load average after: {load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f}")
     path = out / "globalization.csv"
