@@ -307,6 +307,60 @@ class Loads:
         np.add.at(self.forces, idx, _checked("force", np.array(f), (len(idx), 3)))
         return self
 
+    # ------------------------------------------------------ particle changes
+    def remap(self, parents, tissue) -> Loads:
+        """These loads carried over to a changed particle set (e.g. after a cell division).
+
+        Particle ``i`` of ``tissue`` comes from particle ``parents[i]`` of the
+        tissue these loads were built for (-1: a new particle without a
+        parent). Anchors (stiffness and point), fixed translations and
+        rotations and targets are copied from the parent; the dead forces and
+        torques of a parent are split equally among the particles that come
+        from it, so each surviving parent's total is conserved (those of a
+        parent with no particle left, e.g. an extruded cell, are dropped). A
+        particle with parent -1 is unloaded and free.
+
+        Parameters
+        ----------
+        parents : array_like (N_new,) of int
+            Parent of each particle of ``tissue``, in ``[-1, N)``.
+        tissue : Tissue
+            The new tissue (its positions are the anchor points of new particles).
+
+        Returns
+        -------
+        Loads
+            New loads for ``tissue``; ``self`` is unchanged.
+
+        Raises
+        ------
+        InvalidLoadsError
+            ``parents`` is not (N_new,) integers in ``[-1, N)`` (the message
+            names the first bad entry).
+        """
+        par = np.asarray(parents)
+        n_new = tissue.n_particles
+        if par.shape != (n_new,) or (par.size and not np.issubdtype(par.dtype, np.integer)):
+            raise InvalidLoadsError("parents", f"must be ({n_new},) integers, got {par.dtype} {par.shape}")
+        bad = (par < -1) | (par >= self.n_particles)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise InvalidLoadsError("parents", f"{par[i]} is not -1 or a particle in [0, {self.n_particles})", i)
+        has, at = par >= 0, np.maximum(par, 0).astype(np.int64)
+        share = np.zeros(n_new)
+        if has.any():
+            children = np.bincount(par[has], minlength=self.n_particles)
+            share[has] = 1.0 / children[par[has]]
+        new = Loads(tissue)
+        new.forces = np.where(has[:, None], self.forces[at] * share[:, None], 0.0)
+        new.torques = np.where(has[:, None], self.torques[at] * share[:, None], 0.0)
+        new.anchor_stiffness = np.where(has, self.anchor_stiffness[at], 0.0)
+        new.anchor_points = np.where(has[:, None], self.anchor_points[at], tissue.positions)
+        new.free_translation = np.where(has[:, None], self.free_translation[at], True)
+        new.free_rotation = np.where(has[:, None], self.free_rotation[at], True)
+        new.targets = np.where(has[:, None], self.targets[at], np.nan)
+        return new
+
     # ---------------------------------------------------------- serialisation
     def to_arrays(self, prefix: str = "loads/") -> dict[str, np.ndarray]:
         """Every field as named arrays (the one serialisation of loads; see

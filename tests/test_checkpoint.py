@@ -16,6 +16,7 @@ import pytest
 from equitissue import Tissue
 from equitissue.io.checkpoint import CheckpointError, load_checkpoint, previous_path, save_checkpoint
 from equitissue.plasticity import Plasticity
+from equitissue.plasticity.state import FORMAT
 
 HERE = Path(__file__).parent
 sys.path.insert(0, str(HERE))
@@ -118,10 +119,28 @@ def test_sigkill_then_resume_is_bit_identical(tmp_path):
 
 
 # ------------------------------------------------------------ format versions
+def _as_format_2_parts(path: Path) -> tuple[dict, dict]:
+    """A checkpoint's arrays and metadata without what format 3 added (event types, link rule, sizes)."""
+    arrays, meta = load_checkpoint(path)
+    arrays = {k: v for k, v in arrays.items() if k != "recorder_sizes"}
+    meta = {k: v for k, v in meta.items() if k not in ("events", "link_rule")}
+    meta["format"] = 2
+    return arrays, meta
+
+
+def test_format_2_checkpoint_still_resumes_bit_for_bit(tmp_path):
+    ck = tmp_path / "ck.npz"
+    worker.run(checkpoint=ck, events=30)
+    save_checkpoint(ck, *_as_format_2_parts(ck))
+    assert load_checkpoint(ck)[1]["format"] == 2
+    assert_same_run(worker.run(events=60), Plasticity.resume(ck, events=60))
+    assert load_checkpoint(ck)[1]["format"] == FORMAT  # the resumed run writes the current format
+
+
 def _as_format_1(path: Path) -> None:
     """Rewrite a checkpoint in the layout of format 1 (tissue_<field>, loads_<field>,
     the tissue's normal_rule and link_defaults in the metadata)."""
-    arrays, meta = load_checkpoint(path)
+    arrays, meta = _as_format_2_parts(path)
     old = {}
     for k, v in arrays.items():
         if k == "tissue/meta":
@@ -137,11 +156,11 @@ def _as_format_1(path: Path) -> None:
 def test_format_1_checkpoint_still_resumes_bit_for_bit(tmp_path):
     ck = tmp_path / "ck.npz"
     worker.run(checkpoint=ck, events=30)
-    assert load_checkpoint(ck)[1]["format"] == 2 and "tissue/positions" in load_checkpoint(ck)[0]
+    assert load_checkpoint(ck)[1]["format"] == FORMAT and "tissue/positions" in load_checkpoint(ck)[0]
     _as_format_1(ck)
     assert "tissue_positions" in load_checkpoint(ck)[0]
     assert_same_run(worker.run(events=60), Plasticity.resume(ck, events=60))
-    assert load_checkpoint(ck)[1]["format"] == 2  # the resumed run writes the current format
+    assert load_checkpoint(ck)[1]["format"] == FORMAT  # the resumed run writes the current format
 
 
 def test_unknown_checkpoint_format_names_the_version(tmp_path):
@@ -149,5 +168,6 @@ def test_unknown_checkpoint_format_names_the_version(tmp_path):
     worker.run(checkpoint=ck, events=2)
     arrays, meta = load_checkpoint(ck)
     save_checkpoint(ck, arrays, {**meta, "format": 7})
-    with pytest.raises(ValueError, match=r"checkpoint format 7 \(written by equitissue .*\); .* reads formats 1 and 2"):
+    with pytest.raises(ValueError,
+                       match=r"checkpoint format 7 \(written by equitissue .*\); .* reads formats 1, 2 and 3"):
         Plasticity.resume(ck)

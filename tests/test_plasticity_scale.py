@@ -170,7 +170,9 @@ def test_local_solve_reports_the_anchor_forces_as_reactions(clamped):
     params = PlasticityParams(local_hops=1).resolved(start)
     solver = Reequilibrator(params, loads, sparsity_pattern(start, params), Counters())
     a, b = (int(x) for x in start.links[0])
-    eq, substeps = solver.relax_local(start, start, 0, (a, b))
+    target = start.copy()
+    target.remove_links([0])
+    eq, substeps = solver.relax_local(start, target, start, 0, (a, b))
     assert eq.converged and substeps == 0
     np.testing.assert_array_equal(eq.reactions, loads.anchor_forces(eq.tissue.positions))
 

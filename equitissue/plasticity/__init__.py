@@ -142,17 +142,25 @@ under its older name.
 from ..solvers.gauge import remove_rigid_motion
 from ..solvers.stability import negative_curvature_step
 from ..solvers.threads import limited as pinned_blas_threads
-from .events import EVENT_KINDS, EventKind
+from .events import EVENT_KINDS, FIRST_USER_CODE, EventKind
+from .link_events import LinkInsertion, LinkRemoval, builtin_events
 from .observers import Observers, Recorder
 from .params import FORCE_RULES, PlasticityError, PlasticityParams
+from .protocol import Change, Context, EventType, default_link_rule, event_type, register_event
 from .rates import advance_rest_lengths, bell_force, insertion_candidates, insertion_rates, removal_rates
 from .result import PlasticRun
 from .run import Plasticity
 
 __all__ = [
     "EVENT_KINDS",
+    "FIRST_USER_CODE",
     "FORCE_RULES",
+    "Change",
+    "Context",
     "EventKind",
+    "EventType",
+    "LinkInsertion",
+    "LinkRemoval",
     "Observers",
     "PlasticRun",
     "Plasticity",
@@ -161,10 +169,14 @@ __all__ = [
     "Recorder",
     "advance_rest_lengths",
     "bell_force",
+    "builtin_events",
+    "default_link_rule",
+    "event_type",
     "insertion_candidates",
     "insertion_rates",
     "negative_curvature_step",
     "pinned_blas_threads",
+    "register_event",
     "remove_rigid_motion",
     "removal_rates",
 ]

@@ -1,15 +1,30 @@
 """The event loop of a plasticity run (paper, section "Plasticity").
 
-One step of :class:`Engine`: compute every rate (:func:`.rates.step_rates`:
-removals, eqs ``link_removal``, ``link_removal2``; insertions, eqs
-``link_insert``, ``link_insert2``), draw the waiting time and the event
-(:mod:`.events`), advance the rest lengths over the wait (eq
-``linklength``, :func:`.rates.advance_rest_lengths`), apply the event,
-re-equilibrate (:mod:`.reequilibrate`), record the samples due before the
-step (:mod:`.observers`) and log the step. The loop runs steps until the
-event count or time target, writing checkpoints (:mod:`.state`) on a
-schedule, at the end and when a re-equilibration fails (then
-:class:`PlasticityError` is raised with the last good state).
+One step of :class:`Engine` goes through the event protocol
+(:mod:`.protocol`): the rates of every event type of the run (by default
+:mod:`.link_events`: removals, eqs ``link_removal``, ``link_removal2``;
+insertions, eqs ``link_insert``, ``link_insert2``) are concatenated in the
+order of the types, the waiting time is drawn from their total and one
+uniform picks the event (:mod:`.events`); the rest lengths advance over the
+wait (eq ``linklength``, :func:`.rates.advance_rest_lengths`), the chosen
+type's ``apply`` edits a working copy, the tissue is re-equilibrated
+(:mod:`.reequilibrate`; a removed link, ``Change.removed_link``, is relaxed
+gradually if Newton alone fails), the samples due before the step are
+recorded (:mod:`.observers`) and the step is logged (``kind``: the type's
+code, :func:`.events.event_codes`). Random draws per step, in this order:
+the wait, the choice, the rest-length noise, then whatever ``apply`` draws.
+
+An event that changes the particle set (``Change.parents``) remaps the
+loads (:meth:`Loads.remap`), the hardened mask, the recorder's stripes and
+held particles, rebuilds the sparsity pattern and Workspace (the kept
+factorisation is dropped), and fixes the rigid-motion gauge against the
+previous state carried over by the parents map; its re-equilibration has no
+continuation tier (the blend needs the old links).
+
+The loop runs steps until the event count or time target, writing
+checkpoints (:mod:`.state`) on a schedule, at the end and when a
+re-equilibration fails (then :class:`PlasticityError` is raised with the
+last good state).
 
 Users call :class:`equitissue.plasticity.Plasticity`; the model and its
 defaults are described in :mod:`equitissue.plasticity`, the design in
@@ -20,6 +35,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -28,11 +44,12 @@ from ..io.progress import progress
 from ..solvers import Equilibrium
 from ..solvers.gauge import remove_rigid_motion
 from ..tissue import Tissue
-from .events import Event, EventKind, choose_event, waiting_time
-from .neighbours import PlanarDelaunay
+from .events import EventKind, choose_index, event_codes, waiting_time
+from .link_events import LinkInsertion
 from .observers import Observers, Recorder
 from .params import PlasticityError
-from .rates import Rates, advance_rest_lengths, insertion_candidates, insertion_rates, removal_rates
+from .protocol import Change, Context, LinkRule
+from .rates import advance_rest_lengths
 from .reequilibrate import Reequilibrator, sparsity_pattern
 from .result import PlasticRun
 from .state import Counters, Setup, Snapshot, State, Targets, read_checkpoint, write_checkpoint
@@ -64,7 +81,8 @@ class Engine:
         self.setup, self.state, self.rng = setup, state, rng
         self.solver, self.recorder = solver, recorder
         self._wall0: float | None = None
-        self._delaunay: PlanarDelaunay | None = None  # the last step's triangulation (not checkpointed: same edges)
+        self.events = setup.events
+        self.codes, self.event_names = event_codes(self.events)
 
     # ------------------------------------------------------------ creation
     @classmethod
@@ -102,13 +120,15 @@ class Engine:
         return cls(setup, state, rng, solver, Recorder(observe, eq.tissue, setup.loads))
 
     @classmethod
-    def from_checkpoint(cls, path: str | Path) -> tuple[Engine, Targets]:
+    def from_checkpoint(cls, path: str | Path, link_rule: LinkRule | None = None) -> tuple[Engine, Targets]:
         """The run stored in the checkpoint ``path``, ready to continue bit for bit.
 
         Parameters
         ----------
         path : path
-            Checkpoint file (format 1 or 2, :mod:`.state`).
+            Checkpoint file (format 1, 2 or 3, :mod:`.state`).
+        link_rule : LinkRule, optional
+            The run's link rule if it was not the default (not stored in checkpoints).
 
         Returns
         -------
@@ -122,9 +142,10 @@ class Engine:
         CheckpointError
             Missing, truncated or corrupt file.
         ValueError
-            An unsupported checkpoint format (named in the message).
+            An unsupported checkpoint format (named in the message), an
+            unregistered event type, or a custom link rule not given.
         """
-        snap = read_checkpoint(path)
+        snap = read_checkpoint(path, link_rule)
         solver = Reequilibrator(snap.setup.params, snap.setup.loads, snap.pattern, snap.counters)
         solver.workspace.memory.restore(snap.memory)
         return cls(snap.setup, snap.state, snap.rng, solver, snap.recorder), snap.targets
@@ -181,9 +202,22 @@ class Engine:
         return PlasticRun(tissue=s.tissue.copy(), loads=self.setup.loads, time=s.time, n_events=s.n_events,
                           n_steps=s.n_steps, reason=reason, samples=self.recorder.sample_arrays(),
                           events=self.recorder.event_arrays(), params=self.setup.params,
-                          observers=self.recorder.config, seed=self.setup.seed, stats=stats)
+                          observers=self.recorder.config, seed=self.setup.seed, stats=stats,
+                          event_names=dict(self.event_names))
 
     # ------------------------------------------------------------ one step
+    def context(self) -> Context:
+        """What the event types see in the current state (:class:`.protocol.Context`).
+
+        Returns
+        -------
+        Context
+            The current equilibrium, reactions, time, loads, parameters, link rule and
+            hardened mask.
+        """
+        s, setup = self.state, self.setup
+        return Context(s.tissue, s.reactions, s.time, setup.loads, setup.params, setup.link_rule, setup.hardened)
+
     def step(self, targets: Targets, path: str | Path | None) -> bool:
         """One Gillespie step (module docstring).
 
@@ -205,60 +239,66 @@ class Engine:
         ------
         PlasticityError
             The re-equilibration failed (the last good state is checkpointed).
+        ValueError
+            An event type returned invalid rates or an invalid :class:`Change`
+            (the message names the type).
         """
         p, rng, now = self.setup.params, self.rng, self.state
         t_start = time.perf_counter()
         measured = self._measured()
         saved = rng.bit_generator.state
-        rates = self._rates()
-        if rates.total == 0.0 and targets.until is None:
+        ctx = self.context()
+        parts = self._rates(ctx)
+        every = parts[0] if len(parts) == 1 else np.concatenate([np.zeros(0), *parts])
+        total = float(every.sum())
+        if total == 0.0 and targets.until is None:
             return False  # no event can happen and no time target: capped waits would go on for ever
-        wait, kind = waiting_time(rates.total, rng, now.time, targets.until, p.max_wait)
+        wait, kind = waiting_time(total, rng, now.time, targets.until, p.max_wait)
         if not math.isfinite(wait):
             return False
         work = now.tissue.copy()
-        event = choose_event(rates, rng) if kind is None else Event(kind)
+        chosen = _locate(choose_index(every, total, rng), parts) if kind is None else None
         work.rest_length = advance_rest_lengths(work.rest_length, wait, p.d0, p.relaxation_rate, p.sigma, rng)
-        if event.kind is EventKind.INSERTION:
-            self._insert(work, event.a, event.b)
-        t_new = targets.until if event.kind is EventKind.FINAL_ADVANCE else now.time + wait
-        if p.local_hops is not None and event.kind.is_event:
-            eq, substeps = self.solver.relax_local(now.tissue, work, event.removed, (event.a, event.b))
-        else:
-            eq, substeps = self.solver.relax(now.tissue, work, event.removed)
+        step = self._apply(ctx, chosen, kind, work)
+        t_new = targets.until if kind is EventKind.FINAL_ADVANCE else now.time + wait
+        solver, setup = self._solver_for(step)
+        eq, substeps = self._relax(solver, step)
         if eq is None or not eq.converged:
             rng.bit_generator.state = saved
-            self._fail(eq, event, targets, path)
+            self._fail(eq, step, targets, path, solver)
         self.recorder.sample_before(t_new, now.tissue, now.reactions, now.potential)
-        self._commit(eq)
+        reference = now.tissue
+        if step.change.parents is not None:
+            reference = self._change_particles(step.change, solver, setup)
+        self._commit(eq, reference)
         now.time = t_new
         now.n_steps += 1
-        now.n_events += int(event.kind.is_event)
-        self._log(event, rates.total, eq, substeps)
+        now.n_events += int(step.is_event)
+        self._log(step, total, eq, substeps)
         self.solver.counters.add_phase("bookkeeping", time.perf_counter() - t_start - (self._measured() - measured))
-        return event.kind is not EventKind.FINAL_ADVANCE
+        return kind is not EventKind.FINAL_ADVANCE
 
     def _measured(self) -> float:
         """Seconds counted so far in the named phases other than ``bookkeeping``."""
         phases = self.solver.counters.phases
         return sum(v for k, v in phases.items() if k != "bookkeeping")
 
-    def _rates(self) -> Rates:
-        """Every rate of the current state (:func:`.rates.step_rates`), each part timed."""
-        tissue, params, counters = self.state.tissue, self.setup.params, self.solver.counters
+    def _rates(self, ctx: Context) -> list[np.ndarray]:
+        """The rates of every event type in ``ctx``, checked, each type's phases timed."""
+        counters, out = self.solver.counters, []
         t0 = time.perf_counter()
-        removal, force = removal_rates(tissue, params)
-        t1 = time.perf_counter()
-        candidates = self.candidates(tissue)
-        t2 = time.perf_counter()
-        insertion, distance = insertion_rates(tissue, candidates, params)
-        rates = Rates(tissue.links, removal, force, candidates, insertion, distance)
-        t3 = time.perf_counter()
-        counters.add_phase("removal_rates", t1 - t0)
-        counters.add_phase("candidates", t2 - t1)
-        counters.add_phase("insertion_rates", t3 - t2)
-        counters.rates_wall += t3 - t0
-        return rates
+        for ev in self.events:
+            t = time.perf_counter()
+            rates = ev.rates(ctx)
+            timings = getattr(ev, "last_timings", None)
+            if timings:
+                for name, seconds in timings.items():
+                    counters.add_phase(name, seconds)
+            else:
+                counters.add_phase("event_rates", time.perf_counter() - t)
+            out.append(_checked_rates(ev, rates))
+        counters.rates_wall += time.perf_counter() - t0
+        return out
 
     def candidates(self, tissue: Tissue) -> np.ndarray:
         """The insertion candidates of ``tissue`` (:func:`.rates.insertion_candidates`).
@@ -271,46 +311,95 @@ class Engine:
         Returns
         -------
         ndarray (C, 2) of int
-            Candidate pairs, rows in lexicographic order; in the plane from the triangulation
-            kept across steps (:class:`.neighbours.PlanarDelaunay`: the same edges as Qhull's).
+            Candidate pairs, rows in lexicographic order (those of the run's
+            :class:`.link_events.LinkInsertion`, or of a new one).
         """
-        params = self.setup.params
-        if params.neighbour_dims != 2:
-            return insertion_candidates(tissue, params)
-        if self._delaunay is None:
-            self._delaunay = PlanarDelaunay()
-        return insertion_candidates(tissue, params, self._delaunay.edges(tissue.positions))
+        insertion = next((ev for ev in self.events if isinstance(ev, LinkInsertion)), LinkInsertion())
+        return insertion.candidates(replace(self.context(), tissue=tissue))
 
-    def _insert(self, work: Tissue, a: int, b: int) -> None:
-        """Add the stress-free link ``(a, b)`` to ``work`` (pattern grown first if needed)."""
-        self.solver.ensure_pattern(work, a, b)
-        d = work.link_defaults
-        work.add_links(np.array([[a, b]]), k1=d["k1"], k2=d["k2"], k3=d["k3"], f_star=self.setup.new_link_f_star(a, b))
+    def _apply(self, ctx: Context, chosen: tuple[int, int] | None, kind: EventKind | None, work: Tissue) -> _Step:
+        """Apply the chosen event to ``work`` (or nothing, for a wait)."""
+        if chosen is None:
+            return _Step(int(kind), kind.label, Change(work), work, False)
+        i, index = chosen
+        ev = self.events[i]
+        before = work.copy()
+        change = ev.apply(ctx, index, work, self.rng)
+        _check_change(ev, change, before)
+        if change.removed_link < 0:
+            before = change.tissue
+        return _Step(self.codes[i], ev.name, change, before, True)
 
-    def _commit(self, eq: Equilibrium) -> None:
+    def _solver_for(self, step: _Step) -> tuple[Reequilibrator, Setup]:
+        """The re-equilibrator (and setup) for the step's target: a new one if the particles changed."""
+        change = step.change
+        if change.parents is None:
+            if step.is_event:
+                self.solver.ensure_pattern(change.tissue)
+            return self.solver, self.setup
+        setup = self.setup
+        loads = setup.loads.remap(change.parents, change.tissue)
+        hardened = np.where(change.parents >= 0, setup.hardened[np.maximum(change.parents, 0)], False)
+        new = setup.with_particles(loads, hardened)
+        return self.solver.for_particles(change.tissue, loads), new
+
+    def _relax(self, solver: Reequilibrator, step: _Step) -> tuple[Equilibrium | None, int]:
+        """Re-equilibrate the step's target (continuation only where the links of the last state are kept)."""
+        change, last = step.change, self.state.tissue
+        before = step.before
+        if change.parents is not None or not _keeps_links(before, last):
+            before = None
+        around = tuple(x for x in (change.a, change.b) if x >= 0)
+        if self.setup.params.local_hops is not None and step.is_event and around:
+            return solver.relax_local(last, change.tissue, before, change.removed_link, around)
+        return solver.relax(last, change.tissue, before, change.removed_link)
+
+    def _change_particles(self, change: Change, solver: Reequilibrator, setup: Setup) -> Tissue:
+        """Adopt the new particle set (setup, solver, recorder, event types); return the gauge reference."""
+        old, parents = self.state.tissue, change.parents
+        counters = self.solver.counters
+        counters.symbolic_analyses += self.solver.analyses
+        counters.pattern_rebuilds += 1
+        self.setup, self.solver = setup, solver
+        self.recorder.remap(parents, setup.loads)
+        for ev in self.events:
+            hook = getattr(ev, "on_particles_changed", None)
+            if hook is not None:
+                hook(parents)
+        has = parents >= 0
+        at = np.maximum(parents, 0)
+        reference = change.tissue.copy()
+        reference.positions = np.where(has[:, None], old.positions[at], change.tissue.positions)
+        reference.orientations = np.where(has[:, None, None], old.orientations[at], change.tissue.orientations)
+        return reference
+
+    def _commit(self, eq: Equilibrium, reference: Tissue) -> None:
         """Make ``eq`` the current equilibrium (rigid motion of free parts removed, if set).
 
         The re-equilibration runs ungauged (``equilibrate(gauge=False)``): the
-        gauge is fixed here once, relative to the previous equilibrium, also
-        after a continuation through intermediate states.
+        gauge is fixed here once, relative to ``reference`` (the previous
+        equilibrium; after a change of the particle set its state carried over
+        by ``Change.parents``, a new particle where it is), also after a
+        continuation through intermediate states.
         """
         tissue = eq.tissue
         if self.setup.params.remove_rigid_motion:
             t0 = time.perf_counter()
-            tissue = remove_rigid_motion(self.state.tissue, tissue, self.setup.loads)
+            tissue = remove_rigid_motion(reference, tissue, self.setup.loads)
             self.solver.counters.add_phase("gauge", time.perf_counter() - t0)
         self.state.tissue, self.state.reactions, self.state.potential = tissue, eq.reactions, float(eq.energy)
 
-    def _log(self, event: Event, total: float, eq: Equilibrium, substeps: int) -> None:
-        cost = self.solver.cost
-        self.recorder.log(time=self.state.time, kind=int(event.kind), a=event.a, b=event.b, value=event.value,
+    def _log(self, step: _Step, total: float, eq: Equilibrium, substeps: int) -> None:
+        cost, change = self.solver.cost, step.change
+        self.recorder.log(time=self.state.time, kind=step.code, a=change.a, b=change.b, value=change.value,
                           rate_total=total, n_links=eq.tissue.n_links, iterations=cost.iterations,
                           substeps=substeps, factorizations=cost.factorizations, residual=eq.residual,
                           wall=cost.wall)
 
-    def _fail(self, eq: Equilibrium | None, event: Event, targets: Targets, path: str | Path | None) -> None:
+    def _fail(self, eq: Equilibrium | None, step: _Step, targets: Targets, path: str | Path | None,
+              solver: Reequilibrator) -> None:
         """Checkpoint and save (``targets.out``) the last good state, then raise :class:`PlasticityError`."""
-        why = f"no equilibrium ({self.solver.failure})" if eq is None else (
+        why = f"no equilibrium ({solver.failure})" if eq is None else (
             f"Newton did not converge: {eq.reason.name}, {eq.message}")
         saved = self.checkpoint(path, targets) if path is not None else None
         where = f"; last good state checkpointed to {saved}" if saved else ""
@@ -321,7 +410,7 @@ class Engine:
             where += f"; samples, events and the last good state saved in {targets.out}"
         raise PlasticityError(
             f"plasticity stopped at t = {s.time:.6g} s after {s.n_events} events: re-equilibration after "
-            f"{event.describe()} failed: {why}{where}", s.time, s.n_events, saved, run)
+            f"{step.describe()} failed: {why}{where}", s.time, s.n_events, saved, run)
 
     # ------------------------------------------------------------ the loop
     def loop(self, targets: Targets, path: str | Path | None, show: bool | None = None) -> PlasticRun:
@@ -385,3 +474,72 @@ class Engine:
                                      or time.perf_counter() - last_wall >= targets.checkpoint_seconds):
                 self.checkpoint(path, targets)
                 last_steps, last_wall = s.n_steps, time.perf_counter()
+
+
+@dataclass(frozen=True, eq=False)
+class _Step:
+    """One step: its log code and name, the :class:`Change`, and the target before a link removal."""
+
+    code: int
+    label: str
+    change: Change
+    before: Tissue
+    is_event: bool
+
+    def describe(self) -> str:
+        """The step in words, for error messages (e.g. ``"link_removal of (3, 7)"``)."""
+        if not self.is_event:
+            return "a capped wait" if self.code == EventKind.CAPPED_WAIT else "the final advance"
+        a, b = self.change.a, self.change.b
+        return f"{self.label} event" + (f" at particles ({a}, {b})" if a >= 0 or b >= 0 else "")
+
+
+def _locate(index: int, parts: list[np.ndarray]) -> tuple[int, int]:
+    """(event type, candidate) of ``index`` into the concatenated rates of ``parts``."""
+    for i, part in enumerate(parts):
+        if index < len(part):
+            return i, index
+        index -= len(part)
+    raise IndexError("event index beyond the concatenated rates")
+
+
+def _checked_rates(ev, rates) -> np.ndarray:
+    """``rates`` as a 1-d float array; ValueError naming the type if not finite and >= 0."""
+    r = np.asarray(rates, dtype=float)
+    if r.ndim != 1:
+        raise ValueError(f"event type {ev.name!r}: rates must be a 1-d array, got shape {r.shape}")
+    bad = ~(np.isfinite(r) & (r >= 0))
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise ValueError(f"event type {ev.name!r}: rate of candidate {i} is {r[i]} (must be finite and >= 0)")
+    return r
+
+
+def _check_change(ev, change, before: Tissue) -> None:
+    """ValueError naming the type unless ``change`` is a :class:`Change` fitting ``before``."""
+    if not isinstance(change, Change) or not isinstance(change.tissue, Tissue):
+        raise ValueError(f"event type {ev.name!r}: apply must return a Change holding a Tissue, "
+                         f"got {type(change).__name__}")
+    n = change.tissue.n_particles
+    if change.parents is None:
+        if n != before.n_particles:
+            raise ValueError(f"event type {ev.name!r} changed the particle count ({before.n_particles} -> {n}) "
+                             "without Change.parents")
+    else:
+        parents = np.asarray(change.parents)
+        if parents.shape != (n,) or not np.issubdtype(parents.dtype, np.integer):
+            raise ValueError(f"event type {ev.name!r}: Change.parents must be ({n},) integers, got {parents.shape}")
+        bad = (parents < -1) | (parents >= before.n_particles)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise ValueError(f"event type {ev.name!r}: Change.parents[{i}] = {parents[i]} is not a particle "
+                             f"of the state before the event (or -1)")
+    if not -1 <= change.removed_link < before.n_links:
+        raise ValueError(f"event type {ev.name!r}: Change.removed_link {change.removed_link} is not a link "
+                         f"of the state before the event")
+
+
+def _keeps_links(before: Tissue, last: Tissue) -> bool:
+    """True if the first links of ``before`` are those of ``last`` (the continuation's blend applies)."""
+    n = last.n_links
+    return before.n_links >= n and np.array_equal(before.links[:n], last.links)

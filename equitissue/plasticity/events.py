@@ -26,7 +26,8 @@ import numpy as np
 
 from .rates import Rates
 
-__all__ = ["EVENT_KINDS", "Event", "EventKind", "choose_event", "waiting_time"]
+__all__ = ["EVENT_KINDS", "FIRST_USER_CODE", "Event", "EventKind", "choose_event", "choose_index", "event_codes",
+           "waiting_time"]
 
 
 class EventKind(enum.IntEnum):
@@ -57,6 +58,45 @@ class EventKind(enum.IntEnum):
 
 #: Names of the ``kind`` codes of the event log, ``{code: label}``.
 EVENT_KINDS: dict[int, str] = {int(k): k.label for k in EventKind}
+
+#: First ``kind`` code given to event types other than the built-in removal and insertion (in the
+#: order of the run's event types; their names are the run's ``event_names``).
+FIRST_USER_CODE = 8
+
+
+def event_codes(events) -> tuple[list[int], dict[int, str]]:
+    """The log code of each event type of a run, and the name of every code used.
+
+    The built-in :class:`~equitissue.plasticity.link_events.LinkRemoval` and
+    :class:`~equitissue.plasticity.link_events.LinkInsertion` log their
+    :class:`EventKind` (0, 1); any other type (or a second instance of a
+    built-in) gets the next code from :data:`FIRST_USER_CODE` on.
+
+    Parameters
+    ----------
+    events : sequence of EventType
+        The run's event types, in order.
+
+    Returns
+    -------
+    codes : list of int
+        One per event type.
+    names : dict of int to str
+        ``{code: name}`` for the codes of ``events`` and of the waits
+        (``capped_wait``, ``final_advance``).
+    """
+    codes, names, free = [], {}, FIRST_USER_CODE
+    for ev in events:
+        code = getattr(ev, "code", None)
+        if isinstance(code, EventKind) and code.is_event and int(code) not in names:
+            c = int(code)
+        else:
+            c, free = free, free + 1
+        codes.append(c)
+        names[c] = ev.name
+    for k in (EventKind.CAPPED_WAIT, EventKind.FINAL_ADVANCE):
+        names[int(k)] = k.label
+    return codes, dict(sorted(names.items()))
 
 
 @dataclass(frozen=True)
@@ -154,12 +194,34 @@ def choose_event(rates: Rates, rng: np.random.Generator) -> Event:
         A removal (link particles, Bell force, link index) or an insertion
         (candidate particles, distance).
     """
-    every = rates.every
-    choice = rng.random() * rates.total
-    idx = min(int(np.searchsorted(np.cumsum(every), choice, side="right")), len(every) - 1)
+    idx = choose_index(rates.every, rates.total, rng)
     n_removal = len(rates.removal)
     if idx < n_removal:
         a, b = rates.links[idx]
         return Event(EventKind.REMOVAL, int(a), int(b), float(rates.force[idx]), idx)
     a, b = rates.candidates[idx - n_removal]
     return Event(EventKind.INSERTION, int(a), int(b), float(rates.distance[idx - n_removal]))
+
+
+def choose_index(every: np.ndarray, total: float, rng: np.random.Generator) -> int:
+    """Index of the event of a step, drawn with probability proportional to its rate.
+
+    Draws one uniform number from ``rng``.
+
+    Parameters
+    ----------
+    every : ndarray (M,)
+        The rates of every candidate event of the step, 1/s (those of all
+        event types, concatenated in their order).
+    total : float
+        ``every.sum()``, > 0.
+    rng : numpy.random.Generator
+        The run's random source.
+
+    Returns
+    -------
+    int
+        Index into ``every``.
+    """
+    choice = rng.random() * total
+    return min(int(np.searchsorted(np.cumsum(every), choice, side="right")), len(every) - 1)

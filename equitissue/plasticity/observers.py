@@ -84,6 +84,7 @@ _EVENT_FLOAT = ("time", "value", "rate_total", "residual", "wall")
 _SAMPLE_SCALARS = ("time", "strain", "rest_length_mean", "elastic_energy", "potential",
                    "link_length_par", "link_length_perp")
 _SAMPLE_INTS = ("n_links", "n_links_par")
+_PER_PARTICLE = ("positions", "orientations", "held_reactions")
 
 
 @dataclass(frozen=True)
@@ -160,10 +161,27 @@ class Recorder:
         self.groups = np.full(tissue.n_particles, -1, dtype=np.int8)
         self.groups[low], self.groups[high] = 0, 1
         self.reference = float(c[high].mean() - c[low].mean()) if len(low) and len(high) else 1.0
-        fixed = ~loads.free_translation.all(axis=1)
-        self.held = np.flatnonzero(fixed | (loads.anchor_stiffness > 0)).astype(np.int64)
+        self.held = _held(loads)
         self.samples: dict[str, list] = {k: [] for k in self._sample_keys()}
+        self.sizes: list[tuple[int, int]] = []  # (particles, held particles) of each sample
         self.events: dict[str, list] = {k: [] for k in _EVENT_INT + _EVENT_FLOAT}
+
+    def remap(self, parents: np.ndarray, loads) -> None:
+        """Follow a change of the particle set (``Change.parents``; later samples have the new size).
+
+        The stripes carry over from the parents (a new particle without one is
+        in neither); the held particles are those of the remapped ``loads``.
+
+        Parameters
+        ----------
+        parents : ndarray (N_new,) of int
+            Parent of each new particle (-1: none).
+        loads : Loads
+            The run's loads remapped to the new particles.
+        """
+        parents = np.asarray(parents)
+        self.groups = np.where(parents >= 0, self.groups[np.maximum(parents, 0)], -1).astype(np.int8)
+        self.held = _held(loads)
 
     # ---------------------------------------------------------------- samples
     def _sample_keys(self) -> list[str]:
@@ -220,6 +238,7 @@ class Recorder:
         ax, other = _AXIS[cfg.axis], 1 - _AXIS[cfg.axis]
         pos = tissue.positions
         s["time"].append(t)
+        self.sizes.append((tissue.n_particles, len(self.held)))
         low, high = self.groups == 0, self.groups == 1
         sep = pos[high, ax].mean() - pos[low, ax].mean() if low.any() and high.any() else self.reference
         s["strain"].append(float(sep / self.reference - 1.0))
@@ -268,19 +287,28 @@ class Recorder:
         -------
         dict of ndarray
             The ``samples.npz`` members of the module docstring (empty
-            arrays of the right trailing shape before the first sample).
+            arrays of the right trailing shape before the first sample). If
+            the particle count changed during the run, the per-particle
+            samples are padded with NaN to the largest count and
+            ``n_particles``, ``n_held`` (S,) give each sample's sizes.
         """
         shape = (len(self.groups), self.config.profile_bins)
+        ragged = len(set(self.sizes)) > 1
         out = {}
         for k, v in self.samples.items():
             if k in _SAMPLE_INTS:
                 out[k] = np.asarray(v, dtype=np.int64)
+            elif ragged and k in _PER_PARTICLE:
+                out[k] = _padded(v)
             elif len(v):
                 out[k] = np.asarray(v, dtype=float)
             else:
                 out[k] = np.zeros((0, *self._empty_shape(k, shape)))
         out["held"] = self.held
         out["groups"] = self.groups
+        if ragged:
+            sizes = np.asarray(self.sizes, dtype=np.int64).reshape(-1, 2)
+            out["n_particles"], out["n_held"] = sizes[:, 0], sizes[:, 1]
         return out
 
     def _empty_shape(self, key: str, shape: tuple[int, int]) -> tuple[int, ...]:
@@ -313,6 +341,7 @@ class Recorder:
         out = {f"sample_{k}": v for k, v in self.sample_arrays().items()}
         out.update({f"event_{k}": v for k, v in self.event_arrays().items()})
         out["recorder_reference"] = np.array(self.reference)
+        out["recorder_sizes"] = np.asarray(self.sizes, dtype=np.int64).reshape(-1, 2)
         return out
 
     @classmethod
@@ -336,16 +365,38 @@ class Recorder:
         rec.held = arrays["sample_held"].astype(np.int64)
         rec.reference = float(arrays["recorder_reference"])
         rec.samples = {}
+        n_samples = len(arrays["sample_time"])
+        sizes = arrays.get("recorder_sizes")  # absent before format 3: every sample of the same size
+        rec.sizes = ([(len(rec.groups), len(rec.held))] * n_samples if sizes is None
+                     else [(int(a), int(b)) for a, b in sizes])
         for k in rec._sample_keys():
             a = arrays[f"sample_{k}"]
             rec.samples[k] = [int(x) for x in a] if k in _SAMPLE_INTS else (
                 [float(x) for x in a] if a.ndim == 1 else list(a))
+            if k in _PER_PARTICLE and len(set(rec.sizes)) > 1:  # padded: cut each sample to its size
+                col = 0 if k != "held_reactions" else 1
+                rec.samples[k] = [x[:size[col]] for x, size in zip(rec.samples[k], rec.sizes, strict=True)]
         rec.events = {}
         for k in _EVENT_INT:
             rec.events[k] = [int(x) for x in arrays[f"event_{k}"]]
         for k in _EVENT_FLOAT:
             rec.events[k] = [float(x) for x in arrays[f"event_{k}"]]
         return rec
+
+
+def _held(loads) -> np.ndarray:
+    """Particles with an anchor or a fixed translation (int64)."""
+    fixed = ~loads.free_translation.all(axis=1)
+    return np.flatnonzero(fixed | (loads.anchor_stiffness > 0)).astype(np.int64)
+
+
+def _padded(rows: list) -> np.ndarray:
+    """Arrays of different first lengths stacked, NaN-padded to the longest."""
+    longest = max(len(r) for r in rows)
+    out = np.full((len(rows), longest, *np.shape(rows[0])[1:]), np.nan)
+    for i, r in enumerate(rows):
+        out[i, :len(r)] = r
+    return out
 
 
 def _width_profile(c: np.ndarray, w: np.ndarray, bins: int) -> np.ndarray:

@@ -10,7 +10,10 @@ An event type is any object with
   ``tissue`` (a working copy of the current equilibrium, rest lengths already
   advanced over the wait, eq ``linklength``) and return a :class:`Change`;
 * ``to_json()`` / ``from_json(data)``: its parameters as JSON, so a checkpoint
-  names and restores it.
+  names and restores it;
+* optionally ``on_particles_changed(parents)``: called by the engine after
+  any event that changed the particle set (``Change.parents``), e.g. to drop
+  a cache indexed by particle.
 
 One Gillespie step concatenates the rates of all event types in the order
 given to the engine, draws the wait from their total and picks one event with
@@ -30,7 +33,7 @@ import numpy as np
 from ..loads import Loads
 from ..tissue import Tissue
 
-__all__ = ["Change", "Context", "EventType", "LinkRule", "default_link_rule", "event_type", "register_event"]
+__all__ = ["Change", "Context", "EventType", "default_link_rule", "event_type", "register_event"]
 
 
 @dataclass(frozen=True)
@@ -51,6 +54,9 @@ class Context:
         The run's resolved :class:`~equitissue.plasticity.PlasticityParams`.
     link_rule : LinkRule
         Parameters of new links.
+    hardened : ndarray (N,) of bool or None
+        Particles whose links have ``F*`` multiplied by ``params.hardening``
+        (the built-in insertion applies it to new links); None: none.
     """
 
     tissue: Tissue
@@ -59,6 +65,7 @@ class Context:
     loads: Loads
     params: Any
     link_rule: LinkRule
+    hardened: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -136,7 +143,23 @@ class EventType(Protocol):
         ...
 
     def apply(self, ctx: Context, index: int, tissue: Tissue, rng: np.random.Generator) -> Change:
-        """Perform candidate ``index`` on ``tissue``."""
+        """Perform candidate ``index`` on ``tissue``.
+
+        Parameters
+        ----------
+        ctx : Context
+            The state the rates were computed in.
+        index : int
+            The candidate (index into this type's ``rates(ctx)``).
+        tissue : Tissue
+            Working copy of the current equilibrium, rest lengths advanced.
+        rng : numpy.random.Generator
+            The run's generator (draws here follow the step's own draws).
+
+        Returns
+        -------
+        Change
+        """
         ...
 
     def to_json(self) -> dict:

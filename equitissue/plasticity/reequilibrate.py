@@ -202,23 +202,49 @@ class Reequilibrator:
         """CHOLMOD symbolic analyses of the current Workspace (not yet in :attr:`counters`)."""
         return getattr(self.workspace.solver, "analyses", 0)
 
-    def ensure_pattern(self, tissue: Tissue, a: int, b: int) -> None:
-        """Rebuild the pattern (and Workspace) around ``tissue`` unless it holds the pair ``(a, b)``.
+    def ensure_pattern(self, tissue: Tissue) -> None:
+        """Rebuild the pattern (and Workspace) around ``tissue`` unless it holds all its links.
 
         Parameters
         ----------
         tissue : Tissue
-            The state the new pattern is built from.
-        a, b : int
-            Particles of a link about to be inserted.
+            The step's target (e.g. with an inserted link); the new pattern is built from it.
         """
-        key = pair_keys(np.array([a, b]), self.loads.n_particles)[0]
-        at = np.searchsorted(self._keys, key)
-        if at < len(self._keys) and self._keys[at] == key:
+        keys = pair_keys(tissue.links, self.loads.n_particles)
+        at = np.minimum(np.searchsorted(self._keys, keys), max(len(self._keys) - 1, 0))
+        if len(self._keys) and (self._keys[at] == keys).all():
             return
+        self.rebuild(tissue)
+
+    def rebuild(self, tissue: Tissue) -> None:
+        """A new pattern and Workspace around ``tissue`` (the kept factorisation is dropped).
+
+        Parameters
+        ----------
+        tissue : Tissue
+            The state the pattern is built from (its particles those of :attr:`loads`).
+        """
         self.counters.symbolic_analyses += self.analyses
         self._use(sparsity_pattern(tissue, self.params))
         self.counters.pattern_rebuilds += 1
+
+    def for_particles(self, tissue: Tissue, loads: Loads) -> Reequilibrator:
+        """A re-equilibrator for a changed particle set (same counters, new pattern and Workspace).
+
+        Parameters
+        ----------
+        tissue : Tissue
+            The state after the change.
+        loads : Loads
+            The loads remapped to it (:meth:`Loads.remap`).
+
+        Returns
+        -------
+        Reequilibrator
+            Sharing :attr:`counters`; this one is left as it is (the step may still fail: the
+            engine counts the rebuild when it commits the step).
+        """
+        return Reequilibrator(self.params, loads, sparsity_pattern(tissue, self.params), self.counters)
 
     def solve(self, tissue: Tissue, loads: Loads | None = None) -> Equilibrium | None:
         """Equilibrate ``tissue`` (warm start: its own state); None if no equilibrium exists.
@@ -271,8 +297,8 @@ class Reequilibrator:
                 counted += seconds
         self.counters.add_phase("newton_other", max(wall - counted, 0.0))
 
-    def relax_local(self, last: Tissue, work: Tissue, removed: int, around: tuple[int, int]
-                    ) -> tuple[Equilibrium | None, int]:
+    def relax_local(self, last: Tissue, target: Tissue, before: Tissue | None, removed: int,
+                    around: tuple[int, int]) -> tuple[Equilibrium | None, int]:
         """Re-equilibrate only the particles within ``params.local_hops`` link hops of ``around``.
 
         The others are held where they are (fixed translations and rotations added to the
@@ -283,10 +309,11 @@ class Reequilibrator:
 
         Parameters
         ----------
-        last, work, removed :
+        last, target, before, removed :
             As :meth:`relax`.
         around : tuple of int
-            The event's two particles.
+            The event's two particles (hops counted over the links of ``before``, else
+            ``target``).
 
         Returns
         -------
@@ -296,15 +323,12 @@ class Reequilibrator:
             0 for a converged local solve; else :meth:`relax`'s count.
         """
         self.cost = StepCost()
-        target = work.copy()
-        if removed >= 0:
-            target.remove_links([removed])
-        held = ~neighbourhood(work, around, self.params.local_hops)
+        held = ~neighbourhood(target if before is None else before, around, self.params.local_hops)
         loads = self.loads.copy().fix(np.flatnonzero(held)).lock_rotation(np.flatnonzero(held))
         eq = self.solve(target, loads)
         if eq is None or not eq.converged:
             cost = self.cost
-            result = self.relax(last, work, removed)
+            result = self.relax(last, target, before, removed)
             self.cost.iterations += cost.iterations
             self.cost.factorizations += cost.factorizations
             self.cost.wall += cost.wall
@@ -312,18 +336,23 @@ class Reequilibrator:
         eq.reactions = self.loads.anchor_forces(eq.tissue.positions)
         return eq, 0
 
-    def relax(self, last: Tissue, work: Tissue, removed: int) -> tuple[Equilibrium | None, int]:
+    def relax(self, last: Tissue, target: Tissue, before: Tissue | None, removed: int
+              ) -> tuple[Equilibrium | None, int]:
         """Re-equilibrate after a step (the three tiers of the module docstring).
 
         Parameters
         ----------
         last : Tissue
             The last equilibrium.
-        work : Tissue
-            The step's target: new rest lengths, an inserted link, and a link
-            to remove still in it (not modified).
+        target : Tissue
+            The step's target: the event applied, rest lengths advanced (not modified).
+        before : Tissue or None
+            For the continuation: the target with the removed link still in it
+            (``removed >= 0``), or the target itself; its first ``last.n_links``
+            links must be those of ``last``. None: no continuation (e.g. the
+            particle set changed).
         removed : int
-            Index of the link to remove (-1: none).
+            Index in ``before`` of the link the step removed (-1: none).
 
         Returns
         -------
@@ -335,9 +364,6 @@ class Reequilibrator:
             Newton converged).
         """
         self.cost = StepCost()
-        target = work.copy()
-        if removed >= 0:
-            target.remove_links([removed])
         eq = self.solve(target)
         if eq is None or eq.converged:
             return eq, 0
@@ -348,7 +374,9 @@ class Reequilibrator:
             eq = self.solve(moved)
             if eq is None or eq.converged:
                 return eq, attempt
-        return self._continuation(last, work, removed)
+        if before is None:
+            return eq, ESCAPES
+        return self._continuation(last, before, removed)
 
     def _continuation(self, last: Tissue, work: Tissue, removed: int) -> tuple[Equilibrium | None, int]:
         """Reach ``work`` through equilibria of :func:`blend` (first step 1/4, 1/256 smallest)."""

@@ -53,6 +53,10 @@ class PlasticRun:
     stats : dict
         Wall time, events per second, Newton iterations and factorisations
         per step, pattern rebuilds, CHOLMOD symbolic analyses.
+    event_names : dict of int to str
+        Name of each ``kind`` code of the event log (the built-ins
+        ``link_removal`` 0, ``link_insertion`` 1, the waits 2, 3, other event
+        types from 8 on: :func:`.events.event_codes`); saved in ``run.json``.
     """
 
     tissue: Tissue
@@ -67,6 +71,7 @@ class PlasticRun:
     observers: Observers
     seed: int
     stats: dict = field(default_factory=dict)
+    event_names: dict = field(default_factory=dict)
 
     def save(self, directory: str | Path) -> Path:
         """Write ``samples.npz``, ``events.npz``, ``tissue.npz`` (final state) and ``run.json``.
@@ -97,7 +102,8 @@ class PlasticRun:
         info = {"equitissue": __version__, "params": self.params.to_json(), "observers": self.observers.to_json(),
                 "seed": self.seed,
                 "time": self.time, "n_events": self.n_events, "n_steps": self.n_steps,
-                "reason": self.reason, "stats": self.stats}
+                "reason": self.reason, "stats": self.stats,
+                "event_names": {str(k): v for k, v in self.event_names.items()}}
         text = json.dumps(info, indent=1, default=float).encode()
         write_atomic(d / "run.json", lambda fh: fh.write(text))
         return d

@@ -12,6 +12,7 @@ The model and defaults: :mod:`equitissue.plasticity`; design notes:
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 
@@ -23,6 +24,7 @@ from ..tissue import Tissue
 from .engine import Engine
 from .observers import Observers
 from .params import PlasticityParams
+from .protocol import EventType, LinkRule
 from .result import PlasticRun
 from .state import Setup, Targets
 
@@ -36,10 +38,36 @@ class Plasticity:
     ----------
     params : PlasticityParams, optional
         Defaults follow the paper's section "Plasticity".
+    events : sequence of EventType, optional
+        The event types of the run (:mod:`.protocol`), in the order their
+        rates are concatenated for the Gillespie draw. None: the built-in
+        :class:`~.link_events.LinkRemoval` and
+        :class:`~.link_events.LinkInsertion` (constants from ``params``). A
+        given list REPLACES them: to add an event type to the paper's rules
+        pass ``[*builtin_events(), MyEvent()]``. Register user types
+        (:func:`.protocol.register_event`) so checkpoints can restore them.
+    link_rule : LinkRule, optional
+        Parameters of new links (default :func:`.protocol.default_link_rule`:
+        the tissue's ``link_defaults``). A custom rule is not stored in
+        checkpoints: pass it again to :meth:`resume`.
+
+    Raises
+    ------
+    ValueError
+        An event type lacks ``name``, ``rates``, ``apply`` or ``to_json``.
     """
 
-    def __init__(self, params: PlasticityParams | None = None) -> None:
+    def __init__(self, params: PlasticityParams | None = None, events: Sequence | None = None,
+                 link_rule: LinkRule | None = None) -> None:
         self.params = PlasticityParams() if params is None else params
+        if events is not None:
+            events = list(events)
+            for i, ev in enumerate(events):
+                if not isinstance(ev, EventType):
+                    raise ValueError(f"events[{i}] ({type(ev).__name__}) is not an event type: it needs name, "
+                                     "rates, apply and to_json (equitissue.plasticity.protocol)")
+        self.events = events
+        self.link_rule = link_rule
 
     def run(self, tissue: Tissue, loads: Loads | None = None, *, events: int | None = None,
             until: float | None = None, seed: int = 0, hardened: ArrayLike | None = None,
@@ -101,9 +129,9 @@ class Plasticity:
         ValueError
             Neither ``events`` nor ``until`` given, a negative ``events``,
             ``until`` or ``seed``, a non-positive checkpoint schedule, or
-            the tissue has per-link
-            ``k1``, ``k2``, ``k3`` (or ``f_star`` without ``params.f_star``),
-            leaving new links without parameters.
+            an event type that inserts links while the link rule finds no
+            parameter for them (the default rule names the tissue's missing
+            default: pass a ``link_rule``).
         InvalidTissueError, InvalidLoadsError
             Malformed input.
         """
@@ -111,14 +139,17 @@ class Plasticity:
             raise ValueError("give events= and/or until=")
         targets = Targets(events, until, checkpoint_every, checkpoint_seconds, out)
         with limited(blas_threads):
-            setup, start = Setup.prepare(self.params, tissue, loads, hardened, seed=seed, blas_threads=blas_threads)
+            setup, start = Setup.prepare(self.params, tissue, loads, hardened, seed=seed, blas_threads=blas_threads,
+                                         events=None if self.events is None else _fresh(self.events),
+                                         link_rule=self.link_rule)
             engine = Engine.start(setup, start, observe or Observers())
             return engine.loop(targets, checkpoint, progress)
 
     @staticmethod
     def resume(checkpoint: str | Path, *, events: int | None = None, until: float | None = None,
                checkpoint_every: int | None = None, checkpoint_seconds: float | None = None,
-               out: str | Path | None = None, progress: bool | None = None) -> PlasticRun:
+               out: str | Path | None = None, progress: bool | None = None,
+               link_rule: LinkRule | None = None) -> PlasticRun:
         """Continue a run from its checkpoint, bit-identically.
 
         The stop targets, checkpoint schedule and ``out`` default to those of
@@ -137,6 +168,9 @@ class Plasticity:
             Where the results are saved at the end; default the original's.
         progress : bool or None
             As in :meth:`run`.
+        link_rule : LinkRule, optional
+            The run's link rule, if it was not the default (a function is not
+            stored in checkpoints; without it such a run is refused).
 
         Returns
         -------
@@ -148,13 +182,24 @@ class Plasticity:
         CheckpointError
             Missing, truncated or corrupt checkpoint.
         ValueError
-            The checkpoint has an unsupported format version.
+            The checkpoint has an unsupported format version, names an event
+            type that is not registered (import its module first), or the
+            run had a custom link rule and ``link_rule`` is not given.
         PlasticityError
             A re-equilibration failed after resuming.
         """
-        engine, stored = Engine.from_checkpoint(checkpoint)
+        engine, stored = Engine.from_checkpoint(checkpoint, link_rule)
         given = dict(events=events, until=until, checkpoint_every=checkpoint_every,
                      checkpoint_seconds=checkpoint_seconds, out=out)
         targets = replace(stored, **{k: v for k, v in given.items() if v is not None})
         with limited(engine.setup.blas_threads):
             return engine.loop(targets, checkpoint, progress)
+
+
+def _fresh(events: list) -> tuple:
+    """New instances of ``events`` (through their JSON), so that runs share no cached state."""
+    out = []
+    for ev in events:
+        from_json = getattr(type(ev), "from_json", None)
+        out.append(from_json(ev.to_json()) if callable(from_json) else ev)
+    return tuple(out)

@@ -8,7 +8,7 @@ samples and events. A :class:`Snapshot` is all of it; :func:`write_checkpoint`
 and :func:`read_checkpoint` store it in a verified, atomic checkpoint file
 (:mod:`equitissue.io.checkpoint`), from which a run continues bit for bit.
 
-Checkpoint format 2 (``FORMAT``)
+Checkpoint format 3 (``FORMAT``)
 --------------------------------
 Arrays: the tissue as :meth:`Tissue.to_arrays` writes it (``tissue/<field>``,
 ``tissue/meta``), the loads as :meth:`Loads.to_arrays` (``loads/<field>``),
@@ -21,6 +21,14 @@ the recorder's state (``sample_*``, ``event_*``, ``recorder_reference``:
 ``params``, ``observers``, ``rng`` (PCG64 state), ``time``,
 ``n_events``, ``n_steps``, ``potential``, ``seed``, ``base_f_star``,
 ``counters``, ``targets`` and ``blas_threads``.
+
+Format 3 adds ``events`` (the run's event types in order, each
+``{"name", "data"}``: its registered name and ``to_json()``) and
+``link_rule`` (``"default"``, or the qualified name of a custom rule, which
+cannot be stored: :meth:`Plasticity.resume` then needs it passed again and
+refuses without it). Per-particle arrays have the current particle count
+(events may add or remove particles). Format 2 is format 3 without them: it
+is read with the built-in removal and insertion.
 
 Format 1 (before the shared serialisation) stored the tissue as
 ``tissue_<field>`` and the loads as ``loads_<field>``, with the tissue's
@@ -37,7 +45,7 @@ from __future__ import annotations
 import json
 import math
 import warnings
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -46,25 +54,27 @@ from numpy.typing import ArrayLike
 from ..errors import InvalidLoadsError, InvalidTissueError
 from ..io.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from ..loads import Loads
-from ..mechanics.law import STIFFNESSES
 from ..tissue import Tissue
+from .link_events import builtin_events
 from .observers import Observers, Recorder
 from .params import PlasticityParams
+from .protocol import LinkRule, default_link_rule, event_type
 
 __all__ = ["FORMAT", "PHASES", "Counters", "Setup", "Snapshot", "State", "Targets", "read_checkpoint",
            "read_targets", "write_checkpoint"]
 
-#: Checkpoint format written (format 1 is still read).
-FORMAT = 2
+#: Checkpoint format written (formats 1 and 2 are still read: their runs had the built-in events).
+FORMAT = 3
 
 #: Phases of a step whose wall time :class:`Counters` keeps: the removal rates, the insertion
-#: candidates (Delaunay), the insertion rates, the re-equilibration's own phases (``newton_``
+#: candidates (Delaunay), the insertion rates, the rates of other event types (``event_rates``),
+#: the re-equilibration's own phases (``newton_``
 #: plus the solver's ``Record`` phases; ``newton_other``: set-up of the solve, its residual check
 #: with the paper-form forces and its result), the rigid-motion gauge and the rest of the step
 #: (``bookkeeping``: copies, rest-length advance, samples, event log).
-PHASES = ("removal_rates", "candidates", "insertion_rates", "newton_setup", "newton_kernels", "newton_assembly",
-          "newton_factorization", "newton_solve", "newton_line_search", "newton_projection", "newton_stability",
-          "newton_other", "gauge", "bookkeeping")
+PHASES = ("removal_rates", "candidates", "insertion_rates", "event_rates", "newton_setup", "newton_kernels",
+          "newton_assembly", "newton_factorization", "newton_solve", "newton_line_search", "newton_projection",
+          "newton_stability", "newton_other", "gauge", "bookkeeping")
 
 
 @dataclass(frozen=True, eq=False)
@@ -85,19 +95,33 @@ class Setup:
         Seed of the PCG64 generator.
     blas_threads : int or None
         BLAS/OpenMP threads during the run (None: the process setting).
+    events : tuple of EventType
+        The run's event types, in the order of the Gillespie draw (default:
+        :func:`.link_events.builtin_events`).
+    link_rule : LinkRule
+        Parameters of new links (:func:`.protocol.default_link_rule`: the
+        tissue's ``link_defaults``).
     """
 
     params: PlasticityParams
     loads: Loads
     hardened: np.ndarray
-    base_f_star: float
+    base_f_star: float | None
     seed: int
     blas_threads: int | None = 1
+    events: tuple = field(default_factory=lambda: tuple(builtin_events()))
+    link_rule: LinkRule = default_link_rule
 
     @classmethod
     def prepare(cls, params: PlasticityParams, tissue: Tissue, loads: Loads | None, hardened: ArrayLike | None, *,
-                seed: int, blas_threads: int | None) -> tuple[Setup, Tissue]:
+                seed: int, blas_threads: int | None, events: tuple | None = None,
+                link_rule: LinkRule | None = None) -> tuple[Setup, Tissue]:
         """Check the inputs of a new run and apply ``params.f_star`` and hardening.
+
+        ``params.f_star`` (if set) becomes the tissue's default ``f_star`` for
+        new links and, on a tissue built with one ``f_star`` for every link,
+        the ``f_star`` of every link; a tissue built with a per-link
+        ``f_star`` array keeps it. Per-link ``k1``, ``k2``, ``k3`` are kept.
 
         Parameters
         ----------
@@ -113,6 +137,10 @@ class Setup:
             Seed of the generator.
         blas_threads : int or None
             Threads during the run.
+        events : tuple of EventType, optional
+            The run's event types (default: the built-in removal and insertion).
+        link_rule : LinkRule, optional
+            Parameters of new links (default :func:`.protocol.default_link_rule`).
 
         Returns
         -------
@@ -124,9 +152,9 @@ class Setup:
         Raises
         ------
         ValueError
-            A negative or non-integer ``seed``; the tissue has per-link
-            ``k1``, ``k2``, ``k3`` (or ``f_star`` without ``params.f_star``),
-            leaving new links without parameters.
+            A negative or non-integer ``seed``; an event type that inserts links
+            (``new_links = True``) while the default link rule finds no default
+            for a parameter (the message names it: pass a ``link_rule``).
         InvalidTissueError, InvalidLoadsError
             Malformed input.
         """
@@ -139,33 +167,35 @@ class Setup:
         if params.local_hops is not None and loads.is_constrained:
             raise ValueError("PlasticityParams.local_hops needs loads without fixed translations or rotations "
                              "(anchors are fine): the reactions of local solves are the anchor forces")
-        for name in STIFFNESSES:
-            if tissue.link_defaults.get(name) is None:
-                raise ValueError(f"tissue has per-link {name}: new links need a default (tissue.link_defaults)")
+        events = tuple(builtin_events()) if events is None else tuple(events)
+        link_rule = default_link_rule if link_rule is None else link_rule
         resolved = params.resolved(tissue)
         mask = _hardened_mask(hardened, tissue.n_particles)
-        base_f_star = params.f_star if params.f_star is not None else tissue.link_defaults.get("f_star")
-        if base_f_star is None:
-            raise ValueError("tissue has per-link f_star: set PlasticityParams.f_star for new links")
         if params.f_star is not None:
-            tissue.f_star = np.full(tissue.n_links, float(params.f_star))
+            if tissue.link_defaults.get("f_star") is not None:  # one F* for every link: params.f_star replaces it
+                tissue.f_star = np.full(tissue.n_links, float(params.f_star))
+            tissue.link_defaults = dict(tissue.link_defaults, f_star=float(params.f_star))
+        if any(getattr(ev, "new_links", False) for ev in events):
+            link_rule(tissue, np.zeros((0, 2), dtype=np.int64))  # a missing default is named here, not mid-run
         tissue.f_star = tissue.f_star * np.where(mask[tissue.links].any(axis=1), params.hardening, 1.0)
-        return cls(resolved, loads, mask, base_f_star, int(seed), blas_threads), tissue
+        base_f_star = tissue.link_defaults.get("f_star")
+        return cls(resolved, loads, mask, base_f_star, int(seed), blas_threads, events, link_rule), tissue
 
-    def new_link_f_star(self, a: int, b: int) -> float:
-        """``F*`` of a new link between particles ``a`` and ``b`` (hardened if either is), in ``F0``.
+    def with_particles(self, loads: Loads, hardened: np.ndarray) -> Setup:
+        """This setup for a changed particle set (loads and hardened mask remapped).
 
         Parameters
         ----------
-        a, b : int
-            The link's particles.
+        loads : Loads
+            :meth:`Loads.remap` of :attr:`loads`.
+        hardened : ndarray (N_new,) of bool
+            The hardened mask remapped.
 
         Returns
         -------
-        float
-            ``base_f_star``, times ``params.hardening`` if ``a`` or ``b`` is hardened.
+        Setup
         """
-        return self.base_f_star * (self.params.hardening if (self.hardened[a] or self.hardened[b]) else 1.0)
+        return replace(self, loads=loads, hardened=hardened)
 
 
 def _hardened_mask(hardened: ArrayLike | None, n: int) -> np.ndarray:
@@ -378,7 +408,7 @@ class Snapshot:
 
 
 def write_checkpoint(path: str | Path, snap: Snapshot) -> Path:
-    """Store ``snap`` in the checkpoint file ``path`` (format 2, atomic, verified).
+    """Store ``snap`` in the checkpoint file ``path`` (format 3, atomic, verified).
 
     Parameters
     ----------
@@ -404,17 +434,54 @@ def write_checkpoint(path: str | Path, snap: Snapshot) -> Path:
                 observers=snap.recorder.config.to_json(),
                 rng=snap.rng.bit_generator.state, time=state.time, n_events=state.n_events,
                 n_steps=state.n_steps, potential=state.potential, seed=setup.seed, base_f_star=setup.base_f_star,
-                counters=asdict(snap.counters), targets=snap.targets.to_json(), blas_threads=setup.blas_threads)
+                counters=asdict(snap.counters), targets=snap.targets.to_json(), blas_threads=setup.blas_threads,
+                events=[{"name": ev.name, "data": ev.to_json()} for ev in setup.events],
+                link_rule=_rule_name(setup.link_rule))
     return save_checkpoint(path, arrays, meta)
 
 
-def read_checkpoint(path: str | Path) -> Snapshot:
-    """The snapshot stored by :func:`write_checkpoint` (or a format-1 checkpoint).
+def _rule_name(rule: LinkRule) -> str:
+    """``"default"`` for :func:`.protocol.default_link_rule`, else the rule's qualified name."""
+    if rule is default_link_rule:
+        return "default"
+    return f"{getattr(rule, '__module__', '?')}.{getattr(rule, '__qualname__', type(rule).__name__)}"
+
+
+def _events(meta: dict) -> tuple:
+    """The event types recorded in ``meta`` (formats 1 and 2: the built-ins)."""
+    if "events" not in meta:
+        return tuple(builtin_events())
+    out = []
+    for entry in meta["events"]:
+        try:
+            cls = event_type(entry["name"])
+        except KeyError as exc:
+            raise ValueError(f"the checkpoint's event type {entry['name']!r} is unknown: {exc.args[0]}") from None
+        out.append(cls.from_json(entry["data"]))
+    return tuple(out)
+
+
+def _link_rule(meta: dict, given: LinkRule | None) -> LinkRule:
+    """The run's link rule: the default, or ``given`` (a custom rule is not stored)."""
+    stored = meta.get("link_rule", "default")
+    if given is not None:
+        return given
+    if stored != "default":
+        raise ValueError(f"the run used the link rule {stored}, which a checkpoint cannot store: "
+                         "pass it again (Plasticity.resume(..., link_rule=...))")
+    return default_link_rule
+
+
+def read_checkpoint(path: str | Path, link_rule: LinkRule | None = None) -> Snapshot:
+    """The snapshot stored by :func:`write_checkpoint` (or a format-1 or 2 checkpoint).
 
     Parameters
     ----------
     path : path
         Checkpoint file.
+    link_rule : LinkRule, optional
+        The run's link rule, if it was not the default (a function cannot be
+        stored; the checkpoint records its name only).
 
     Returns
     -------
@@ -428,8 +495,10 @@ def read_checkpoint(path: str | Path) -> Snapshot:
         that fail validation (NaN positions, out-of-range links, arrays
         that do not fit the tissue; the message names the field).
     ValueError
-        A format other than 1 or 2 (the message names it and the library
-        version that wrote it).
+        A format other than 1, 2 or 3 (the message names it and the library
+        version that wrote it); an event type of the checkpoint that is not
+        registered (:func:`.protocol.register_event`); the run had a custom
+        link rule and none is given.
 
     Warns
     -----
@@ -438,8 +507,9 @@ def read_checkpoint(path: str | Path) -> Snapshot:
         continues, without the bit-for-bit guarantee).
     """
     arrays, meta = _read_verified(path)
+    events, rule = _events(meta), _link_rule(meta, link_rule)
     try:
-        snap = _snapshot(arrays, meta)
+        snap = _snapshot(arrays, meta, events, rule)
         _check_state(path, snap)
     except (KeyError, TypeError) as exc:  # a field missing, or a field of the wrong kind
         what = f"missing field {exc.args[0]!r}" if isinstance(exc, KeyError) else f"malformed field ({exc})"
@@ -486,23 +556,23 @@ def _read_verified(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
             arrays = _from_format_1(arrays, meta)
         except KeyError as exc:
             raise CheckpointError(Path(path), f"missing field {exc.args[0]!r} of a format-1 checkpoint") from None
-    elif version != FORMAT:
+    elif version not in (2, FORMAT):
         raise ValueError(f"{path}: checkpoint format {version!r} (written by equitissue {written_by}); this "
-                         f"version of equitissue ({__version__}) reads formats 1 and {FORMAT}")
+                         f"version of equitissue ({__version__}) reads formats 1, 2 and {FORMAT}")
     if written_by != __version__:
         warnings.warn(f"{path}: written by equitissue {written_by}, resumed by {__version__}: the run continues "
                       "but is not guaranteed to match an uninterrupted run bit for bit", stacklevel=3)
     return arrays, meta
 
 
-def _snapshot(arrays: dict[str, np.ndarray], meta: dict) -> Snapshot:
+def _snapshot(arrays: dict[str, np.ndarray], meta: dict, events: tuple, link_rule: LinkRule) -> Snapshot:
     """Build the snapshot (raises KeyError / TypeError on missing or malformed fields)."""
     tissue = Tissue.from_arrays(arrays, "tissue/")
     tissue.validate()
     loads = Loads.from_arrays(tissue, arrays, "loads/")
     loads.check(tissue)
     setup = Setup(PlasticityParams.from_json(meta["params"]), loads, np.asarray(arrays["hardened"], dtype=bool),
-                  meta["base_f_star"], meta["seed"], meta["blas_threads"])
+                  meta["base_f_star"], meta["seed"], meta["blas_threads"], events, link_rule)
     state = State(tissue, arrays["reactions"], meta["potential"], meta["time"], meta["n_events"], meta["n_steps"])
     rng = np.random.Generator(np.random.PCG64())
     rng.bit_generator.state = meta["rng"]
