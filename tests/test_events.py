@@ -281,3 +281,74 @@ def test_budding_resume_is_bit_for_bit(clamped, tmp_path):
     assert "n_particles" in full.samples
     run(tissue, loads, events=events, n=12, checkpoint=tmp_path / "ck.npz")
     same_run(full, Plasticity.resume(tmp_path / "ck.npz", events=24, progress=False))
+
+
+# ------------------------------------------------------------ load protocols
+def _squeeze(n: int = 40, seed: int = 2):
+    """A free sheet, anchored stripes pulled 10% of its length inwards each (eq fix1), and no loads."""
+    sheet = et.random_sheet(n, seed=seed)
+    low, high = et.scenes.stripes(sheet, "x")
+    dx = np.array([0.1 * np.ptp(sheet.positions[:, 0]), 0.0, 0.0])
+    push = et.Loads(sheet).anchor(low, 10.0, sheet.positions[low] + dx).anchor(high, 10.0, sheet.positions[high] - dx)
+    return sheet, push, et.Loads(sheet), (low, high)
+
+
+def _length(tissue, stripes) -> float:
+    low, high = stripes
+    return float(tissue.positions[high, 0].mean() - tissue.positions[low, 0].mean())
+
+
+def test_aggregate_keeps_its_compressed_shape_after_release():
+    """The discussion's aggregate experiment: compressed, then released, the sample keeps a new shape
+    after plastic events; without link events it springs back."""
+    sheet, push, free, stripes = _squeeze()
+    schedule = [(0.0, push), (20.0, free)]
+    plastic = Plasticity(PlasticityParams()).run(sheet, schedule, until=40.0, seed=1, progress=False,
+                                                 observe=Observers(interval=5.0))
+    elastic = Plasticity(PlasticityParams(removal_rate=0.0, insertion_rate=0.0)).run(
+        sheet, schedule, until=40.0, seed=1, progress=False, observe=Observers(interval=5.0))
+    assert (plastic.events["kind"] == int(EventKind.LOAD_CHANGE)).sum() == 1
+    change = plastic.events["time"][plastic.events["kind"] == int(EventKind.LOAD_CHANGE)]
+    assert change.tolist() == [20.0]
+    start = _length(sheet, stripes)
+    assert _length(plastic.tissue, stripes) < 0.93 * start
+    assert _length(elastic.tissue, stripes) > 0.97 * start
+    assert not plastic.loads.has_anchors
+
+
+def test_load_schedule_resumes_and_a_function_must_be_passed_again(tmp_path):
+    sheet, push, free, _ = _squeeze(30)
+    schedule = [(0.0, push), (3.0, free)]
+    full = Plasticity().run(sheet, schedule, events=30, seed=2, progress=False)
+    part = Plasticity().run(sheet, schedule, events=4, seed=2, progress=False, checkpoint=tmp_path / "a.npz")
+    assert part.time < 3.0 < full.time  # the change comes after the checkpoint
+    same_run(full, Plasticity.resume(tmp_path / "a.npz", events=30, progress=False))
+
+    def loads(t):
+        return push if t < 3.0 else free
+
+    by_function = Plasticity().run(sheet, loads, events=30, seed=2, progress=False, load_interval=1.0)
+    changes = by_function.events["time"][by_function.events["kind"] == int(EventKind.LOAD_CHANGE)]
+    assert changes.tolist() == [float(t) for t in range(1, len(changes) + 1)]  # at t = 1, 2, ...
+    Plasticity().run(sheet, loads, events=4, seed=2, progress=False, load_interval=1.0,
+                     checkpoint=tmp_path / "f.npz")
+    with pytest.raises(ValueError, match="function .*loads.*pass it again"):
+        Plasticity.resume(tmp_path / "f.npz", progress=False)
+    same_run(by_function, Plasticity.resume(tmp_path / "f.npz", events=30, loads=loads, progress=False))
+    with pytest.raises(ValueError, match="load_interval"):
+        Plasticity().run(sheet, loads, until=1.0, progress=False)
+    with pytest.raises(ValueError, match="start at 0"):
+        Plasticity().run(sheet, [(1.0, push)], until=1.0, progress=False)
+
+
+def test_per_link_f_star_is_kept_and_params_f_star_is_the_new_links(clamped):
+    tissue, loads = clamped
+    t = tissue.copy()
+    t.f_star = np.linspace(0.3, 0.5, t.n_links)
+    t.link_defaults = dict(t.link_defaults, f_star=None)
+    r = Plasticity(PlasticityParams(f_star=0.45)).run(t, loads, events=30, seed=1, progress=False)
+    assert (r.events["kind"] == int(EventKind.INSERTION)).any()
+    assert set(np.round(r.tissue.f_star, 12)) <= set(np.round(np.r_[t.f_star, 0.45], 12))
+    assert (r.tissue.f_star == 0.45).any()
+    uniform = Plasticity(PlasticityParams(f_star=0.45)).run(tissue, loads, events=1, seed=1, progress=False)
+    assert (uniform.tissue.f_star == 0.45).all()  # one F* for every link: params.f_star replaces it

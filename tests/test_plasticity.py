@@ -141,7 +141,7 @@ def test_capped_waits_advance_rest_lengths_without_events():
 
 
 def test_event_kinds_are_stored_as_integers_and_the_final_tissue_in_the_save_format(tmp_path):
-    assert EVENT_KINDS == {0: "removal", 1: "insertion", 2: "capped_wait", 3: "final_advance"}
+    assert EVENT_KINDS == {0: "removal", 1: "insertion", 2: "capped_wait", 3: "final_advance", 4: "load_change"}
     assert EVENT_KINDS == {int(k): k.label for k in EventKind}
     t = et.triangular_sheet(4, 4)
     run = Plasticity(PlasticityParams(removal_rate=1e-3)).run(t, until=3.0, seed=0, out=tmp_path,

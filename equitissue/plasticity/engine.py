@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -120,7 +121,8 @@ class Engine:
         return cls(setup, state, rng, solver, Recorder(observe, eq.tissue, setup.loads))
 
     @classmethod
-    def from_checkpoint(cls, path: str | Path, link_rule: LinkRule | None = None) -> tuple[Engine, Targets]:
+    def from_checkpoint(cls, path: str | Path, link_rule: LinkRule | None = None,
+                        loads: Callable | None = None) -> tuple[Engine, Targets]:
         """The run stored in the checkpoint ``path``, ready to continue bit for bit.
 
         Parameters
@@ -129,6 +131,8 @@ class Engine:
             Checkpoint file (format 1, 2 or 3, :mod:`.state`).
         link_rule : LinkRule, optional
             The run's link rule if it was not the default (not stored in checkpoints).
+        loads : callable, optional
+            The run's loads function, if its loads were one (not stored in checkpoints).
 
         Returns
         -------
@@ -145,7 +149,7 @@ class Engine:
             An unsupported checkpoint format (named in the message), an
             unregistered event type, or a custom link rule not given.
         """
-        snap = read_checkpoint(path, link_rule)
+        snap = read_checkpoint(path, link_rule, loads)
         solver = Reequilibrator(snap.setup.params, snap.setup.loads, snap.pattern, snap.counters)
         solver.workspace.memory.restore(snap.memory)
         return cls(snap.setup, snap.state, snap.rng, solver, snap.recorder), snap.targets
@@ -251,17 +255,23 @@ class Engine:
         parts = self._rates(ctx)
         every = parts[0] if len(parts) == 1 else np.concatenate([np.zeros(0), *parts])
         total = float(every.sum())
-        if total == 0.0 and targets.until is None:
+        schedule = self.setup.schedule
+        change_at = None if schedule is None else schedule.next_change(now.time)
+        if total == 0.0 and targets.until is None and (change_at is None or not schedule.stored):
             return False  # no event can happen and no time target: capped waits would go on for ever
         wait, kind = waiting_time(total, rng, now.time, targets.until, p.max_wait)
+        if change_at is not None and now.time + wait >= change_at and (
+                targets.until is None or change_at < targets.until):
+            wait, kind = change_at - now.time, EventKind.LOAD_CHANGE  # a deterministic step, like a capped wait
         if not math.isfinite(wait):
             return False
         work = now.tissue.copy()
         chosen = _locate(choose_index(every, total, rng), parts) if kind is None else None
         work.rest_length = advance_rest_lengths(work.rest_length, wait, p.d0, p.relaxation_rate, p.sigma, rng)
         step = self._apply(ctx, chosen, kind, work)
-        t_new = targets.until if kind is EventKind.FINAL_ADVANCE else now.time + wait
-        solver, setup = self._solver_for(step)
+        t_new = targets.until if kind is EventKind.FINAL_ADVANCE else (
+            change_at if kind is EventKind.LOAD_CHANGE else now.time + wait)
+        solver, setup = self._solver_for(step, t_new)
         eq, substeps = self._relax(solver, step)
         if eq is None or not eq.converged:
             rng.bit_generator.state = saved
@@ -270,6 +280,8 @@ class Engine:
         reference = now.tissue
         if step.change.parents is not None:
             reference = self._change_particles(step.change, solver, setup)
+        elif solver is not self.solver:  # new loads
+            self._adopt(solver, setup)
         self._commit(eq, reference)
         now.time = t_new
         now.n_steps += 1
@@ -330,9 +342,13 @@ class Engine:
             before = change.tissue
         return _Step(self.codes[i], ev.name, change, before, True)
 
-    def _solver_for(self, step: _Step) -> tuple[Reequilibrator, Setup]:
-        """The re-equilibrator (and setup) for the step's target: a new one if the particles changed."""
+    def _solver_for(self, step: _Step, t_new: float) -> tuple[Reequilibrator, Setup]:
+        """The re-equilibrator (and setup) for the step's target: new ones if the particles or loads change."""
         change = step.change
+        if step.code == EventKind.LOAD_CHANGE:
+            setup = self.setup.scheduled(t_new, change.tissue)
+            s = self.solver
+            return Reequilibrator(s.params, setup.loads, s.pattern, s.counters), setup
         if change.parents is None:
             if step.is_event:
                 self.solver.ensure_pattern(change.tissue)
@@ -340,8 +356,14 @@ class Engine:
         setup = self.setup
         loads = setup.loads.remap(change.parents, change.tissue)
         hardened = np.where(change.parents >= 0, setup.hardened[np.maximum(change.parents, 0)], False)
-        new = setup.with_particles(loads, hardened)
+        new = setup.with_particles(loads, hardened, change.parents)
         return self.solver.for_particles(change.tissue, loads), new
+
+    def _adopt(self, solver: Reequilibrator, setup: Setup) -> None:
+        """Make ``solver`` and ``setup`` (new loads) the run's; the old Workspace's analyses are counted."""
+        self.solver.counters.symbolic_analyses += self.solver.analyses
+        self.setup, self.solver = setup, solver
+        self.recorder.hold(setup.loads)
 
     def _relax(self, solver: Reequilibrator, step: _Step) -> tuple[Equilibrium | None, int]:
         """Re-equilibrate the step's target (continuation only where the links of the last state are kept)."""
@@ -489,7 +511,8 @@ class _Step:
     def describe(self) -> str:
         """The step in words, for error messages (e.g. ``"link_removal of (3, 7)"``)."""
         if not self.is_event:
-            return "a capped wait" if self.code == EventKind.CAPPED_WAIT else "the final advance"
+            return {EventKind.CAPPED_WAIT: "a capped wait", EventKind.LOAD_CHANGE: "a change of the loads"}.get(
+                EventKind(self.code), "the final advance")
         a, b = self.change.a, self.change.b
         return f"{self.label} event" + (f" at particles ({a}, {b})" if a >= 0 or b >= 0 else "")
 

@@ -44,6 +44,8 @@ class EventKind(enum.IntEnum):
     CAPPED_WAIT = 2
     #: Wait cut at the end of the run (``until``): no event.
     FINAL_ADVANCE = 3
+    #: Wait cut at a change of the loads (:mod:`.schedule`): rest lengths advanced, new loads.
+    LOAD_CHANGE = 4
 
     @property
     def label(self) -> str:
@@ -83,7 +85,7 @@ def event_codes(events) -> tuple[list[int], dict[int, str]]:
         One per event type.
     names : dict of int to str
         ``{code: name}`` for the codes of ``events`` and of the waits
-        (``capped_wait``, ``final_advance``).
+        (``capped_wait``, ``final_advance``, ``load_change``).
     """
     codes, names, free = [], {}, FIRST_USER_CODE
     for ev in events:
@@ -94,7 +96,7 @@ def event_codes(events) -> tuple[list[int], dict[int, str]]:
             c, free = free, free + 1
         codes.append(c)
         names[c] = ev.name
-    for k in (EventKind.CAPPED_WAIT, EventKind.FINAL_ADVANCE):
+    for k in (EventKind.CAPPED_WAIT, EventKind.FINAL_ADVANCE, EventKind.LOAD_CHANGE):
         names[int(k)] = k.label
     return codes, dict(sorted(names.items()))
 

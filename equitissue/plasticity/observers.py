@@ -181,6 +181,16 @@ class Recorder:
         """
         parents = np.asarray(parents)
         self.groups = np.where(parents >= 0, self.groups[np.maximum(parents, 0)], -1).astype(np.int8)
+        self.hold(loads)
+
+    def hold(self, loads) -> None:
+        """Take the held particles (``held_reactions``) from ``loads`` (after a change of the loads).
+
+        Parameters
+        ----------
+        loads : Loads
+            The loads now in force.
+        """
         self.held = _held(loads)
 
     # ---------------------------------------------------------------- samples

@@ -107,9 +107,19 @@ class PlasticityParams:
         Noise intensity of eq ``linklength`` (length^2/s, i.e. ``d0^2`` per
         second); None = ``2 C (0.05 d0)^2``.
     f_star : float or None
-        Bell force ``F*`` of every link, in ``F0 = k3 d0``; None keeps the
-        tissue's per-link ``f_star`` (default ``F0/3``) and gives new links
-        ``link_defaults["f_star"]``.
+        Bell force ``F*`` (eq ``link_removal``) as an absolute force in the
+        model's force units (those of ``k3 x length``; with ``k3 = 1`` a force
+        of 1 stretches a link by one cell size), NOT a multiple of ``F0``: the
+        paper's ``F* = F0/3`` is ``f_star = et.force_unit(tissue) / 3``
+        (``force_unit``: ``F0 = mean(k3) mean(rest_length)``; 0.385 for a
+        ``random_sheet`` whose mean rest length is 1.155, while ``f_star =
+        1/3`` gives 0.333). It is used as given: scaling it by ``F0`` here
+        would change every run (and study) that passes an absolute value.
+        Set: the ``F*`` of new links (the tissue's ``link_defaults["f_star"]``)
+        and, on a tissue built with one ``f_star`` for all links, of every
+        link; a tissue built with a per-link ``f_star`` array keeps it. None
+        keeps the tissue's ``f_star`` (default ``k3 d0 / 3`` per link, i.e.
+        ``F0/3``) and gives new links ``link_defaults["f_star"]``.
     alpha : float
         Anisotropy of eqs ``link_insert2``, ``link_removal2``, in [0, 1].
     polarity : tuple of 3 floats

@@ -12,7 +12,7 @@ The model and defaults: :mod:`equitissue.plasticity`; design notes:
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import replace
 from pathlib import Path
 
@@ -26,6 +26,7 @@ from .observers import Observers
 from .params import PlasticityParams
 from .protocol import EventType, LinkRule
 from .result import PlasticRun
+from .schedule import LoadSchedule
 from .state import Setup, Targets
 
 __all__ = ["Plasticity"]
@@ -69,19 +70,28 @@ class Plasticity:
         self.events = events
         self.link_rule = link_rule
 
-    def run(self, tissue: Tissue, loads: Loads | None = None, *, events: int | None = None,
+    def run(self, tissue: Tissue, loads: Loads | Sequence | Callable | None = None, *, events: int | None = None,
             until: float | None = None, seed: int = 0, hardened: ArrayLike | None = None,
             observe: Observers | None = None, checkpoint: str | Path | None = None, checkpoint_every: int = 1000,
             checkpoint_seconds: float = 300.0, out: str | Path | None = None,
-            blas_threads: int | None = 1, progress: bool | None = None) -> PlasticRun:
+            blas_threads: int | None = 1, progress: bool | None = None,
+            load_interval: float | None = None) -> PlasticRun:
         """Run Gillespie plasticity from ``tissue`` under ``loads``.
 
         Parameters
         ----------
         tissue : Tissue
             Initial state (not modified). It is equilibrated first.
-        loads : Loads, optional
-            Held constant during the run (forces, anchors of eq ``fix1``, constraints).
+        loads : Loads, list of (float, Loads), callable, optional
+            A Loads: held constant during the run (forces, anchors of eq
+            ``fix1``, constraints). A list of ``(time, Loads)`` (first time
+            0, increasing): each in force from its time on. A function
+            ``f(t) -> Loads``: evaluated every ``load_interval`` seconds (at
+            ``t = 0, dt, 2 dt, ...``), piecewise constant in between. A
+            change of loads cuts the wait (a deterministic step, logged as
+            ``EventKind.LOAD_CHANGE``) and the tissue is re-equilibrated
+            under the new loads (:mod:`.schedule`). A list is stored in
+            checkpoints, a function must be passed again to :meth:`resume`.
         events, until : int, float
             Stop after this many link events and/or at this time (s); at least one.
         seed : int
@@ -107,6 +117,8 @@ class Plasticity:
             (:func:`equitissue.solvers.threads.limited`; 1: bit-reproducible
             everywhere; None: leave the process setting). Stored in the
             checkpoint and used again on resume.
+        load_interval : float, optional
+            Evaluation interval of loads given as a function, s.
         progress : bool or None
             False: no progress bar. Otherwise a tqdm bar (events or simulated
             time, events so far, steps per second) when standard error is a
@@ -138,10 +150,12 @@ class Plasticity:
         if events is None and until is None:
             raise ValueError("give events= and/or until=")
         targets = Targets(events, until, checkpoint_every, checkpoint_seconds, out)
+        schedule = LoadSchedule.of(loads, load_interval)
         with limited(blas_threads):
-            setup, start = Setup.prepare(self.params, tissue, loads, hardened, seed=seed, blas_threads=blas_threads,
+            setup, start = Setup.prepare(self.params, tissue, None if schedule else loads, hardened, seed=seed,
+                                         blas_threads=blas_threads,
                                          events=None if self.events is None else _fresh(self.events),
-                                         link_rule=self.link_rule)
+                                         link_rule=self.link_rule, schedule=schedule)
             engine = Engine.start(setup, start, observe or Observers())
             return engine.loop(targets, checkpoint, progress)
 
@@ -149,7 +163,7 @@ class Plasticity:
     def resume(checkpoint: str | Path, *, events: int | None = None, until: float | None = None,
                checkpoint_every: int | None = None, checkpoint_seconds: float | None = None,
                out: str | Path | None = None, progress: bool | None = None,
-               link_rule: LinkRule | None = None) -> PlasticRun:
+               link_rule: LinkRule | None = None, loads: Callable | None = None) -> PlasticRun:
         """Continue a run from its checkpoint, bit-identically.
 
         The stop targets, checkpoint schedule and ``out`` default to those of
@@ -171,6 +185,9 @@ class Plasticity:
         link_rule : LinkRule, optional
             The run's link rule, if it was not the default (a function is not
             stored in checkpoints; without it such a run is refused).
+        loads : callable, optional
+            The run's loads function, if its loads were one (not stored in
+            checkpoints; without it such a run is refused).
 
         Returns
         -------
@@ -188,7 +205,7 @@ class Plasticity:
         PlasticityError
             A re-equilibration failed after resuming.
         """
-        engine, stored = Engine.from_checkpoint(checkpoint, link_rule)
+        engine, stored = Engine.from_checkpoint(checkpoint, link_rule, loads)
         given = dict(events=events, until=until, checkpoint_every=checkpoint_every,
                      checkpoint_seconds=checkpoint_seconds, out=out)
         targets = replace(stored, **{k: v for k, v in given.items() if v is not None})

@@ -26,7 +26,10 @@ Format 3 adds ``events`` (the run's event types in order, each
 ``{"name", "data"}``: its registered name and ``to_json()``) and
 ``link_rule`` (``"default"``, or the qualified name of a custom rule, which
 cannot be stored: :meth:`Plasticity.resume` then needs it passed again and
-refuses without it). Per-particle arrays have the current particle count
+refuses without it), ``schedule`` (None, the change times of a list of
+loads, stored as ``schedule<k>/<field>`` arrays, or a function's name and
+interval: the function must be passed again) and, once events changed the
+particle set, ``origin`` (N,) (the initial particle of each). Per-particle arrays have the current particle count
 (events may add or remove particles). Format 2 is format 3 without them: it
 is read with the built-in removal and insertion.
 
@@ -45,6 +48,7 @@ from __future__ import annotations
 import json
 import math
 import warnings
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
@@ -59,6 +63,7 @@ from .link_events import builtin_events
 from .observers import Observers, Recorder
 from .params import PlasticityParams
 from .protocol import LinkRule, default_link_rule, event_type
+from .schedule import LoadSchedule
 
 __all__ = ["FORMAT", "PHASES", "Counters", "Setup", "Snapshot", "State", "Targets", "read_checkpoint",
            "read_targets", "write_checkpoint"]
@@ -89,8 +94,10 @@ class Setup:
         The loads the run is held under (eq ``fix1`` anchors, constraints, forces).
     hardened : ndarray (N,) of bool
         Particles whose links have ``F*`` multiplied by ``params.hardening``.
-    base_f_star : float
-        ``F*`` of new links before hardening, in ``F0``.
+    base_f_star : float or None
+        ``F*`` of new links before hardening under the default link rule
+        (absolute force, model units; None: the tissue has no default, a
+        link rule gives it). Informational (recorded in checkpoints).
     seed : int
         Seed of the PCG64 generator.
     blas_threads : int or None
@@ -101,6 +108,12 @@ class Setup:
     link_rule : LinkRule
         Parameters of new links (:func:`.protocol.default_link_rule`: the
         tissue's ``link_defaults``).
+    schedule : LoadSchedule or None
+        Loads that change during the run (None: ``loads`` throughout);
+        ``loads`` are then those in force now.
+    origin : ndarray (N,) of int or None
+        The initial particle each particle descends from (-1: none), once the
+        particle set has changed (None: the initial particles).
     """
 
     params: PlasticityParams
@@ -111,11 +124,13 @@ class Setup:
     blas_threads: int | None = 1
     events: tuple = field(default_factory=lambda: tuple(builtin_events()))
     link_rule: LinkRule = default_link_rule
+    schedule: LoadSchedule | None = None
+    origin: np.ndarray | None = None
 
     @classmethod
     def prepare(cls, params: PlasticityParams, tissue: Tissue, loads: Loads | None, hardened: ArrayLike | None, *,
                 seed: int, blas_threads: int | None, events: tuple | None = None,
-                link_rule: LinkRule | None = None) -> tuple[Setup, Tissue]:
+                link_rule: LinkRule | None = None, schedule: LoadSchedule | None = None) -> tuple[Setup, Tissue]:
         """Check the inputs of a new run and apply ``params.f_star`` and hardening.
 
         ``params.f_star`` (if set) becomes the tissue's default ``f_star`` for
@@ -141,6 +156,9 @@ class Setup:
             The run's event types (default: the built-in removal and insertion).
         link_rule : LinkRule, optional
             Parameters of new links (default :func:`.protocol.default_link_rule`).
+        schedule : LoadSchedule, optional
+            Loads changing during the run (then ``loads`` is ignored: the
+            schedule's loads at time 0 are used).
 
         Returns
         -------
@@ -162,6 +180,8 @@ class Setup:
             raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
         tissue = tissue.copy()
         tissue.validate()
+        if schedule is not None:
+            loads = schedule.at(0.0)
         loads = Loads(tissue) if loads is None else loads.copy()
         loads.check(tissue)
         if params.local_hops is not None and loads.is_constrained:
@@ -179,10 +199,10 @@ class Setup:
             link_rule(tissue, np.zeros((0, 2), dtype=np.int64))  # a missing default is named here, not mid-run
         tissue.f_star = tissue.f_star * np.where(mask[tissue.links].any(axis=1), params.hardening, 1.0)
         base_f_star = tissue.link_defaults.get("f_star")
-        return cls(resolved, loads, mask, base_f_star, int(seed), blas_threads, events, link_rule), tissue
+        return cls(resolved, loads, mask, base_f_star, int(seed), blas_threads, events, link_rule, schedule), tissue
 
-    def with_particles(self, loads: Loads, hardened: np.ndarray) -> Setup:
-        """This setup for a changed particle set (loads and hardened mask remapped).
+    def with_particles(self, loads: Loads, hardened: np.ndarray, parents: np.ndarray) -> Setup:
+        """This setup for a changed particle set (loads, hardened mask and lineage remapped).
 
         Parameters
         ----------
@@ -190,12 +210,41 @@ class Setup:
             :meth:`Loads.remap` of :attr:`loads`.
         hardened : ndarray (N_new,) of bool
             The hardened mask remapped.
+        parents : ndarray (N_new,) of int
+            ``Change.parents`` of the event.
 
         Returns
         -------
         Setup
         """
-        return replace(self, loads=loads, hardened=hardened)
+        origin = np.arange(len(self.hardened)) if self.origin is None else self.origin
+        return replace(self, loads=loads, hardened=hardened,
+                       origin=np.where(parents >= 0, origin[np.maximum(parents, 0)], -1))
+
+    def scheduled(self, t: float, tissue: Tissue) -> Setup:
+        """This setup with the scheduled loads of time ``t`` (carried over to the current particles).
+
+        Parameters
+        ----------
+        t : float
+            Time of the change, s.
+        tissue : Tissue
+            The current state.
+
+        Returns
+        -------
+        Setup
+
+        Raises
+        ------
+        InvalidLoadsError
+            The scheduled loads do not fit the run's initial particles.
+        """
+        loads = self.schedule.at(t)
+        if self.origin is not None:
+            loads = loads.remap(self.origin, tissue)
+        loads.check(tissue)
+        return replace(self, loads=loads)
 
 
 def _hardened_mask(hardened: ArrayLike | None, n: int) -> np.ndarray:
@@ -428,6 +477,10 @@ def write_checkpoint(path: str | Path, snap: Snapshot) -> Path:
     arrays.update(snap.recorder.state_arrays())
     arrays.update(pattern=snap.pattern, hardened=setup.hardened, reactions=state.reactions)
     arrays.update({f"ws_{k}": v for k, v in snap.memory.items()})
+    if setup.schedule is not None:
+        arrays.update(setup.schedule.to_arrays())
+    if setup.origin is not None:
+        arrays["origin"] = setup.origin
     from .. import __version__
 
     meta = dict(format=FORMAT, equitissue=__version__, params=setup.params.to_json(),
@@ -436,7 +489,8 @@ def write_checkpoint(path: str | Path, snap: Snapshot) -> Path:
                 n_steps=state.n_steps, potential=state.potential, seed=setup.seed, base_f_star=setup.base_f_star,
                 counters=asdict(snap.counters), targets=snap.targets.to_json(), blas_threads=setup.blas_threads,
                 events=[{"name": ev.name, "data": ev.to_json()} for ev in setup.events],
-                link_rule=_rule_name(setup.link_rule))
+                link_rule=_rule_name(setup.link_rule),
+                schedule=None if setup.schedule is None else setup.schedule.to_json())
     return save_checkpoint(path, arrays, meta)
 
 
@@ -472,7 +526,7 @@ def _link_rule(meta: dict, given: LinkRule | None) -> LinkRule:
     return default_link_rule
 
 
-def read_checkpoint(path: str | Path, link_rule: LinkRule | None = None) -> Snapshot:
+def read_checkpoint(path: str | Path, link_rule: LinkRule | None = None, loads: Callable | None = None) -> Snapshot:
     """The snapshot stored by :func:`write_checkpoint` (or a format-1 or 2 checkpoint).
 
     Parameters
@@ -482,6 +536,8 @@ def read_checkpoint(path: str | Path, link_rule: LinkRule | None = None) -> Snap
     link_rule : LinkRule, optional
         The run's link rule, if it was not the default (a function cannot be
         stored; the checkpoint records its name only).
+    loads : callable, optional
+        The run's loads function, if its loads were a function of time (not stored).
 
     Returns
     -------
@@ -498,7 +554,7 @@ def read_checkpoint(path: str | Path, link_rule: LinkRule | None = None) -> Snap
         A format other than 1, 2 or 3 (the message names it and the library
         version that wrote it); an event type of the checkpoint that is not
         registered (:func:`.protocol.register_event`); the run had a custom
-        link rule and none is given.
+        link rule, or loads given as a function, and it is not given again.
 
     Warns
     -----
@@ -508,8 +564,10 @@ def read_checkpoint(path: str | Path, link_rule: LinkRule | None = None) -> Snap
     """
     arrays, meta = _read_verified(path)
     events, rule = _events(meta), _link_rule(meta, link_rule)
+    stored = meta.get("schedule")
+    schedule = None if stored is None else LoadSchedule.restore(stored, arrays, loads)
     try:
-        snap = _snapshot(arrays, meta, events, rule)
+        snap = _snapshot(arrays, meta, events, rule, schedule)
         _check_state(path, snap)
     except (KeyError, TypeError) as exc:  # a field missing, or a field of the wrong kind
         what = f"missing field {exc.args[0]!r}" if isinstance(exc, KeyError) else f"malformed field ({exc})"
@@ -565,14 +623,18 @@ def _read_verified(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
     return arrays, meta
 
 
-def _snapshot(arrays: dict[str, np.ndarray], meta: dict, events: tuple, link_rule: LinkRule) -> Snapshot:
+def _snapshot(arrays: dict[str, np.ndarray], meta: dict, events: tuple, link_rule: LinkRule,
+              schedule: LoadSchedule | None) -> Snapshot:
     """Build the snapshot (raises KeyError / TypeError on missing or malformed fields)."""
     tissue = Tissue.from_arrays(arrays, "tissue/")
     tissue.validate()
+    if meta["base_f_star"] is not None:  # formats 1, 2 gave new links base_f_star, not the tissue's default
+        tissue.link_defaults = dict(tissue.link_defaults, f_star=float(meta["base_f_star"]))
     loads = Loads.from_arrays(tissue, arrays, "loads/")
     loads.check(tissue)
     setup = Setup(PlasticityParams.from_json(meta["params"]), loads, np.asarray(arrays["hardened"], dtype=bool),
-                  meta["base_f_star"], meta["seed"], meta["blas_threads"], events, link_rule)
+                  meta["base_f_star"], meta["seed"], meta["blas_threads"], events, link_rule, schedule,
+                  arrays.get("origin"))
     state = State(tissue, arrays["reactions"], meta["potential"], meta["time"], meta["n_events"], meta["n_steps"])
     rng = np.random.Generator(np.random.PCG64())
     rng.bit_generator.state = meta["rng"]
