@@ -144,8 +144,9 @@ class Loss:
 
 
 def run(tissue, loads, events=None, n=40, **kw):
+    observe = kw.pop("observe", Observers(interval=0.5))
     return Plasticity(PlasticityParams(), events=events, link_rule=kw.pop("link_rule", None)).run(
-        tissue, loads, events=n, seed=3, progress=False, observe=Observers(interval=0.5), **kw)
+        tissue, loads, events=n, seed=3, progress=False, observe=observe, **kw)
 
 
 # ---------------------------------------------------------------- built-ins
@@ -277,10 +278,12 @@ def test_budding_and_loss_change_the_particle_count(clamped, tmp_path):
 def test_budding_resume_is_bit_for_bit(clamped, tmp_path):
     tissue, loads = clamped
     events = [*builtin_events(), Budding(rate=0.05)]
-    full = run(tissue, loads, events=events, n=24)
-    assert "n_particles" in full.samples
-    run(tissue, loads, events=events, n=12, checkpoint=tmp_path / "ck.npz")
-    same_run(full, Plasticity.resume(tmp_path / "ck.npz", events=24, progress=False))
+    obs = Observers(interval=0.5, link_state=True, callbacks={"degrees": _degrees})
+    full = run(tissue, loads, events=events, n=24, observe=obs)
+    assert "n_particles" in full.samples and "degrees_offsets" in full.samples  # ragged
+    run(tissue, loads, events=events, n=12, checkpoint=tmp_path / "ck.npz", observe=obs)
+    same_run(full, Plasticity.resume(tmp_path / "ck.npz", events=24, progress=False, callbacks={"degrees": _degrees}))
+    assert len(full.frames()) == len(full.samples["time"])
 
 
 # ------------------------------------------------------------ load protocols
@@ -352,3 +355,44 @@ def test_per_link_f_star_is_kept_and_params_f_star_is_the_new_links(clamped):
     assert (r.tissue.f_star == 0.45).any()
     uniform = Plasticity(PlasticityParams(f_star=0.45)).run(tissue, loads, events=1, seed=1, progress=False)
     assert (uniform.tissue.f_star == 0.45).all()  # one F* for every link: params.f_star replaces it
+
+
+# ---------------------------------------------------------------- observers
+def _mean_x(state):
+    return float(state.tissue.positions[:, 0].mean())
+
+
+def _degrees(state):
+    return state.tissue.degree().astype(float)
+
+
+def test_observer_callbacks_link_state_save_load_and_vtk(clamped, tmp_path):
+    tissue, loads = clamped
+    obs = Observers(interval=0.5, link_state=True, callbacks={"mean_x": _mean_x, "degrees": _degrees})
+    r = Plasticity().run(tissue, loads, events=20, seed=5, progress=False, observe=obs, out=tmp_path / "out",
+                         checkpoint=tmp_path / "ck.npz")
+    s = r.samples
+    S = len(s["time"])
+    assert s["mean_x"].shape == (S,) and s["degrees"].shape == (S, tissue.n_particles)
+    np.testing.assert_allclose(s["mean_x"], s["positions"][:, :, 0].mean(axis=1), rtol=0, atol=1e-12)
+    assert s["link_offsets"].shape == (S + 1,) and s["link_offsets"][-1] == len(s["links"])
+    assert np.array_equal(np.diff(s["link_offsets"]), s["n_links"])
+    i, j = s["link_offsets"][-2:]  # the last sample is the final state (sampled at the end, inclusive)
+    if s["time"][-1] == r.time:
+        np.testing.assert_array_equal(s["links"][i:j], r.tissue.links)
+    back = et.PlasticRun.load(tmp_path / "out")
+    for k in s:
+        assert np.array_equal(back.samples[k], s[k], equal_nan=True), k
+    for k in r.events:
+        assert np.array_equal(back.events[k], r.events[k]), k
+    assert back.event_names == r.event_names and back.n_events == r.n_events and back.params == r.params
+    assert np.array_equal(back.tissue.positions, r.tissue.positions)
+    pvd = r.write_vtk(tmp_path / "vtk" / "run.pvd")
+    assert pvd.read_text().count("<DataSet") == S and len(list(pvd.parent.glob("run_*.vtu"))) == S
+    with pytest.raises(ValueError, match="callbacks.*pass them again"):
+        Plasticity.resume(tmp_path / "ck.npz", events=25, progress=False)
+    again = Plasticity.resume(tmp_path / "ck.npz", events=25, progress=False,
+                              callbacks={"mean_x": _mean_x, "degrees": _degrees})
+    same_run(Plasticity().run(tissue, loads, events=25, seed=5, progress=False, observe=obs), again)
+    with pytest.raises(ValueError, match="taken by a built-in"):
+        Observers(callbacks={"strain": _mean_x})

@@ -25,7 +25,7 @@ import numpy as np
 
 from ..mechanics.paper_form import link_forces
 
-__all__ = ["tissue_mesh", "write_series", "write_vtu"]
+__all__ = ["tissue_mesh", "write_frames", "write_series", "write_vtu"]
 
 
 def tissue_mesh(tissue, loads=None, *, reference=None, reactions=None):
@@ -157,7 +157,54 @@ def write_series(path, frames) -> Path:
         time, tissue, *rest = frame
         vtu = path.with_name(f"{path.stem}_{k:05d}.vtu")
         write_vtu(vtu, tissue, rest[0] if rest else None)
-        entries.append(f'    <DataSet timestep="{float(time)!r}" group="" part="0" file={quoteattr(vtu.name)}/>')
+        entries.append((time, vtu))
+    return _collection(path, entries)
+
+
+def _collection(path: Path, entries: list) -> Path:
+    """Write the ``.pvd`` collection of ``(time, vtu path)`` entries."""
+    lines = [f'    <DataSet timestep="{float(t)!r}" group="" part="0" file={quoteattr(v.name)}/>' for t, v in entries]
     path.write_text('<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1">\n  <Collection>\n'
-                    + "\n".join(entries) + "\n  </Collection>\n</VTKFile>\n")
+                    + "\n".join(lines) + "\n  </Collection>\n</VTKFile>\n")
     return path
+
+
+def write_frames(path, frames) -> Path:
+    """Write recorded frames (no tissue needed) as ``path`` (``.pvd``) plus one ``.vtu`` each.
+
+    For the samples of a plasticity run (:meth:`PlasticRun.write_vtk
+    <equitissue.plasticity.PlasticRun.write_vtk>`): points are particles;
+    lines are links where a frame has them (else every point is a vertex cell).
+
+    Parameters
+    ----------
+    path : path
+        The ``.pvd`` collection; frame ``k`` is ``<stem>_<k:05d>.vtu`` next to it.
+    frames : iterable of (time, points, lines, point_data, cell_data)
+        ``points`` (N, 3); ``lines`` (L, 2) int or None; ``point_data`` dict of
+        (N, ...) arrays; ``cell_data`` dict of (L,) arrays (ignored without lines).
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+
+    Raises
+    ------
+    ImportError
+        meshio is not installed (extra ``io``).
+    """
+    import meshio
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    entries = []
+    for k, (time, points, lines, point_data, cell_data) in enumerate(frames):
+        vtu = path.with_name(f"{path.stem}_{k:05d}.vtu")
+        if lines is None:
+            cells, cell_data = [("vertex", np.arange(len(points))[:, None])], {}
+        else:
+            cells, cell_data = [("line", np.asarray(lines))], {n: [np.asarray(v)] for n, v in cell_data.items()}
+        meshio.Mesh(np.asarray(points), cells, point_data=dict(point_data), cell_data=cell_data).write(vtu)
+        entries.append((time, vtu))
+    return _collection(path, entries)

@@ -122,7 +122,7 @@ class Engine:
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, link_rule: LinkRule | None = None,
-                        loads: Callable | None = None) -> tuple[Engine, Targets]:
+                        loads: Callable | None = None, callbacks: dict | None = None) -> tuple[Engine, Targets]:
         """The run stored in the checkpoint ``path``, ready to continue bit for bit.
 
         Parameters
@@ -133,6 +133,8 @@ class Engine:
             The run's link rule if it was not the default (not stored in checkpoints).
         loads : callable, optional
             The run's loads function, if its loads were one (not stored in checkpoints).
+        callbacks : dict of str to callable, optional
+            The run's observer callbacks (not stored in checkpoints).
 
         Returns
         -------
@@ -149,7 +151,7 @@ class Engine:
             An unsupported checkpoint format (named in the message), an
             unregistered event type, or a custom link rule not given.
         """
-        snap = read_checkpoint(path, link_rule, loads)
+        snap = read_checkpoint(path, link_rule, loads, callbacks)
         solver = Reequilibrator(snap.setup.params, snap.setup.loads, snap.pattern, snap.counters)
         solver.workspace.memory.restore(snap.memory)
         return cls(snap.setup, snap.state, snap.rng, solver, snap.recorder), snap.targets

@@ -35,6 +35,27 @@ Stored files (written by :meth:`equitissue.plasticity.PlasticRun.save`)
 ``potential``        (S,)         ``Pi`` (``Equilibrium.energy``)
 ===================  ===========  ============================================
 
+Optional members:
+
+* ``Observers(link_state=True)``: ``links`` (sum L_k, 2) int, ``link_rest_length``
+  and ``link_tension`` (sum L_k,) (axial ``k3 (d - ell)``, eq ``Fpara``) of
+  every sample, concatenated; sample ``k`` is rows ``link_offsets[k]:link_offsets[k+1]``
+  (``link_offsets`` (S + 1,) int64).
+* ``Observers(callbacks={name: f})``: ``name`` holds ``f(state)`` of every
+  sample (:class:`ObservedState`): (S,) for floats, (S, ...) for arrays of one
+  shape; arrays whose length changes are concatenated along their first axis
+  with ``<name>_offsets`` (S + 1,) as for the links.
+* When events change the particle count (``Change.parents``): ``n_particles``
+  and ``n_held`` (S,) int64 give each sample's sizes, and ``positions``,
+  ``orientations``, ``held_reactions`` are padded with NaN to the largest;
+  ``groups`` and ``held`` are those of the final particles (a particle's
+  stripe is its parent's). Particle ``i`` of one sample need not be particle
+  ``i`` of another (removals shift the indices).
+
+:meth:`~equitissue.plasticity.PlasticRun.load` reads a saved run back;
+:meth:`~equitissue.plasticity.PlasticRun.write_vtk` writes the samples as a
+ParaView ``.pvd`` series.
+
 ``events.npz``, one row per step (an event, or a rest-length advance without
 event), E rows:
 
@@ -44,7 +65,9 @@ event), E rows:
                                0 removal (eqs ``link_removal``/``link_removal2``),
                                1 insertion (eqs ``link_insert``/``link_insert2``),
                                2 capped wait (no event, rest lengths advanced),
-                               3 final advance to ``until``
+                               3 final advance to ``until``, 4 load change;
+                               8, 9, ...: other event types (names in
+                               ``run.json``, ``event_names``)
 ``a``, ``b``       (E,) int64  particles of the link (-1 for kinds 2, 3)
 ``value``          (E,)        removal: Bell force ``F_l``; insertion: distance
 ``rate_total``     (E,)        total Gillespie rate before the step
@@ -70,13 +93,14 @@ also across a checkpoint and resume.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from .events import EVENT_KINDS
 
-__all__ = ["EVENT_KINDS", "Observers", "Recorder"]
+__all__ = ["EVENT_KINDS", "ObservedState", "Observers", "Recorder"]
 
 _AXIS = {"x": 0, "y": 1, "z": 2}
 _EVENT_INT = ("kind", "a", "b", "n_links", "iterations", "factorizations", "substeps")
@@ -85,6 +109,32 @@ _SAMPLE_SCALARS = ("time", "strain", "rest_length_mean", "elastic_energy", "pote
                    "link_length_par", "link_length_perp")
 _SAMPLE_INTS = ("n_links", "n_links_par")
 _PER_PARTICLE = ("positions", "orientations", "held_reactions")
+_LINK_STATE = ("links", "link_rest_length", "link_tension")
+#: Names of the built-in samples (a callback may not use them).
+RESERVED = frozenset((*_SAMPLE_SCALARS, *_SAMPLE_INTS, *_PER_PARTICLE, *_LINK_STATE, "group_force", "width_profile",
+                      "held", "groups", "n_particles", "n_held", "link_offsets"))
+
+
+@dataclass(frozen=True)
+class ObservedState:
+    """What an observer callback sees at a sample.
+
+    Attributes
+    ----------
+    time : float
+        The sample time ``t_k``, s.
+    tissue : Tissue
+        The equilibrium holding at ``t_k`` (read only).
+    reactions : ndarray (N, 3)
+        Forces the anchors/constraints exert (``Equilibrium.reactions``, eq ``fix1``).
+    potential : float
+        ``Pi`` of that equilibrium.
+    """
+
+    time: float
+    tissue: Any
+    reactions: np.ndarray
+    potential: float
 
 
 @dataclass(frozen=True)
@@ -104,11 +154,20 @@ class Observers:
         Width of the low / high stripes (paper: 10%).
     profile_bins : int
         Bins of the width profile along ``axis``.
+    link_state : bool
+        Also store every link at every sample (``links``, ``link_rest_length``,
+        ``link_tension``, ragged: module docstring).
+    callbacks : dict of str to callable
+        ``{name: f}``: ``f(state)`` (an :class:`ObservedState`) returns a float
+        or an array, called at every sample; the values are stored as
+        ``samples[name]`` (module docstring). Not stored in checkpoints (their
+        names are): pass them again to ``Plasticity.resume``.
 
     Raises
     ------
     ValueError
-        ``interval`` is not positive, or ``axis`` is not ``"x"`` or ``"y"``.
+        ``interval`` is not positive, ``axis`` is not ``"x"`` or ``"y"``, a
+        callback is not callable or its name is taken by a built-in sample.
     """
 
     interval: float = 1.0
@@ -117,22 +176,60 @@ class Observers:
     axis: str = "x"
     fraction: float = 0.1
     profile_bins: int = 10
+    link_state: bool = False
+    callbacks: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not self.interval > 0:
             raise ValueError(f"interval must be positive, got {self.interval}")
         if self.axis not in ("x", "y"):
             raise ValueError(f"axis must be 'x' or 'y', got {self.axis!r}")
+        for name, f in self.callbacks.items():
+            if not callable(f):
+                raise ValueError(f"observer callback {name!r} is not callable")
+            if name in RESERVED or name.endswith("_offsets"):
+                raise ValueError(f"observer callback name {name!r} is taken by a built-in sample")
 
     def to_json(self) -> dict:
-        """The settings as a JSON-serialisable dict (``Observers(**d)`` rebuilds them).
+        """The settings as a JSON-serialisable dict (:meth:`from_json` rebuilds them).
 
         Returns
         -------
         dict
-            One entry per field.
+            One entry per field; ``callbacks`` as the list of their names.
         """
-        return asdict(self)
+        out = {k: getattr(self, k) for k in self.__dataclass_fields__ if k != "callbacks"}
+        out["callbacks"] = sorted(self.callbacks)
+        return out
+
+    @classmethod
+    def from_json(cls, data: dict, callbacks: dict | None = None) -> Observers:
+        """Inverse of :meth:`to_json`, with the callbacks given again.
+
+        Parameters
+        ----------
+        data : dict
+            :meth:`to_json` output (older ones without ``link_state`` and ``callbacks`` too).
+        callbacks : dict of str to callable, optional
+            The callbacks named in ``data``.
+
+        Returns
+        -------
+        Observers
+
+        Raises
+        ------
+        ValueError
+            A named callback is not given (a function cannot be stored).
+        """
+        data = dict(data)
+        names = data.pop("callbacks", [])
+        given = dict(callbacks or {})
+        missing = [n for n in names if n not in given]
+        if missing:
+            raise ValueError(f"the run recorded the observer callbacks {missing}, which a checkpoint cannot store: "
+                             "pass them again (Plasticity.resume(..., callbacks={name: f}))")
+        return cls(**data, callbacks={n: given[n] for n in names})
 
 
 def _stripes(c: np.ndarray, fraction: float) -> tuple[np.ndarray, np.ndarray]:
@@ -200,7 +297,9 @@ class Recorder:
             keys.append("positions")
         if self.config.orientations:
             keys.append("orientations")
-        return keys
+        if self.config.link_state:
+            keys += list(_LINK_STATE)
+        return keys + sorted(self.config.callbacks)
 
     @property
     def n_samples(self) -> int:
@@ -269,6 +368,14 @@ class Recorder:
             s["positions"].append(pos.copy())
         if cfg.orientations:
             s["orientations"].append(tissue.orientations.copy())
+        if cfg.link_state:
+            s["links"].append(tissue.links.copy())
+            s["link_rest_length"].append(tissue.rest_length.copy())
+            s["link_tension"].append(tissue.k3 * (length - tissue.rest_length))
+        if cfg.callbacks:
+            state = ObservedState(t, tissue, reactions, float(potential))
+            for name, f in cfg.callbacks.items():
+                s[name].append(_observed(name, f(state)))
 
     # ----------------------------------------------------------------- events
     def log(self, **row) -> None:
@@ -310,6 +417,12 @@ class Recorder:
                 out[k] = np.asarray(v, dtype=np.int64)
             elif ragged and k in _PER_PARTICLE:
                 out[k] = _padded(v)
+            elif k in _LINK_STATE:
+                out[k] = _concatenated(v, (2,) if k == "links" else ())
+                if k == "links":
+                    out["link_offsets"] = _offsets(v)
+            elif k in self.config.callbacks:
+                out.update(_callback_arrays(k, v))
             elif len(v):
                 out[k] = np.asarray(v, dtype=float)
             else:
@@ -381,6 +494,10 @@ class Recorder:
                      else [(int(a), int(b)) for a, b in sizes])
         for k in rec._sample_keys():
             a = arrays[f"sample_{k}"]
+            if k in _LINK_STATE or f"sample_{k}_offsets" in arrays:
+                at = arrays["sample_link_offsets" if k in _LINK_STATE else f"sample_{k}_offsets"]
+                rec.samples[k] = [a[i:j] for i, j in zip(at[:-1], at[1:], strict=True)]
+                continue
             rec.samples[k] = [int(x) for x in a] if k in _SAMPLE_INTS else (
                 [float(x) for x in a] if a.ndim == 1 else list(a))
             if k in _PER_PARTICLE and len(set(rec.sizes)) > 1:  # padded: cut each sample to its size
@@ -392,6 +509,33 @@ class Recorder:
         for k in _EVENT_FLOAT:
             rec.events[k] = [float(x) for x in arrays[f"event_{k}"]]
         return rec
+
+
+def _observed(name: str, value) -> Any:
+    """A callback's value as a float or a float array; ValueError naming the callback otherwise."""
+    try:
+        a = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"observer callback {name!r} returned {type(value).__name__}, not a float or array") from None
+    return float(a) if a.ndim == 0 else a.copy()
+
+
+def _offsets(rows: list) -> np.ndarray:
+    """(S + 1,) int64 start of each row in the concatenation of ``rows``."""
+    return np.concatenate([[0], np.cumsum([len(r) for r in rows])]).astype(np.int64)
+
+
+def _concatenated(rows: list, trailing: tuple[int, ...]) -> np.ndarray:
+    """``rows`` concatenated along their first axis (empty with the given trailing shape)."""
+    return np.concatenate(rows) if rows else np.zeros((0, *trailing))
+
+
+def _callback_arrays(name: str, values: list) -> dict[str, np.ndarray]:
+    """A callback's values: stacked if all of one shape, else concatenated with ``<name>_offsets``."""
+    if len({np.shape(v) for v in values}) <= 1:
+        return {name: np.asarray(values, dtype=float)}
+    rows = [np.atleast_1d(v) for v in values]
+    return {name: np.concatenate(rows), f"{name}_offsets": _offsets(rows)}
 
 
 def _held(loads) -> np.ndarray:

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..io.npz import save, write_atomic
+from ..io.npz import load, save, write_atomic
 from ..loads import Loads
 from ..tissue import Tissue
 from .observers import Observers
@@ -107,3 +107,100 @@ class PlasticRun:
         text = json.dumps(info, indent=1, default=float).encode()
         write_atomic(d / "run.json", lambda fh: fh.write(text))
         return d
+
+    @classmethod
+    def load(cls, directory: str | Path) -> PlasticRun:
+        """Read what :meth:`save` wrote.
+
+        Parameters
+        ----------
+        directory : path
+            The directory :meth:`save` wrote to.
+
+        Returns
+        -------
+        PlasticRun
+            Equal to the saved run in every array; ``observers`` has no
+            callbacks (their values are in ``samples``).
+
+        Raises
+        ------
+        FileNotFoundError
+            A file of the run is missing (named in the message).
+        EquitissueError
+            ``tissue.npz`` is corrupt.
+        """
+        d = Path(directory)
+        for name in ("run.json", "samples.npz", "events.npz", "tissue.npz"):
+            if not (d / name).exists():
+                raise FileNotFoundError(f"{d / name}: missing, not a directory written by PlasticRun.save")
+        info = json.loads((d / "run.json").read_text())
+        with np.load(d / "samples.npz") as f:
+            samples = {k: f[k] for k in f.files}
+        with np.load(d / "events.npz") as f:
+            events = {k: f[k] for k in f.files}
+        stored = load(d / "tissue.npz")
+        observers = Observers.from_json({**info["observers"], "callbacks": []})
+        return cls(tissue=stored["tissue"], loads=stored["loads"], time=info["time"], n_events=info["n_events"],
+                   n_steps=info["n_steps"], reason=info["reason"], samples=samples, events=events,
+                   params=PlasticityParams.from_json(info["params"]), observers=observers, seed=info["seed"],
+                   stats=info.get("stats", {}),
+                   event_names={int(k): v for k, v in info.get("event_names", {}).items()})
+
+    def frames(self) -> list[tuple]:
+        """The samples as VTK frames (:func:`equitissue.io.vtk.write_frames`).
+
+        Returns
+        -------
+        list of (time, points, lines, point_data, cell_data)
+            One per sample: the particle positions (padded rows cut when the
+            particle count changed), ``group`` (stripes of the observers) as
+            point data if the count never changed; the links with
+            ``tension`` and ``rest_length`` if the run recorded
+            ``Observers(link_state=True)``, else no lines.
+
+        Raises
+        ------
+        ValueError
+            The run did not record positions (``Observers(positions=True)``).
+        """
+        s = self.samples
+        if "positions" not in s:
+            raise ValueError("the run recorded no positions: run with Observers(positions=True) to export frames")
+        n = s.get("n_particles", np.full(len(s["time"]), s["positions"].shape[1]))
+        at = s.get("link_offsets")
+        out = []
+        for k, t in enumerate(s["time"]):
+            points = s["positions"][k, :n[k]]
+            point_data = {"group": s["groups"]} if "n_particles" not in s else {}
+            lines, cell_data = None, {}
+            if at is not None:
+                i, j = at[k], at[k + 1]
+                lines = s["links"][i:j].astype(np.int64)
+                cell_data = {"tension": s["link_tension"][i:j], "rest_length": s["link_rest_length"][i:j]}
+            out.append((float(t), points, lines, point_data, cell_data))
+        return out
+
+    def write_vtk(self, path: str | Path) -> Path:
+        """A ParaView ``.pvd`` series of the samples (one ``.vtu`` per sample, :meth:`frames`).
+
+        Parameters
+        ----------
+        path : path
+            The ``.pvd`` file.
+
+        Returns
+        -------
+        pathlib.Path
+            ``path``.
+
+        Raises
+        ------
+        ValueError
+            No positions recorded.
+        ImportError
+            meshio is not installed (extra ``io``).
+        """
+        from ..io.vtk import write_frames
+
+        return write_frames(path, self.frames())

@@ -163,7 +163,8 @@ class Plasticity:
     def resume(checkpoint: str | Path, *, events: int | None = None, until: float | None = None,
                checkpoint_every: int | None = None, checkpoint_seconds: float | None = None,
                out: str | Path | None = None, progress: bool | None = None,
-               link_rule: LinkRule | None = None, loads: Callable | None = None) -> PlasticRun:
+               link_rule: LinkRule | None = None, loads: Callable | None = None,
+               callbacks: dict | None = None) -> PlasticRun:
         """Continue a run from its checkpoint, bit-identically.
 
         The stop targets, checkpoint schedule and ``out`` default to those of
@@ -188,6 +189,9 @@ class Plasticity:
         loads : callable, optional
             The run's loads function, if its loads were one (not stored in
             checkpoints; without it such a run is refused).
+        callbacks : dict of str to callable, optional
+            The run's observer callbacks ``{name: f}`` (not stored in
+            checkpoints; without them such a run is refused).
 
         Returns
         -------
@@ -201,11 +205,12 @@ class Plasticity:
         ValueError
             The checkpoint has an unsupported format version, names an event
             type that is not registered (import its module first), or the
-            run had a custom link rule and ``link_rule`` is not given.
+            run had a custom link rule, loads function or observer callbacks
+            and they are not given again.
         PlasticityError
             A re-equilibration failed after resuming.
         """
-        engine, stored = Engine.from_checkpoint(checkpoint, link_rule, loads)
+        engine, stored = Engine.from_checkpoint(checkpoint, link_rule, loads, callbacks)
         given = dict(events=events, until=until, checkpoint_every=checkpoint_every,
                      checkpoint_seconds=checkpoint_seconds, out=out)
         targets = replace(stored, **{k: v for k, v in given.items() if v is not None})

@@ -526,7 +526,8 @@ def _link_rule(meta: dict, given: LinkRule | None) -> LinkRule:
     return default_link_rule
 
 
-def read_checkpoint(path: str | Path, link_rule: LinkRule | None = None, loads: Callable | None = None) -> Snapshot:
+def read_checkpoint(path: str | Path, link_rule: LinkRule | None = None, loads: Callable | None = None,
+                    callbacks: dict | None = None) -> Snapshot:
     """The snapshot stored by :func:`write_checkpoint` (or a format-1 or 2 checkpoint).
 
     Parameters
@@ -538,6 +539,8 @@ def read_checkpoint(path: str | Path, link_rule: LinkRule | None = None, loads: 
         stored; the checkpoint records its name only).
     loads : callable, optional
         The run's loads function, if its loads were a function of time (not stored).
+    callbacks : dict of str to callable, optional
+        The run's observer callbacks (not stored; their names are).
 
     Returns
     -------
@@ -554,7 +557,8 @@ def read_checkpoint(path: str | Path, link_rule: LinkRule | None = None, loads: 
         A format other than 1, 2 or 3 (the message names it and the library
         version that wrote it); an event type of the checkpoint that is not
         registered (:func:`.protocol.register_event`); the run had a custom
-        link rule, or loads given as a function, and it is not given again.
+        link rule, loads given as a function, or observer callbacks, and
+        they are not given again.
 
     Warns
     -----
@@ -567,7 +571,11 @@ def read_checkpoint(path: str | Path, link_rule: LinkRule | None = None, loads: 
     stored = meta.get("schedule")
     schedule = None if stored is None else LoadSchedule.restore(stored, arrays, loads)
     try:
-        snap = _snapshot(arrays, meta, events, rule, schedule)
+        observers = Observers.from_json(meta["observers"], callbacks)
+    except KeyError as exc:
+        raise CheckpointError(Path(path), f"missing field {exc.args[0]!r}: not a complete checkpoint") from None
+    try:
+        snap = _snapshot(arrays, meta, events, rule, schedule, observers)
         _check_state(path, snap)
     except (KeyError, TypeError) as exc:  # a field missing, or a field of the wrong kind
         what = f"missing field {exc.args[0]!r}" if isinstance(exc, KeyError) else f"malformed field ({exc})"
@@ -624,7 +632,7 @@ def _read_verified(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
 
 
 def _snapshot(arrays: dict[str, np.ndarray], meta: dict, events: tuple, link_rule: LinkRule,
-              schedule: LoadSchedule | None) -> Snapshot:
+              schedule: LoadSchedule | None, observers: Observers) -> Snapshot:
     """Build the snapshot (raises KeyError / TypeError on missing or malformed fields)."""
     tissue = Tissue.from_arrays(arrays, "tissue/")
     tissue.validate()
@@ -639,7 +647,7 @@ def _snapshot(arrays: dict[str, np.ndarray], meta: dict, events: tuple, link_rul
     rng = np.random.Generator(np.random.PCG64())
     rng.bit_generator.state = meta["rng"]
     memory = {k[3:]: v for k, v in arrays.items() if k.startswith("ws_")}
-    recorder = Recorder.from_state(Observers(**meta["observers"]), arrays)
+    recorder = Recorder.from_state(observers, arrays)
     return Snapshot(setup, state, rng, Counters(**meta["counters"]), arrays["pattern"], memory, recorder,
                     Targets(**meta["targets"]))
 
