@@ -24,15 +24,15 @@ from pathlib import Path
 import numpy as np
 
 EXIT_OK, EXIT_NOT_CONVERGED, EXIT_BAD_INPUT = 0, 1, 2
-ELASTIC_SCENES = ("uniaxial", "shear", "bending", "clamp-and-relax")
-PLASTIC_SCENES = ("creep", "intercalation")
+ELASTIC_SCENES = ("uniaxial", "shear", "bending")
+PLASTIC_SCENES = ("clamp-and-relax", "creep", "intercalation")
 
 QUIET_HELP = "no progress bars (there are none either when stderr is not a terminal); the summary is still printed"
 #: The keys of the ``--json`` summary of an elastic run and of a plastic run (missing values: null).
 ELASTIC_KEYS = ("scene", "n", "links", "converged", "reason", "message", "iterations", "residual", "dofs",
                 "wall_time", "linear_solver", "max_reaction", "out", "error")
 PLASTIC_KEYS = ("scene", "n", "links", "events", "steps", "time_s", "reason", "message", "wall_time",
-                "checkpoint", "out", "error")
+                "checkpoint", "out", "error", "held_force")
 
 log = logging.getLogger("equitissue")
 
@@ -122,7 +122,8 @@ def _add_run(sub, common: argparse.ArgumentParser) -> None:
                          description="Build a random sheet (paper's initial condition), apply a scene, solve. "
                                      "Lengths in cell sizes d0, forces in F0 = k3 d0, time in s (1/B).")
     run.add_argument("scene", help=f"one of {', '.join(ELASTIC_SCENES + PLASTIC_SCENES)} "
-                                   "(the last two: plasticity)")
+                                   "(the last three: plasticity; clamp-and-relax: stretch by --load, clamp the "
+                                   "stripes, relax by link events, paper Fig. 5)")
     run.add_argument("--n", type=_positive_int, default=400, help="number of particles (cells), default 400")
     run.add_argument("--seed", type=_seed, default=0,
                      help="random seed >= 0 of the sheet (and of plasticity), default 0")
@@ -136,7 +137,13 @@ def _add_run(sub, common: argparse.ArgumentParser) -> None:
                      help="residual tolerance: max |F_i|, |M_i| in F0, F0 d0; absolute (1e-10)")
     run.add_argument("--solver", default="auto", choices=["auto", "cholmod", "amg", "superlu"],
                      help="linear solver for Newton: auto, cholmod, amg or superlu (auto)")
-    run.add_argument("--events", type=_positive_int, default=100, help="plastic scenes: number of link events (100)")
+    run.add_argument("--events", type=_positive_int, default=None,
+                     help="plastic scenes: number of link events (100 unless --until is given)")
+    run.add_argument("--until", type=_positive_finite, default=None,
+                     help="plastic scenes: simulated time to run to, in s (1/B); with --events: whichever first")
+    run.add_argument("--checkpoint-every", type=_positive_int, default=1000,
+                     help="plastic scenes: steps between checkpoints (<out>/checkpoint.npz; also every 300 s of "
+                          "wall time and at the end); resume with 'equitissue resume' (1000)")
     run.add_argument("--out", type=Path, default=None, help="output folder (default results/<scene>)")
     run.add_argument("--json", action="store_true", help="print a machine-readable summary (also on failure)")
 
@@ -187,14 +194,7 @@ def _cmd_run(args) -> int:
     sheet = et.random_sheet(args.n, seed=args.seed, k1=args.k1, k2=args.k2, k3=args.k3)
     if sheet.n_links == 0:
         raise BadInput(f"--n {args.n}: the sheet has no links; the {scene} scene needs at least 2 particles")
-    if scene == "clamp-and-relax":
-        stretched = et.equilibrate(sheet, _scene_loads("uniaxial", sheet, args.load), tol=args.tol,
-                                   linear_solver=args.solver)
-        if not stretched.converged:
-            return _report(args, stretched, None, sheet)
-        sheet, loads = stretched.tissue, et.scenes.clamp(stretched.tissue)
-    else:
-        loads = _scene_loads(scene, sheet, args.load)
+    loads = _scene_loads(scene, sheet, args.load)
     result = et.equilibrate(sheet, loads, tol=args.tol, linear_solver=args.solver)
     io.save(args.out / "equilibrium.npz", result.tissue, loads=loads, result=result,
             params={k: v for k, v in vars(args).items() if k in ("scene", "n", "k1", "k2", "k3", "load", "tol")},
@@ -249,25 +249,41 @@ def _report(args, result, loads, sheet) -> int:
 
 
 def _run_plastic(args) -> int:
-    """creep: constant uniaxial load, loaded edges hardened (rotations locked,
-    stronger links; paper Fig. 6). intercalation: active intercalation along
-    x (alpha = 1) in a free sheet (paper Fig. 7)."""
+    """clamp-and-relax: stretched by ``--load`` (uniaxial), stripes clamped by
+    anchor springs, relaxed by link events (paper Fig. 5). creep: constant
+    uniaxial load, loaded edges hardened (rotations locked, stronger links;
+    paper Fig. 6). intercalation: active intercalation along x (alpha = 1) in
+    a free sheet (paper Fig. 7)."""
     import equitissue as et
     from equitissue.plasticity import Plasticity, PlasticityParams
 
     sheet = et.random_sheet(args.n, seed=args.seed, k1=args.k1, k2=args.k2, k3=args.k3)
-    if args.scene == "creep":
-        if sheet.n_links == 0:
-            raise BadInput(f"--n {args.n}: the sheet has no links; the creep scene needs at least 2 particles")
+    if args.scene in ("creep", "clamp-and-relax") and sheet.n_links == 0:
+        raise BadInput(f"--n {args.n}: the sheet has no links; the {args.scene} scene needs at least 2 particles")
+    params, hardened = PlasticityParams(), None
+    if args.scene == "clamp-and-relax":
+        sheet, loads = _clamped(args, sheet)
+    elif args.scene == "creep":
         loads = _scene_loads("uniaxial", sheet, args.load)
-        edges = np.flatnonzero(np.any(loads.forces != 0, axis=1))
-        loads.lock_rotation(edges)
-        params, hardened = PlasticityParams(), edges
+        hardened = np.flatnonzero(np.any(loads.forces != 0, axis=1))
+        loads.lock_rotation(hardened)
     else:
-        loads, params, hardened = None, PlasticityParams(alpha=1.0), None
+        loads, params = None, PlasticityParams(alpha=1.0)
+    events = args.events if args.events is not None or args.until is not None else 100
     return _plastic_outcome(args, lambda: Plasticity(params).run(
-        sheet, loads, events=args.events, seed=args.seed, hardened=hardened,
-        checkpoint=_checkpoint_of(args), out=args.out))
+        sheet, loads, events=events, until=args.until, seed=args.seed, hardened=hardened,
+        checkpoint=_checkpoint_of(args), checkpoint_every=args.checkpoint_every, out=args.out))
+
+
+def _clamped(args, sheet):
+    """The Fig. 5 scene: the sheet stretched by ``--load`` F0 per side (load stepping), then clamped."""
+    import equitissue as et
+
+    stretched = et.equilibrate(sheet, _scene_loads("uniaxial", sheet, args.load), tol=args.tol,
+                               linear_solver=args.solver)
+    if not stretched.converged:
+        raise BadInput(f"--load {args.load}: the sheet does not stretch to an equilibrium ({stretched.message})")
+    return stretched.tissue, et.scenes.clamp(stretched.tissue)
 
 
 def _plastic_outcome(args, go) -> int:
@@ -302,14 +318,23 @@ def _report_plastic(args, run, message: str | None = None, error: str | None = N
                        links=run.tissue.n_links, events=run.n_events, steps=run.n_steps, time_s=run.time,
                        reason=run.reason, message=message or _PLASTIC_MESSAGES.get(run.reason),
                        wall_time=run.stats.get("wall_time"), out=str(out) if out is not None else None,
-                       checkpoint=str(_checkpoint_of(args)), error=error)
+                       checkpoint=str(_checkpoint_of(args)), error=error, held_force=_held_force(run))
     if args.json:
         print(json.dumps(summary, default=float))
     else:
         print(f"{summary['scene']}: {run.n_events} events, simulated {run.time:.1f} s ({run.reason}: "
               f"{_PLASTIC_MESSAGES.get(run.reason, run.reason)}); {run.tissue.n_links} links now; "
-              f"results in {summary['out']}")
+              + (f"held force {summary['held_force']:.3f} of the initial; " if summary["held_force"] is not None
+                 else "") + f"results in {summary['out']}")
     return EXIT_OK if run.reason in ("events", "until") else EXIT_NOT_CONVERGED
+
+
+def _held_force(run) -> float | None:
+    """Last sampled force on the high clamp / the first (Fig. 5's relaxation), None without anchors."""
+    g = run.samples.get("group_force")
+    if not run.loads.has_anchors or g is None or len(g) == 0 or g[0, 1, 0] == 0:
+        return None
+    return float(g[-1, 1, 0] / g[0, 1, 0])
 
 
 def _own_quiet(extra: list[str]) -> list[str]:

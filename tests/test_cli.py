@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from equitissue import io
@@ -20,7 +21,7 @@ def run(*args, check_rc=None):
     return proc
 
 
-@pytest.mark.parametrize("scene", ["uniaxial", "shear", "bending", "clamp-and-relax"])
+@pytest.mark.parametrize("scene", ["uniaxial", "shear", "bending"])
 def test_run_scene_writes_results(tmp_path, scene):
     out = tmp_path / scene
     proc = run("run", scene, "--n", 60, "--k1", 0.1, "--json", "--out", out, check_rc=0)
@@ -70,6 +71,21 @@ def test_plastic_scenes_and_resume(tmp_path, scene):
     assert summary["events"] == 6 and (out / "checkpoint.npz").exists() and (out / "samples.npz").exists()
     resumed = json.loads(run("resume", out / "checkpoint.npz", "--json", check_rc=0).stdout)
     assert resumed["events"] == 6 and resumed["time_s"] == pytest.approx(summary["time_s"])
+
+
+def test_clamp_and_relax_runs_the_fig5_plasticity_and_resumes(tmp_path):
+    out = tmp_path / "c"
+    summary = json.loads(run("run", "clamp-and-relax", "--n", 60, "--load", 2.0, "--until", 4, "--events", 500,
+                             "--checkpoint-every", 5, "--json", "--out", out, check_rc=0).stdout)
+    assert summary["reason"] == "until" and summary["time_s"] == 4.0 and summary["events"] > 0
+    assert 0 < summary["held_force"] < 1  # the clamps hold less force once links have been remodelled
+    with np.load(out / "events.npz") as ev:
+        assert (ev["kind"] <= 1).sum() == summary["events"]
+    resumed = json.loads(run("resume", out / "checkpoint.npz", "--json", check_rc=0).stdout)
+    assert resumed["time_s"] == 4.0 and resumed["events"] == summary["events"]
+    with_events = json.loads(run("run", "clamp-and-relax", "--n", 60, "--events", 7, "--json", "--out",
+                                 tmp_path / "e", check_rc=0).stdout)
+    assert with_events["events"] == 7 and with_events["reason"] == "events"
 
 
 def test_resume_corrupt_checkpoint(tmp_path):
