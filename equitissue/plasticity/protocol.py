@@ -177,7 +177,8 @@ def register_event(cls: type) -> type:
     ------
     ValueError
         ``cls`` has no ``name``, lacks ``rates``/``apply``/``to_json``/
-        ``from_json``, or another class is registered under that name.
+        ``from_json``, or another class is registered under that name (the
+        same class defined again, same module and qualified name, replaces it).
     """
     name = getattr(cls, "name", None)
     if not isinstance(name, str) or not name:
@@ -185,7 +186,9 @@ def register_event(cls: type) -> type:
     missing = [m for m in ("rates", "apply", "to_json", "from_json") if not callable(getattr(cls, m, None))]
     if missing:
         raise ValueError(f"event type {cls.__name__} lacks {', '.join(missing)}")
-    if _REGISTRY.get(name, cls) is not cls:
+    known = _REGISTRY.get(name, cls)
+    redefined = (known.__module__, known.__qualname__) == (cls.__module__, cls.__qualname__)
+    if known is not cls and not redefined:  # a class defined again (a notebook cell run twice) replaces itself
         raise ValueError(f"another event type is registered as {name!r}: {_REGISTRY[name].__name__}")
     _REGISTRY[name] = cls
     return cls
