@@ -258,11 +258,15 @@ def test_loads_remap_conserves_dead_forces():
 def test_budding_and_loss_change_the_particle_count(clamped, tmp_path):
     tissue, loads = clamped
     events = [*builtin_events(), Budding(rate=0.01), Loss(rate=0.005)]
-    r = run(tissue, loads, events=events, n=40, checkpoint=tmp_path / "ck.npz")
+    schedule = [(float(t), loads) for t in range(6)]  # scheduled loads follow the lineage of the particles
+    r = run(tissue, schedule, events=events, n=40, checkpoint=tmp_path / "ck.npz")
+    assert (r.events["kind"] == int(EventKind.LOAD_CHANGE)).sum() == 5
     codes = {v: k for k, v in r.event_names.items()}
     kinds = r.events["kind"]
     n_bud, n_loss = int((kinds == codes["test_budding"]).sum()), int((kinds == codes["test_loss"]).sum())
     assert n_bud + n_loss > 0
+    first = r.events["time"][(kinds == codes["test_budding"]) | (kinds == codes["test_loss"])].min()
+    assert first < 5.0  # a scheduled change came after the particle set changed
     assert r.tissue.n_particles == tissue.n_particles + n_bud - n_loss
     assert r.loads.n_particles == r.tissue.n_particles
     s = r.samples

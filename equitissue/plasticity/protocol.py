@@ -127,7 +127,8 @@ def default_link_rule(tissue: Tissue, pairs: np.ndarray) -> dict[str, np.ndarray
     for name in ("k1", "k2", "k3", "f_star"):
         value = tissue.link_defaults.get(name)
         if value is None:
-            raise ValueError(f"tissue has per-link {name} and no default for new links: pass a link_rule")
+            extra = " (or set PlasticityParams.f_star)" if name == "f_star" else ""
+            raise ValueError(f"tissue has per-link {name} and no default for new links: pass a link_rule{extra}")
         out[name] = np.full(len(pairs), float(value))
     return out
 
