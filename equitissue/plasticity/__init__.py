@@ -9,7 +9,14 @@ Modules, one job each (design notes: ``docs/design.md``):
   ``link_removal2``) and insertion (eqs ``link_insert``, ``link_insert2``,
   with the segment-crossing test) and the rest-length process (eq
   ``linklength``), pure functions;
-* :mod:`.events`: the Gillespie draw of a step and :class:`EventKind`;
+* :mod:`.protocol`: the event protocol (:class:`EventType`, :class:`Context`,
+  :class:`Change`, :func:`register_event`, the link rule of new links);
+* :mod:`.link_events`: the built-in event types :class:`LinkRemoval` and
+  :class:`LinkInsertion` (:func:`builtin_events`);
+* :mod:`.events`: the Gillespie draw of a step, :class:`EventKind` and the
+  log codes of event types;
+* :mod:`.schedule`: loads that change during a run (a list of ``(time,
+  Loads)`` or a function of time);
 * :mod:`.reequilibrate`: equilibrium after a step (Newton, negative
   curvature escapes, continuation) on one Workspace;
 * :mod:`.neighbours`: the Delaunay triangulation of the insertion
@@ -122,7 +129,8 @@ the paper, chosen here:
 Reproducibility
 ---------------
 One ``numpy.random.Generator`` (PCG64, ``seed``) drives everything, in a fixed
-order per step: wait, event choice, rest-length noise. Same seed, same
+order per step: wait, event choice, rest-length noise, then whatever the chosen
+event type's ``apply`` draws. Same seed, same
 trajectory bit for bit. A checkpoint holds the whole state (tissue, loads,
 generator state, time, counters, recorded samples and events, and the
 Workspace's ``pattern_links`` and its kept factorisation's matrix and link

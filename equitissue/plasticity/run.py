@@ -47,6 +47,9 @@ class Plasticity:
         given list REPLACES them: to add an event type to the paper's rules
         pass ``[*builtin_events(), MyEvent()]``. Register user types
         (:func:`.protocol.register_event`) so checkpoints can restore them.
+        Every run works on fresh instances rebuilt by ``from_json(to_json())``
+        (so runs share no cached state and a resumed run continues like an
+        uninterrupted one): an event type's state must be in its JSON.
     link_rule : LinkRule, optional
         Parameters of new links (default :func:`.protocol.default_link_rule`:
         the tissue's ``link_defaults``). A custom rule is not stored in
