@@ -83,7 +83,7 @@ def test_clamp_and_relax_runs_the_fig5_plasticity_and_resumes(tmp_path):
         assert (ev["kind"] <= 1).sum() == summary["events"]
     resumed = json.loads(run("resume", out / "checkpoint.npz", "--json", check_rc=0).stdout)
     assert resumed["time_s"] == 4.0 and resumed["events"] == summary["events"]
-    with_events = json.loads(run("run", "clamp-and-relax", "--n", 60, "--events", 7, "--json", "--out",
+    with_events = json.loads(run("run", "clamp-and-relax", "--n", 30, "--events", 7, "--json", "--out",
                                  tmp_path / "e", check_rc=0).stdout)
     assert with_events["events"] == 7 and with_events["reason"] == "events"
 

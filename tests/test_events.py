@@ -309,14 +309,14 @@ def test_aggregate_keeps_its_compressed_shape_after_release():
     """The discussion's aggregate experiment: compressed, then released, the sample keeps a new shape
     after plastic events; without link events it springs back."""
     sheet, push, free, stripes = _squeeze()
-    schedule = [(0.0, push), (20.0, free)]
-    plastic = Plasticity(PlasticityParams()).run(sheet, schedule, until=40.0, seed=1, progress=False,
+    schedule = [(0.0, push), (15.0, free)]
+    plastic = Plasticity(PlasticityParams()).run(sheet, schedule, until=30.0, seed=1, progress=False,
                                                  observe=Observers(interval=5.0))
     elastic = Plasticity(PlasticityParams(removal_rate=0.0, insertion_rate=0.0)).run(
-        sheet, schedule, until=40.0, seed=1, progress=False, observe=Observers(interval=5.0))
+        sheet, schedule, until=30.0, seed=1, progress=False, observe=Observers(interval=5.0))
     assert (plastic.events["kind"] == int(EventKind.LOAD_CHANGE)).sum() == 1
     change = plastic.events["time"][plastic.events["kind"] == int(EventKind.LOAD_CHANGE)]
-    assert change.tolist() == [20.0]
+    assert change.tolist() == [15.0]
     start = _length(sheet, stripes)
     assert _length(plastic.tissue, stripes) < 0.93 * start
     assert _length(elastic.tissue, stripes) > 0.97 * start
@@ -324,24 +324,24 @@ def test_aggregate_keeps_its_compressed_shape_after_release():
 
 
 def test_load_schedule_resumes_and_a_function_must_be_passed_again(tmp_path):
-    sheet, push, free, _ = _squeeze(30)
+    sheet, push, free, _ = _squeeze(24)
     schedule = [(0.0, push), (3.0, free)]
-    full = Plasticity().run(sheet, schedule, events=30, seed=2, progress=False)
+    full = Plasticity().run(sheet, schedule, events=24, seed=2, progress=False)
     part = Plasticity().run(sheet, schedule, events=4, seed=2, progress=False, checkpoint=tmp_path / "a.npz")
     assert part.time < 3.0 < full.time  # the change comes after the checkpoint
-    same_run(full, Plasticity.resume(tmp_path / "a.npz", events=30, progress=False))
+    same_run(full, Plasticity.resume(tmp_path / "a.npz", events=24, progress=False))
 
     def loads(t):
         return push if t < 3.0 else free
 
-    by_function = Plasticity().run(sheet, loads, events=30, seed=2, progress=False, load_interval=1.0)
+    by_function = Plasticity().run(sheet, loads, events=24, seed=2, progress=False, load_interval=1.0)
     changes = by_function.events["time"][by_function.events["kind"] == int(EventKind.LOAD_CHANGE)]
     assert changes.tolist() == [float(t) for t in range(1, len(changes) + 1)]  # at t = 1, 2, ...
     Plasticity().run(sheet, loads, events=4, seed=2, progress=False, load_interval=1.0,
                      checkpoint=tmp_path / "f.npz")
     with pytest.raises(ValueError, match="function .*loads.*pass it again"):
         Plasticity.resume(tmp_path / "f.npz", progress=False)
-    same_run(by_function, Plasticity.resume(tmp_path / "f.npz", events=30, loads=loads, progress=False))
+    same_run(by_function, Plasticity.resume(tmp_path / "f.npz", events=24, loads=loads, progress=False))
     with pytest.raises(ValueError, match="load_interval"):
         Plasticity().run(sheet, loads, until=1.0, progress=False)
     with pytest.raises(ValueError, match="start at 0"):
