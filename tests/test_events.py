@@ -203,6 +203,16 @@ def test_bad_rates_and_changes_name_the_event_type(clamped):
     with pytest.raises(ValueError, match=r"events\[0\]"):
         Plasticity(events=[object()])
 
+    class Breaking(Stiffening):
+        name = "test_breaking"
+
+        def apply(self, ctx, index, tissue, rng):
+            tissue.k3 = -tissue.k3
+            return Change(tissue)
+
+    with pytest.raises(ValueError, match="'test_breaking' returned an invalid tissue.*k3"):
+        run(*clamped, events=[Breaking(rate=10.0)], n=1)
+
 
 # ---------------------------------------------------------------- link rule
 def _per_link_k3(tissue):

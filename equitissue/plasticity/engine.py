@@ -41,12 +41,13 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import InvalidTissueError
 from ..io.progress import progress
 from ..solvers import Equilibrium
 from ..solvers.gauge import remove_rigid_motion
 from ..tissue import Tissue
 from .events import EventKind, choose_index, event_codes, waiting_time
-from .link_events import LinkInsertion
+from .link_events import LinkInsertion, LinkRemoval
 from .observers import Observers, Recorder
 from .params import PlasticityError
 from .protocol import Change, Context, LinkRule
@@ -340,6 +341,11 @@ class Engine:
         before = work.copy()
         change = ev.apply(ctx, index, work, self.rng)
         _check_change(ev, change, before)
+        if not isinstance(ev, (LinkRemoval, LinkInsertion)):  # the built-ins edit through the checked Tissue API
+            try:
+                change.tissue.validate()
+            except InvalidTissueError as exc:
+                raise ValueError(f"event type {ev.name!r} returned an invalid tissue: {exc}") from None
         if change.removed_link < 0:
             before = change.tissue
         return _Step(self.codes[i], ev.name, change, before, True)
