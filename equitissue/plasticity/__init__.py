@@ -9,7 +9,14 @@ Modules, one job each (design notes: ``docs/design.md``):
   ``link_removal2``) and insertion (eqs ``link_insert``, ``link_insert2``,
   with the segment-crossing test) and the rest-length process (eq
   ``linklength``), pure functions;
-* :mod:`.events`: the Gillespie draw of a step and :class:`EventKind`;
+* :mod:`.protocol`: the event protocol (:class:`EventType`, :class:`Context`,
+  :class:`Change`, :func:`register_event`, the link rule of new links);
+* :mod:`.link_events`: the built-in event types :class:`LinkRemoval` and
+  :class:`LinkInsertion` (:func:`builtin_events`);
+* :mod:`.events`: the Gillespie draw of a step, :class:`EventKind` and the
+  log codes of event types;
+* :mod:`.schedule`: loads that change during a run (a list of ``(time,
+  Loads)`` or a function of time);
 * :mod:`.reequilibrate`: equilibrium after a step (Newton, negative
   curvature escapes, continuation) on one Workspace;
 * :mod:`.neighbours`: the Delaunay triangulation of the insertion
@@ -122,7 +129,8 @@ the paper, chosen here:
 Reproducibility
 ---------------
 One ``numpy.random.Generator`` (PCG64, ``seed``) drives everything, in a fixed
-order per step: wait, event choice, rest-length noise. Same seed, same
+order per step: wait, event choice, rest-length noise, then whatever the chosen
+event type's ``apply`` draws. Same seed, same
 trajectory bit for bit. A checkpoint holds the whole state (tissue, loads,
 generator state, time, counters, recorded samples and events, and the
 Workspace's ``pattern_links`` and its kept factorisation's matrix and link
@@ -142,17 +150,25 @@ under its older name.
 from ..solvers.gauge import remove_rigid_motion
 from ..solvers.stability import negative_curvature_step
 from ..solvers.threads import limited as pinned_blas_threads
-from .events import EVENT_KINDS, EventKind
+from .events import EVENT_KINDS, FIRST_USER_CODE, EventKind
+from .link_events import LinkInsertion, LinkRemoval, builtin_events
 from .observers import Observers, Recorder
 from .params import FORCE_RULES, PlasticityError, PlasticityParams
+from .protocol import Change, Context, EventType, default_link_rule, event_type, register_event
 from .rates import advance_rest_lengths, bell_force, insertion_candidates, insertion_rates, removal_rates
 from .result import PlasticRun
 from .run import Plasticity
 
 __all__ = [
     "EVENT_KINDS",
+    "FIRST_USER_CODE",
     "FORCE_RULES",
+    "Change",
+    "Context",
     "EventKind",
+    "EventType",
+    "LinkInsertion",
+    "LinkRemoval",
     "Observers",
     "PlasticRun",
     "Plasticity",
@@ -161,10 +177,14 @@ __all__ = [
     "Recorder",
     "advance_rest_lengths",
     "bell_force",
+    "builtin_events",
+    "default_link_rule",
+    "event_type",
     "insertion_candidates",
     "insertion_rates",
     "negative_curvature_step",
     "pinned_blas_threads",
+    "register_event",
     "remove_rigid_motion",
     "removal_rates",
 ]

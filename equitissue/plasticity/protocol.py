@@ -10,7 +10,10 @@ An event type is any object with
   ``tissue`` (a working copy of the current equilibrium, rest lengths already
   advanced over the wait, eq ``linklength``) and return a :class:`Change`;
 * ``to_json()`` / ``from_json(data)``: its parameters as JSON, so a checkpoint
-  names and restores it.
+  names and restores it;
+* optionally ``on_particles_changed(parents)``: called by the engine after
+  any event that changed the particle set (``Change.parents``), e.g. to drop
+  a cache indexed by particle.
 
 One Gillespie step concatenates the rates of all event types in the order
 given to the engine, draws the wait from their total and picks one event with
@@ -29,7 +32,7 @@ import numpy as np
 from ..loads import Loads
 from ..tissue import Tissue
 
-__all__ = ["Change", "Context", "EventType", "LinkRule", "default_link_rule", "event_type", "register_event"]
+__all__ = ["Change", "Context", "EventType", "default_link_rule", "event_type", "register_event"]
 
 
 @dataclass(frozen=True)
@@ -50,6 +53,9 @@ class Context:
         The run's resolved :class:`~equitissue.plasticity.PlasticityParams`.
     link_rule : LinkRule
         Parameters of new links.
+    hardened : ndarray (N,) of bool or None
+        Particles whose links have ``F*`` multiplied by ``params.hardening``
+        (the built-in insertion applies it to new links); None: none.
     """
 
     tissue: Tissue
@@ -58,6 +64,7 @@ class Context:
     loads: Loads
     params: Any
     link_rule: LinkRule
+    hardened: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -134,7 +141,8 @@ def default_link_rule(tissue: Tissue, pairs: np.ndarray) -> dict[str, np.ndarray
     for name in ("k1", "k2", "k3", "f_star"):
         value = tissue.link_defaults.get(name)
         if value is None:
-            raise ValueError(f"tissue has per-link {name} and no default for new links: pass a link_rule")
+            extra = " (or set PlasticityParams.f_star)" if name == "f_star" else ""
+            raise ValueError(f"tissue has per-link {name} and no default for new links: pass a link_rule{extra}")
         out[name] = np.full(len(pairs), float(value))
     return out
 
@@ -157,9 +165,9 @@ class EventType(Protocol):
         ctx : Context
             The state the rates were computed in.
         index : int
-            The chosen candidate (position in the array :meth:`rates` returned).
+            The candidate (index into this type's ``rates(ctx)``).
         tissue : Tissue
-            Working copy of the current equilibrium, rest lengths advanced; edit it.
+            Working copy of the current equilibrium, rest lengths advanced.
         rng : numpy.random.Generator
             The run's generator (draws here follow the step's own draws).
 
@@ -184,7 +192,8 @@ def register_event(cls: type) -> type:
     ------
     ValueError
         ``cls`` has no ``name``, lacks ``rates``/``apply``/``to_json``/
-        ``from_json``, or another class is registered under that name.
+        ``from_json``, or another class is registered under that name (the
+        same class defined again, same module and qualified name, replaces it).
     """
     name = getattr(cls, "name", None)
     if not isinstance(name, str) or not name:
@@ -192,7 +201,9 @@ def register_event(cls: type) -> type:
     missing = [m for m in ("rates", "apply", "to_json", "from_json") if not callable(getattr(cls, m, None))]
     if missing:
         raise ValueError(f"event type {cls.__name__} lacks {', '.join(missing)}")
-    if _REGISTRY.get(name, cls) is not cls:
+    known = _REGISTRY.get(name, cls)
+    redefined = (known.__module__, known.__qualname__) == (cls.__module__, cls.__qualname__)
+    if known is not cls and not redefined:  # a class defined again (a notebook cell run twice) replaces itself
         raise ValueError(f"another event type is registered as {name!r}: {_REGISTRY[name].__name__}")
     _REGISTRY[name] = cls
     return cls
