@@ -348,10 +348,12 @@ class Newton:
                 return None
         self.trust_active = False
         trust = self.options.globalization == "trust-region" and hessian == "exact"
+        # the exact step of an indefinite system is trusted only next to the start's stationary point:
+        # not once the residual has grown beyond the start's (an LDL' costs several Cholesky factorisations)
+        saddles = self.saddles and not soft and res <= self.res0
         for rung in ([hessian] if hessian == "projected" else ["exact", "projected"]):
             try:
-                step, mode = descent_direction(prob, self.terms.H, g, rtol, rung, clamp,
-                                               saddles=self.saddles and not soft, exact=K)
+                step, mode = descent_direction(prob, self.terms.H, g, rtol, rung, clamp, saddles=saddles, exact=K)
             except FactorizationError as exc:
                 return Reason.DIVERGED_LINEAR_SOLVE, str(exc)
             if trust and mode in ("projected", "damped") and not soft:
