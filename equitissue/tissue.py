@@ -9,6 +9,8 @@ the body frame of that end's particle (paper eqs ``rot1``, ``rot2``), a rest
 length ``rest_length[l]`` (``ell`` of eq ``Fpara``) and per-link stiffnesses
 ``k1`` (bend, eq ``Mbend``), ``k2`` (twist, eq ``Mtorque``), ``k3`` (stretch,
 eq ``Fpara``) and Bell force scale ``f_star`` (eq ``link_removal``).
+Each particle also carries an integer ``cell_type`` (default 0), a label the
+events of the plasticity layer can select cells by (e.g. which cells divide).
 """
 
 from __future__ import annotations
@@ -83,6 +85,24 @@ def _check_default_f_star(k3: np.ndarray) -> None:
     if zero.any():
         raise InvalidTissueError("k3", "is 0, so the default f_star = k3 d0 / 3 would be 0 (Bell's rule divides by "
                                        "it): give k3 > 0 or f_star explicitly", _first(zero))
+
+
+def _as_cell_type(value, n_particles: int, field: str = "cell_type") -> np.ndarray:
+    """``value`` as non-negative int64 labels of shape (N,) (a scalar is broadcast)."""
+    arr = np.asarray(value)
+    if arr.size and not np.issubdtype(arr.dtype, np.integer):
+        if not np.issubdtype(arr.dtype, np.floating) or not np.all(np.isfinite(arr)) or np.any(arr != np.round(arr)):
+            raise InvalidTissueError(field, f"must be integers, got {_brief(value)}")
+    arr = arr.astype(np.int64)
+    if arr.ndim == 0:
+        arr = np.full(n_particles, int(arr), dtype=np.int64)
+    if arr.shape != (n_particles,):
+        raise InvalidTissueError(field, f"has shape {arr.shape}, expected ({n_particles},)")
+    bad = arr < 0
+    if bad.any():
+        i = _first(bad)
+        raise InvalidTissueError(field, f"must be non-negative, got {int(arr[i])}", i)
+    return arr
 
 
 def _as_links(links, n_particles: int) -> np.ndarray:
@@ -170,14 +190,17 @@ class Tissue:
         Bell force scale ``F*`` of eq ``link_removal``, > 0, in ``F0``. Default
         ``F0/3`` with ``F0 = k3 d0`` and ``d0`` the mean rest length (paper's
         section "Intercellular forces").
+    cell_type : int or array_like (N,) of int, optional
+        A non-negative label per particle (default 0). It has no mechanical
+        meaning; events select cells by it and it follows every edit.
     normal_rule : {"sheet", "reference"}
         How stress-free normals are chosen (:func:`equitissue.geometry.link_normal`).
 
     Attributes
     ----------
-    positions, orientations, links, t0, n0, rest_length, k1, k2, k3, f_star : ndarray
+    positions, orientations, cell_type, links, t0, n0, rest_length, k1, k2, k3, f_star : ndarray
         The validated arrays described above (per-link parameters always
-        arrays of shape (L,)).
+        arrays of shape (L,); ``cell_type`` int64 of shape (N,)).
     link_defaults : dict
         Parameters given to new links by :meth:`add_links` when not passed
         explicitly (None where the tissue was built with per-link arrays).
@@ -189,13 +212,17 @@ class Tissue:
     """
 
     #: Per-particle state fields.
-    PARTICLE_FIELDS: tuple[str, ...] = ("positions", "orientations")
+    PARTICLE_FIELDS: tuple[str, ...] = ("positions", "orientations", "cell_type")
+    #: Fields older saved files may lack, with the value they load with.
+    OPTIONAL_FIELDS: tuple[str, ...] = ("cell_type",)
     #: Per-link geometry fields (the link's stress-free frames and rest length).
     LINK_GEOMETRY: tuple[str, ...] = ("links", "t0", "n0", "rest_length")
     #: Per-link parameter fields (declared by the link law, :mod:`equitissue.mechanics.law`).
     LINK_PARAMETERS: tuple[str, ...] = LINK_PARAMETERS
     #: Every array field, in the order they are stored.
     FIELDS: tuple[str, ...] = (*PARTICLE_FIELDS, *LINK_GEOMETRY, *LINK_PARAMETERS)
+    #: The fields every stored tissue holds (:attr:`FIELDS` but the optional ones).
+    REQUIRED_FIELDS: tuple[str, ...] = ("positions", "orientations", *LINK_GEOMETRY, *LINK_PARAMETERS)
     #: What a link's stiffness matrix depends on besides the particle state.
     MECHANICAL_LINK_FIELDS: tuple[str, ...] = (*LINK_GEOMETRY, *STIFFNESSES)
 
@@ -212,6 +239,7 @@ class Tissue:
         k3=1.0,
         f_star=None,
         *,
+        cell_type=0,
         normal_rule: str = "sheet",
     ) -> None:
         pos = _as_float("positions", positions, None) if positions is not None else None
@@ -233,6 +261,7 @@ class Tissue:
         st0, sn0, sell = stress_free_frames(pos, rot, lk, normal_rule)
         self.positions = pos
         self.orientations = rot
+        self.cell_type = _as_cell_type(cell_type, n)
         self.links = lk
         self.t0 = st0 if t0 is None else _as_unit("t0", t0, n_links)
         self.n0 = sn0 if n0 is None else _as_unit("n0", n0, n_links)
@@ -353,6 +382,11 @@ class Tissue:
             Check every field (:meth:`validate`). Only skip it for arrays this
             process wrote itself.
 
+        Notes
+        -----
+        Arrays written before a field of :attr:`OPTIONAL_FIELDS` existed load
+        with its default (``cell_type`` 0 for every particle).
+
         Returns
         -------
         Tissue
@@ -363,12 +397,15 @@ class Tissue:
             A field is missing (naming it) or invalid (naming it and the
             first bad particle or link index).
         """
-        missing = [k for k in cls.FIELDS if prefix + k not in arrays]
+        missing = [k for k in cls.REQUIRED_FIELDS if prefix + k not in arrays]
         if missing:
             raise InvalidTissueError(missing[0], "is missing from the stored arrays")
         new = object.__new__(cls)
         for k in cls.FIELDS:
-            new.__dict__[k] = np.array(arrays[prefix + k])
+            if prefix + k in arrays:
+                new.__dict__[k] = np.array(arrays[prefix + k])
+        if "cell_type" not in new.__dict__:
+            new.cell_type = np.zeros(len(new.positions), dtype=np.int64)
         meta = json.loads(str(arrays[prefix + "meta"])) if prefix + "meta" in arrays else {}
         new.normal_rule = meta.get("normal_rule", "sheet")
         new.link_defaults = {k: None for k in LINK_PARAMETERS} | dict(meta.get("link_defaults", {}))
@@ -512,6 +549,100 @@ class Tissue:
         for name in (*self.LINK_GEOMETRY, *self.LINK_PARAMETERS):
             setattr(self, name, getattr(self, name)[keep])
 
+    # -------------------------------------------------------- particle edits
+    def add_particles(self, positions, orientations=None, cell_type=None) -> np.ndarray:
+        """Append particles without links (cells entering the tissue, division).
+
+        The tissue is unchanged if anything is invalid. New particles have no
+        links: link them with :meth:`add_links` (a particle without links has
+        no equilibrium position of its own).
+
+        Parameters
+        ----------
+        positions : array_like (K, 3)
+            Positions of the new particles, in cell sizes ``d0``.
+        orientations : array_like (K, 3, 3), optional
+            Their rotation matrices, body to lab. Default: identity.
+        cell_type : int or array_like (K,) of int, optional
+            Their labels (non-negative). Default 0.
+
+        Returns
+        -------
+        ndarray (K,) of int
+            Indices of the new particles (``N, ..., N + K - 1``).
+
+        Raises
+        ------
+        InvalidTissueError
+            A bad shape, a NaN/Inf, an orientation that is not a rotation or a
+            negative or non-integer label, naming the field and the index
+            within the given particles.
+        """
+        pos = _as_float("positions", positions, None)
+        if pos.ndim != 2 or pos.shape[1] != 3:
+            raise InvalidTissueError("positions", f"has shape {pos.shape}, expected (K, 3)")
+        k = len(pos)
+        pos = _as_float("positions", pos, (k, 3))
+        if orientations is None:
+            rot = np.broadcast_to(np.eye(3), (k, 3, 3)).copy()
+        else:
+            rot = _as_float("orientations", orientations, (k, 3, 3))
+            _check_rotations(rot)
+        types = _as_cell_type(0 if cell_type is None else cell_type, k)
+        first = self.n_particles
+        self.positions = np.concatenate([self.positions, pos])
+        self.orientations = np.concatenate([self.orientations, rot])
+        self.cell_type = np.concatenate([self.cell_type, types])
+        return np.arange(first, self.n_particles)
+
+    def remove_particles(self, indices: Sequence[int] | np.ndarray) -> np.ndarray:
+        """Remove particles and every link touching them (extrusion, apoptosis).
+
+        The remaining particles keep their order and are renumbered
+        ``0 .. N - K - 1``; the remaining links keep their order, their
+        frames, rest lengths and parameters, with their ends renumbered. The
+        tissue is unchanged if an index is invalid.
+
+        Parameters
+        ----------
+        indices : sequence of int or ndarray of int
+            Particle indices to remove, each at most once.
+
+        Returns
+        -------
+        parents : ndarray (N - K,) of int
+            For each remaining particle, its index before the removal.
+
+        Raises
+        ------
+        InvalidTissueError
+            An index is not an integer, out of range, or given twice (naming
+            its position within ``indices``).
+        """
+        idx = np.asarray(indices).reshape(-1)
+        if idx.size and not np.issubdtype(idx.dtype, np.integer):
+            raise InvalidTissueError("indices", f"must be integers, got {idx.dtype}")
+        idx = idx.astype(np.int64)
+        bad = (idx < 0) | (idx >= self.n_particles)
+        if bad.any():
+            i = _first(bad)
+            raise InvalidTissueError("indices", f"particle {idx[i]} out of range [0, {self.n_particles})", i)
+        dup = _duplicate(idx)
+        if dup is not None:
+            raise InvalidTissueError("indices", f"particle {idx[dup]} given twice", dup)
+        keep = np.ones(self.n_particles, dtype=bool)
+        keep[idx] = False
+        parents = np.flatnonzero(keep)
+        new_index = np.full(self.n_particles, -1, dtype=np.int64)
+        new_index[parents] = np.arange(len(parents))
+        kept_links = keep[self.links].all(axis=1)
+        for name in (*self.LINK_GEOMETRY, *self.LINK_PARAMETERS):
+            setattr(self, name, getattr(self, name)[kept_links])
+        self.links = new_index[self.links]
+        for name in self.PARTICLE_FIELDS:
+            setattr(self, name, getattr(self, name)[keep])
+        return parents
+
     def validate(self) -> None:
         """Check every field; raise :class:`InvalidTissueError` on the first problem.
 
@@ -528,6 +659,7 @@ class Tissue:
         _as_float("positions", self.positions, (n, 3))
         _as_float("orientations", self.orientations, (n, 3, 3))
         _check_rotations(self.orientations)
+        self.cell_type = _as_cell_type(self.cell_type, n)
         links = _as_links(self.links, n)
         _check_unique(links, n)
         _check_lengths(self.positions, links)

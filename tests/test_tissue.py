@@ -145,3 +145,102 @@ def test_copy_is_deep():
 def test_default_f_star_is_F0_over_3():
     t = make()
     np.testing.assert_allclose(t.f_star, t.k3 * t.rest_length.mean() / 3)
+
+
+def _arrays(t):
+    return {k: v.copy() for k, v in t.__dict__.items() if isinstance(v, np.ndarray)}
+
+
+def _assert_unchanged(t, snapshot):
+    assert set(_arrays(t)) == set(snapshot)
+    for k, v in snapshot.items():
+        np.testing.assert_array_equal(getattr(t, k), v)
+
+
+def test_cell_type_default_validation_and_copy():
+    t = make()
+    assert t.cell_type.dtype == np.int64 and t.cell_type.tolist() == [0, 0, 0, 0]
+    t = make(cell_type=[0, 1, 2, 1])
+    c = t.copy()
+    c.cell_type[0] = 5
+    assert t.cell_type.tolist() == [0, 1, 2, 1]
+    assert t.with_state(t.positions, t.orientations).cell_type.tolist() == [0, 1, 2, 1]
+    with pytest.raises(InvalidTissueError, match=r"cell_type\[2\].*non-negative"):
+        make(cell_type=[0, 1, -1, 0])
+    with pytest.raises(InvalidTissueError, match="cell_type.*integers"):
+        make(cell_type=[0, 0.5, 0, 0])
+    with pytest.raises(InvalidTissueError, match="cell_type.*shape"):
+        make(cell_type=[0, 1])
+
+
+def test_cell_type_round_trip_and_old_arrays_load_with_zeros():
+    t = make(cell_type=[3, 0, 1, 2])
+    back = Tissue.from_arrays(t.to_arrays())
+    np.testing.assert_array_equal(back.cell_type, [3, 0, 1, 2])
+    old = {k: v for k, v in t.to_arrays().items() if k != "tissue/cell_type"}
+    np.testing.assert_array_equal(Tissue.from_arrays(old).cell_type, np.zeros(4, dtype=np.int64))
+
+
+def test_add_particles_appends_and_is_atomic():
+    t = make(cell_type=[0, 1, 0, 0], k1=[0.1, 0.2, 0.3, 0.4])
+    R = expmap(np.array([[0.0, 0.0, 0.3]]))
+    new = t.add_particles([[2.0, 0.0, 0.0]], orientations=R, cell_type=[4])
+    assert new.tolist() == [4] and t.n_particles == 5 and t.n_links == 4
+    np.testing.assert_array_equal(t.positions[4], [2.0, 0.0, 0.0])
+    np.testing.assert_array_equal(t.orientations[4], R[0])
+    assert t.cell_type.tolist() == [0, 1, 0, 0, 4]
+    assert t.add_particles([[3.0, 0, 0], [4.0, 0, 0]]).tolist() == [5, 6]
+    np.testing.assert_array_equal(t.orientations[5], np.eye(3))
+    assert t.cell_type[5:].tolist() == [0, 0]
+    snapshot = _arrays(t)
+    bad_rot = np.stack([np.eye(3), 2 * np.eye(3)])
+    cases = [
+        (dict(positions=[[0.0, 0, np.nan], [1, 1, 1]]), r"positions\[0\]"),
+        (dict(positions=[[0.0, 0]]), "positions.*shape"),
+        (dict(positions=[[0.0, 0, 0], [1, 1, 1]], orientations=bad_rot), r"orientations\[1\]"),
+        (dict(positions=[[0.0, 0, 0], [1, 1, 1]], cell_type=[0, -2]), r"cell_type\[1\]"),
+    ]
+    for kw, match in cases:
+        with pytest.raises(InvalidTissueError, match=match):
+            t.add_particles(**kw)
+        _assert_unchanged(t, snapshot)
+
+
+def test_remove_particles_renumbers_and_keeps_link_arrays():
+    t = make(cell_type=[0, 1, 2, 3], k1=[0.1, 0.2, 0.3, 0.4], k3=[1.0, 2.0, 3.0, 4.0])
+    t.rest_length = t.rest_length * np.array([1.0, 1.1, 1.2, 1.3])
+    before = t.copy()
+    parents = t.remove_particles([1])
+    assert parents.tolist() == [0, 2, 3] and t.n_particles == 3
+    assert t.cell_type.tolist() == [0, 2, 3]
+    # links 0-1 and 1-3 are gone; 0-2 and 2-3 remain, renumbered to 0-1, 1-2
+    assert t.links.tolist() == [[0, 1], [1, 2]]
+    kept = [1, 3]
+    for name in ("t0", "n0", "rest_length", "k1", "k2", "k3", "f_star"):
+        np.testing.assert_array_equal(getattr(t, name), getattr(before, name)[kept])
+    np.testing.assert_array_equal(t.positions, before.positions[parents])
+    np.testing.assert_array_equal(t.orientations, before.orientations[parents])
+    t.validate()
+    snapshot = _arrays(t)
+    for bad, match in (([7], r"indices\[0\].*out of range"), ([0, 0], r"indices\[1\].*twice"),
+                       ([0.5], "integers")):
+        with pytest.raises(InvalidTissueError, match=match):
+            t.remove_particles(bad)
+        _assert_unchanged(t, snapshot)
+
+
+def test_remove_then_add_keeps_forces_of_surviving_links():
+    rng = np.random.default_rng(2)
+    t = make(k1=[0.1, 0.2, 0.3, 0.4])
+    t.positions = t.positions + rng.normal(scale=0.05, size=(4, 3))
+    t.orientations = expmap(rng.normal(scale=0.1, size=(4, 3)))
+    # the surviving links keep their forces, and a new stress-free link adds none
+    t.remove_particles([3])
+    ref = t.copy()
+    new = t.add_particles([[0.5, 0.5, 0.0]])
+    t.add_links([[new[0], 0]], k1=0.5)
+    F1, M1 = forces(t)
+    Fr, Mr = forces(ref)
+    np.testing.assert_allclose(F1[:3], Fr, atol=1e-14)
+    np.testing.assert_allclose(M1[:3], Mr, atol=1e-14)
+    assert np.abs(F1[3]).max() < 1e-14

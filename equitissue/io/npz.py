@@ -207,7 +207,7 @@ def load(path) -> dict:
         If the file is missing, truncated, corrupt or not an equitissue file.
     """
     path = Path(path)
-    arrays, meta = read_arrays(path, tuple(f"tissue/{k}" for k in Tissue.FIELDS))
+    arrays, meta = read_arrays(path, tuple(f"tissue/{k}" for k in Tissue.REQUIRED_FIELDS))
     if meta.get("format") != FORMAT_VERSION:
         from .. import __version__
 
