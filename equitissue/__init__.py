@@ -28,7 +28,16 @@ from .errors import (
 from .io import checkpoint, plot, progress, vtk
 from .loads import Loads
 from .mechanics import energy, forces, link_energies, link_forces
-from .plasticity import Observers, Plasticity, PlasticityError, PlasticityParams, PlasticRun, observers
+from .plasticity import (
+    Division,
+    Extrusion,
+    Observers,
+    Plasticity,
+    PlasticityError,
+    PlasticityParams,
+    PlasticRun,
+    observers,
+)
 from .scenes import force_unit
 from .solvers import (
     Equilibrium,
@@ -52,8 +61,10 @@ __all__ = [
     "CalibrationError",
     "CalibrationWarning",
     "ConvergenceError",
+    "Division",
     "Equilibrium",
     "EquitissueError",
+    "Extrusion",
     "InvalidLoadsError",
     "InvalidTissueError",
     "Loads",

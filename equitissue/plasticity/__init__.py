@@ -16,6 +16,8 @@ Modules, one job each (design notes: ``docs/design.md``):
   candidates, kept and repaired from step to step (the same edges as Qhull);
 * :mod:`.regauge`: the kept factorisation on free sheets, across a change of
   the zero-mode pins;
+* :mod:`.cells`: the :class:`Division` and :class:`Extrusion` event types
+  (cells that divide and leave);
 * :mod:`.engine`: the event loop;
 * :mod:`.state`: the run's state and its checkpoint format;
 * :mod:`.run`: :class:`Plasticity` (run, resume); :mod:`.result`:
@@ -142,6 +144,7 @@ under its older name.
 from ..solvers.gauge import remove_rigid_motion
 from ..solvers.stability import negative_curvature_step
 from ..solvers.threads import limited as pinned_blas_threads
+from .cells import Division, Extrusion
 from .events import EVENT_KINDS, EventKind
 from .observers import Observers, Recorder
 from .params import FORCE_RULES, PlasticityError, PlasticityParams
@@ -152,7 +155,9 @@ from .run import Plasticity
 __all__ = [
     "EVENT_KINDS",
     "FORCE_RULES",
+    "Division",
     "EventKind",
+    "Extrusion",
     "Observers",
     "PlasticRun",
     "Plasticity",
