@@ -288,3 +288,13 @@ def test_equilibrate_after_division_and_extrusion(stretched):
     out = et.Extrusion().apply(context(r.tissue), centre(r.tissue), r.tissue, rng)
     r2 = et.equilibrate(out.tissue, et.scenes.uniaxial(out.tissue, force=0.5 * et.force_unit(t)))
     assert r2.converged and r2.tissue.n_particles == grown.n_particles - 1
+
+
+def test_vtk_export_carries_cell_types(sheet, tmp_path):
+    pytest.importorskip("meshio")
+    t = sheet.copy()
+    t.cell_type[:5] = 3
+    new = et.Division().apply(context(t), 2, t, np.random.default_rng(0)).tissue
+    mesh = et.vtk.tissue_mesh(new)
+    np.testing.assert_array_equal(mesh.point_data["cell_type"], new.cell_type)
+    assert mesh.point_data["cell_type"][-1] == 3

@@ -2,7 +2,7 @@
 
 Particles are points carrying their orientation frame (``frame_x``,
 ``frame_y``, ``frame_z``: the body axes in the lab frame, columns of the
-orientation matrix) and ``degree``; if loads are given, ``external_force``,
+orientation matrix), ``degree`` and ``cell_type``; if loads are given, ``external_force``,
 ``anchor_force`` (the springs of eq ``fix1``, ``-k0 (r - r0)``),
 ``anchor_stiffness`` and the constraint flags ``fixed_translation``,
 ``fixed_rotation`` (1 per locked lab axis, 0 free); with ``reference`` (the
@@ -78,7 +78,7 @@ def _point_data(tissue, loads, reference, reactions) -> dict[str, np.ndarray]:
     """The per-particle arrays of :func:`tissue_mesh`."""
     R, n = tissue.orientations, tissue.n_particles
     data = {"frame_x": R[:, :, 0], "frame_y": R[:, :, 1], "frame_z": R[:, :, 2],
-            "degree": tissue.degree().astype(float)}
+            "degree": tissue.degree().astype(float), "cell_type": tissue.cell_type.astype(np.int32)}
     if loads is not None:
         data.update(external_force=loads.forces, anchor_force=loads.anchor_forces(tissue.positions),
                     anchor_stiffness=loads.anchor_stiffness.astype(float),
