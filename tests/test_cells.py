@@ -298,3 +298,22 @@ def test_vtk_export_carries_cell_types(sheet, tmp_path):
     mesh = et.vtk.tissue_mesh(new)
     np.testing.assert_array_equal(mesh.point_data["cell_type"], new.cell_type)
     assert mesh.point_data["cell_type"][-1] == 3
+
+
+def test_cell_stress_of_a_subset_equals_the_full_one(stretched):
+    cells = [3, 17, 40]
+    np.testing.assert_allclose(cell_stress(stretched, cells), cell_stress(stretched)[cells], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(cell_tension(stretched, cells), cell_tension(stretched)[cells], rtol=0, atol=1e-15)
+
+
+def test_division_in_a_slab_is_stress_free_and_in_the_cells_plane():
+    slab = et.random_slab(60, seed=1)
+    R = et.mechanics.geometry.expmap(np.random.default_rng(4).normal(scale=0.5, size=(slab.n_particles, 3)))
+    t = et.Tissue(slab.positions, slab.links, orientations=R)
+    m = centre(t)
+    ch = et.Division().apply(context(t), m, t, np.random.default_rng(0))
+    new = ch.tissue
+    axis = new.positions[ch.b] - new.positions[ch.a]
+    assert abs(axis @ R[m][:, 2]) < 1e-14
+    F, M = et.forces(new, constrained=False)
+    assert np.abs(F).max() < 1e-13 and np.abs(M).max() < 1e-13
