@@ -317,3 +317,44 @@ def test_division_in_a_slab_is_stress_free_and_in_the_cells_plane():
     assert abs(axis @ R[m][:, 2]) < 1e-14
     F, M = et.forces(new, constrained=False)
     assert np.abs(F).max() < 1e-13 and np.abs(M).max() < 1e-13
+
+
+# ------------------------------------------------------------------ through the engine
+def engine_run(tissue, loads, events, n, **kw):
+    from equitissue.plasticity import Plasticity, PlasticityParams
+    from equitissue.plasticity.observers import Observers
+
+    return Plasticity(PlasticityParams(), events=events).run(
+        tissue, loads, events=n, seed=4, progress=False, observe=Observers(interval=0.5), **kw)
+
+
+@pytest.fixture(scope="module")
+def patch_sheet():
+    s = et.random_sheet(50, seed=7)
+    c = s.positions.mean(axis=0)
+    s.cell_type[np.linalg.norm(s.positions - c, axis=1) < 2.0] = 1
+    return s, et.scenes.clamp(s)
+
+
+def test_division_and_extrusion_run_in_the_engine(patch_sheet, tmp_path):
+    from equitissue.plasticity import Plasticity, builtin_events
+
+    tissue, loads = patch_sheet
+    events = [*builtin_events(), et.Division(0.2, cell_types=[1], axis="stress"), et.Extrusion(0.1, cell_types=[0])]
+    r = engine_run(tissue, loads, events, 30, checkpoint=tmp_path / "ck.npz")
+    codes = {v: k for k, v in r.event_names.items()}
+    kinds = r.events["kind"]
+    n_div, n_ext = int((kinds == codes["division"]).sum()), int((kinds == codes["extrusion"]).sum())
+    assert n_div >= 2 and n_ext >= 1
+    t = r.tissue
+    assert t.n_particles == tissue.n_particles + n_div - n_ext
+    assert r.loads.n_particles == t.n_particles
+    # daughters are of the mother's type; only type-0 cells left
+    assert (t.cell_type == 1).sum() == (tissue.cell_type == 1).sum() + n_div
+    assert (t.cell_type == 0).sum() == (tissue.cell_type == 0).sum() - n_ext
+    assert (t.degree() > 0).all()
+    # the run's end state is an equilibrium
+    assert np.abs(et.forces(t, r.loads)[0]).max() < 1e-8
+    # the checkpoint names both event types and resumes with them
+    resumed = Plasticity.resume(tmp_path / "ck.npz", events=34, progress=False)
+    assert resumed.n_events == 34 and resumed.tissue.n_particles == resumed.loads.n_particles
