@@ -9,7 +9,8 @@ the others never divide. Two boundaries: ``free`` (no loads) and ``clamped``
 translations are fixed). Link plasticity (removal, insertion, rest-length
 process; paper defaults, :mod:`equitissue.plasticity`) is on (``plastic``) or
 off (``elastic``: removal and insertion rates 0, the rest-length process kept),
-to tell what the link events do.
+to tell what the link events do; ``control`` is ``plastic`` without divisions
+(what the link events and the rest-length noise alone do to the measures).
 
 Two phases: growth (divisions at rate ``r`` for ``t_grow``), then relaxation
 (no divisions, ``t_relax``). The run is done in segments of ``interval``
@@ -36,8 +37,10 @@ Writes ``results/growth/`` (``--quick``: ``results/quick/growth/``): ``runs.json
 ``runs.csv``, ``series.csv`` (the measures against time per scene and
 plasticity, means over seeds), ``summary.csv`` (end of growth and end of
 relaxation), ``growth.png`` and ``growth_series.pvd`` (+ one ``.vtu`` per
-sample: the first seed of the free plastic run, for ParaView). Quick: N = 100,
-free sheet, 1 seed, rate 0.03/s, 30 s growth and 20 s relaxation (seconds).
+sample: the first seed of the free plastic run, for ParaView). Full: N = 400,
+2 seeds, rate 0.01/s, 120 s growth and 120 s relaxation, sampled every 10 s.
+Quick: N = 100, free sheet, plastic and elastic, 1 seed, rate 0.03/s, 30 s
+growth and 20 s relaxation, sampled every 5 s (seconds).
 """
 
 from __future__ import annotations
@@ -51,7 +54,7 @@ from scipy.spatial import ConvexHull
 
 import equitissue as et
 from equitissue.mechanics import cell_stress, cell_tension
-from equitissue.plasticity import Plasticity, PlasticityParams, pinned_blas_threads
+from equitissue.plasticity import Plasticity, PlasticityParams, builtin_events, pinned_blas_threads
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import common  # noqa: E402
@@ -60,10 +63,16 @@ NAME = "growth"
 #: Cell types: the surrounding sheet, the dividing patch, the clamped rim.
 SHEET, PATCH, RIM = 0, 1, 2
 #: Full and quick plans: sheet size, seeds, division rate (1/s), growth and relaxation time, sampling (s).
-PLAN = dict(n=400, seeds=2, rate=0.01, t_grow=150.0, t_relax=150.0, interval=10.0,
-            scenes=("free", "clamped"), modes=("plastic", "elastic"))
+#: ``groups``: the (boundary, mode) pairs run.
+PLAN = dict(n=400, seeds=2, rate=0.01, t_grow=120.0, t_relax=120.0, interval=10.0,
+            groups=(("free", "plastic"), ("free", "elastic"), ("free", "control"),
+                    ("clamped", "plastic"), ("clamped", "elastic")))
 QUICK_PLAN = dict(n=100, seeds=1, rate=0.03, t_grow=30.0, t_relax=20.0, interval=5.0,
-                  scenes=("free",), modes=("plastic", "elastic"))
+                  groups=(("free", "plastic"), ("free", "elastic")))
+#: What each mode changes: link events off (``elastic``), or no divisions (``control``).
+MODES = {"plastic": ({}, True), "elastic": (dict(removal_rate=0.0, insertion_rate=0.0), True),
+         "control": ({}, False)}
+STYLES = {"plastic": "-", "elastic": "--", "control": ":"}
 
 
 # ----------------------------------------------------------------- scene
@@ -115,26 +124,26 @@ def measures(tissue: et.Tissue) -> dict:
 
 # ----------------------------------------------------------------- one run
 def plasticity(params: PlasticityParams, divide: et.Division | None) -> Plasticity:
-    """The link events of ``params`` and, while growing, the divisions."""
-    return Plasticity(params, events=None if divide is None else [divide], builtins=True)
+    """The built-in link events (constants from ``params``) and, while growing, the divisions."""
+    return Plasticity(params, events=[*builtin_events(), *([] if divide is None else [divide])])
 
 
 def task(n: int, seed: int, boundary: str, mode: str, rate: float, t_grow: float, t_relax: float,
          interval: float, vtk: str = "") -> dict:
     """One growth run (sweep task): growth, then relaxation, in segments of ``interval`` (module docstring)."""
     tissue, loads = scene(n, seed, boundary)
-    rest = dict(removal_rate=0.0, insertion_rate=0.0) if mode == "elastic" else {}
+    rest, divides = MODES[mode]
     params = PlasticityParams(d0=float(tissue.rest_length.mean()), **rest)
-    divide = et.Division(rate, cell_types=[PATCH])
+    divide = et.Division(rate, cell_types=[PATCH]) if divides else None
     t0 = time.perf_counter()
     with pinned_blas_threads(1):
         tissue = et.equilibrate(tissue, loads).tissue
         series, frames, events, now = [dict(time=0.0, **measures(tissue))], [(0.0, tissue)], 0, 0.0
         n_steps = int(round((t_grow + t_relax) / interval))
         for k in range(n_steps):
-            growing = now < t_grow - 1e-9
-            run = plasticity(params, divide if growing else None).run(tissue, loads, until=interval,
-                                                                     seed=1000 * seed + k)
+            growing = divide is not None and now < t_grow - 1e-9
+            run = plasticity(params, divide if growing else None).run(
+                tissue, loads, until=interval, seed=1000 * seed + k, progress=False)
             tissue, now, events = run.tissue, now + interval, events + run.n_events
             loads = loads_of(tissue)
             series.append(dict(time=now, **measures(tissue)))
@@ -187,8 +196,8 @@ def figure(records: list[dict], series: list[dict], t_grow: float):
     for ax, (key, label) in zip(axes.flat, panels, strict=False):
         for boundary, mode in groups:
             pts = [s for s in series if (s["boundary"], s["mode"]) == (boundary, mode)]
-            ax.plot([s["time"] for s in pts], [s[key] for s in pts], "-" if mode == "plastic" else "--",
-                    label=f"{boundary}, {mode}")
+            ax.plot([s["time"] for s in pts], [s[key] for s in pts], STYLES[mode], label=f"{boundary}, {mode}",
+                    color="tab:blue" if boundary == "free" else "tab:orange")
         ax.axvline(t_grow, color="0.7", lw=0.8)
         ax.set(xlabel="t (s)", ylabel=label)
     axes.flat[0].legend(fontsize=8)
@@ -207,13 +216,13 @@ def figure(records: list[dict], series: list[dict], t_grow: float):
 
 
 def grid(quick: bool, n: int | None = None, seeds: int | None = None) -> tuple[list[dict], dict]:
-    """Sweep points (boundary x mode x seed) and the plan used."""
+    """Sweep points ((boundary, mode) group x seed) and the plan used."""
     plan = dict(QUICK_PLAN if quick else PLAN)
     plan["n"] = n or plan["n"]
     plan["seeds"] = seeds or plan["seeds"]
     points = [dict(n=plan["n"], seed=s, boundary=b, mode=m, rate=plan["rate"], t_grow=plan["t_grow"],
                    t_relax=plan["t_relax"], interval=plan["interval"])
-              for b in plan["scenes"] for m in plan["modes"] for s in range(1, plan["seeds"] + 1)]
+              for b, m in plan["groups"] for s in range(1, plan["seeds"] + 1)]
     return points, plan
 
 

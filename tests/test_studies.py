@@ -29,6 +29,7 @@ import fig5_relaxation  # noqa: E402
 import fig6_creep  # noqa: E402
 import fig7_convergent_extension  # noqa: E402
 import fig8_autocorrelation  # noqa: E402
+import growth  # noqa: E402
 
 
 @pytest.fixture
@@ -223,3 +224,24 @@ def test_buckling_quick(results):
         assert r["half_waves_mean"] == 1.0
     for rec in res["records"]:
         assert rec["result"]["branch_stable"]  # supercritical: the buckled branch is a minimum
+
+
+def test_growth_quick(results):
+    res = growth.run(quick=True, workers=2, quiet=True)
+    check_outputs(res, results, "growth", ("runs.jsonl", "runs.csv", "series.csv", "summary.csv",
+                                           "growth_series.pvd", "growth_series_00000.vtu"))
+    rows = {(r["mode"], r["phase"]): r for r in res["rows"]}
+    start = {s["mode"]: s for s in res["series"] if s["time"] == 0.0}
+    for mode in ("plastic", "elastic"):
+        grown = rows[mode, "grown"]
+        # only the patch divides: the patch grows, the rest of the sheet keeps its cells
+        assert grown["n_patch_mean"] > start[mode]["n_patch"] + 10
+        assert grown["n_cells_mean"] - grown["n_patch_mean"] == start[mode]["n_cells"] - start[mode]["n_patch"]
+        assert grown["patch_tension_mean"] < 0  # the crowded patch is compressed
+    plastic, elastic = rows["plastic", "relaxed"], rows["elastic", "relaxed"]
+    a0 = start["plastic"]["sheet_area"]
+    # with link events the free sheet expands around the patch (measured +9.7% in 50 s) and the ring
+    # around the patch carries hoop tension; without them the sheet keeps its area and stores more energy
+    assert plastic["sheet_area_mean"] > 1.05 * a0 and abs(elastic["sheet_area_mean"] / a0 - 1) < 0.01
+    assert plastic["ring_hoop_mean"] > 0 and plastic["ring_radial_mean"] < 0
+    assert elastic["energy_mean"] > 1.5 * plastic["energy_mean"]
