@@ -40,7 +40,7 @@ relaxation), ``growth.png`` and ``growth_series.pvd`` (+ one ``.vtu`` per
 sample: the first seed of the free plastic run, for ParaView). Full: N = 400,
 2 seeds, rate 0.01/s, 120 s growth and 120 s relaxation, sampled every 10 s.
 Quick: N = 100, free sheet, plastic and elastic, 1 seed, rate 0.03/s, 30 s
-growth and 20 s relaxation, sampled every 5 s (seconds).
+growth and 10 s relaxation, sampled every 10 s (seconds).
 """
 
 from __future__ import annotations
@@ -67,7 +67,7 @@ SHEET, PATCH, RIM = 0, 1, 2
 PLAN = dict(n=400, seeds=2, rate=0.01, t_grow=120.0, t_relax=120.0, interval=10.0,
             groups=(("free", "plastic"), ("free", "elastic"), ("free", "control"),
                     ("clamped", "plastic"), ("clamped", "elastic")))
-QUICK_PLAN = dict(n=100, seeds=1, rate=0.03, t_grow=30.0, t_relax=20.0, interval=5.0,
+QUICK_PLAN = dict(n=100, seeds=1, rate=0.03, t_grow=30.0, t_relax=10.0, interval=10.0,
                   groups=(("free", "plastic"), ("free", "elastic")))
 #: What each mode changes: link events off (``elastic``), or no divisions (``control``).
 MODES = {"plastic": ({}, True), "elastic": (dict(removal_rate=0.0, insertion_rate=0.0), True),
@@ -233,7 +233,7 @@ def run(quick: bool = False, out: Path | None = None, *, scheduler=None, workers
     Parameters
     ----------
     quick : bool
-        N = 100, free sheet, 1 seed, 30 s growth and 20 s relaxation (seconds).
+        N = 100, free sheet, plastic and elastic, 1 seed, 30 s growth and 10 s relaxation (seconds).
     out : Path, optional
         Output folder (default ``results/growth/``, quick ``results/quick/growth/``).
     scheduler, workers, quiet

@@ -238,6 +238,6 @@ def test_growth_quick(results):
         assert grown["n_patch_mean"] > start[mode]["n_patch"] + 10
         assert grown["n_cells_mean"] - grown["n_patch_mean"] == start[mode]["n_cells"] - start[mode]["n_patch"]
     plastic, elastic = rows["plastic", "relaxed"], rows["elastic", "relaxed"]
-    # growth stores elastic energy; the link events relax much of it (measured 0.43 against 0.93 F0 d0
-    # at 50 s, with 39 and 28 patch cells; the no-division control of the full run: studies/RESULTS.md)
+    # growth stores elastic energy; the link events relax much of it (measured 0.285 against 0.748 F0 d0
+    # at 40 s, with 34 and 31 patch cells; the no-division control of the full run: studies/RESULTS.md)
     assert elastic["energy_mean"] > 1.5 * plastic["energy_mean"]
