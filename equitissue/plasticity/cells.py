@@ -227,6 +227,17 @@ class Division:
     def apply(self, ctx: Context, index: int, tissue: Tissue, rng: np.random.Generator) -> Change:
         """Divide cell ``index`` of ``tissue`` (not edited; the edited copy is returned).
 
+        Parameters
+        ----------
+        ctx : Context
+            The state the rates were computed in (``link_rule``, ``params.d0``).
+        index : int
+            The cell (index into :meth:`rates`).
+        tissue : Tissue
+            The engine's working copy of the equilibrium (rest lengths advanced).
+        rng : numpy.random.Generator
+            The run's generator (one uniform for a random axis).
+
         Returns
         -------
         Change
@@ -320,6 +331,17 @@ class Extrusion:
 
     def apply(self, ctx: Context, index: int, tissue: Tissue, rng: np.random.Generator) -> Change:
         """Remove cell ``index`` of ``tissue`` (not edited; the edited copy is returned).
+
+        Parameters
+        ----------
+        ctx : Context
+            The state the rates were computed in (``link_rule``, ``params.d0``).
+        index : int
+            The cell (index into :meth:`rates`).
+        tissue : Tissue
+            The engine's working copy of the equilibrium (rest lengths advanced).
+        rng : numpy.random.Generator
+            The run's generator (not used).
 
         Returns
         -------
