@@ -29,6 +29,7 @@ import fig5_relaxation  # noqa: E402
 import fig6_creep  # noqa: E402
 import fig7_convergent_extension  # noqa: E402
 import fig8_autocorrelation  # noqa: E402
+import growth  # noqa: E402
 
 
 @pytest.fixture
@@ -223,3 +224,20 @@ def test_buckling_quick(results):
         assert r["half_waves_mean"] == 1.0
     for rec in res["records"]:
         assert rec["result"]["branch_stable"]  # supercritical: the buckled branch is a minimum
+
+
+def test_growth_quick(results):
+    res = growth.run(quick=True, workers=2, quiet=True)
+    check_outputs(res, results, "growth", ("runs.jsonl", "runs.csv", "series.csv", "summary.csv",
+                                           "growth_series.pvd", "growth_series_00000.vtu"))
+    rows = {(r["mode"], r["phase"]): r for r in res["rows"]}
+    start = {s["mode"]: s for s in res["series"] if s["time"] == 0.0}
+    for mode in ("plastic", "elastic"):
+        grown = rows[mode, "grown"]
+        # only the patch divides: the patch grows, the rest of the sheet keeps its cells
+        assert grown["n_patch_mean"] > start[mode]["n_patch"] + 10
+        assert grown["n_cells_mean"] - grown["n_patch_mean"] == start[mode]["n_cells"] - start[mode]["n_patch"]
+    plastic, elastic = rows["plastic", "relaxed"], rows["elastic", "relaxed"]
+    # growth stores elastic energy; the link events relax much of it (measured 0.285 against 0.748 F0 d0
+    # at 40 s, with 34 and 31 patch cells; the no-division control of the full run: studies/RESULTS.md)
+    assert elastic["energy_mean"] > 1.5 * plastic["energy_mean"]

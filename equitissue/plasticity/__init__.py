@@ -23,6 +23,8 @@ Modules, one job each (design notes: ``docs/design.md``):
   candidates, kept and repaired from step to step (the same edges as Qhull);
 * :mod:`.regauge`: the kept factorisation on free sheets, across a change of
   the zero-mode pins;
+* :mod:`.cells`: the :class:`Division` and :class:`Extrusion` event types
+  (cells that divide and leave);
 * :mod:`.engine`: the event loop;
 * :mod:`.state`: the run's state and its checkpoint format;
 * :mod:`.run`: :class:`Plasticity` (run, resume); :mod:`.result`:
@@ -150,6 +152,7 @@ under its older name.
 from ..solvers.gauge import remove_rigid_motion
 from ..solvers.stability import negative_curvature_step
 from ..solvers.threads import limited as pinned_blas_threads
+from .cells import Division, Extrusion
 from .events import EVENT_KINDS, FIRST_USER_CODE, EventKind
 from .link_events import LinkInsertion, LinkRemoval, builtin_events
 from .observers import Observers, Recorder
@@ -165,8 +168,10 @@ __all__ = [
     "FORCE_RULES",
     "Change",
     "Context",
+    "Division",
     "EventKind",
     "EventType",
+    "Extrusion",
     "LinkInsertion",
     "LinkRemoval",
     "Observers",
