@@ -29,6 +29,7 @@ import fig5_relaxation  # noqa: E402
 import fig6_creep  # noqa: E402
 import fig7_convergent_extension  # noqa: E402
 import fig8_autocorrelation  # noqa: E402
+import wrinkling  # noqa: E402
 
 
 @pytest.fixture
@@ -223,3 +224,20 @@ def test_buckling_quick(results):
         assert r["half_waves_mean"] == 1.0
     for rec in res["records"]:
         assert rec["result"]["branch_stable"]  # supercritical: the buckled branch is a minimum
+
+
+def test_wrinkling_quick(results):
+    res = wrinkling.run(quick=True, workers=1, quiet=True)
+    check_outputs(res, results, "wrinkling", ("runs.jsonl", "runs.csv", "summary.csv", "modes.csv"))
+    rows = {r["sheet"]: r for r in res["rows"]}
+    # random sheet, seed 0, k1 = 1e-3: the planar state first loses stability to a mode of a few particles
+    # at a free edge (measured: s = 0.0234, participation 0.009, 69% of the mode within 1.5 cells of an edge)
+    random = rows["random"]
+    assert 0.0 < random["s_first_mean"] < 0.04 and random["first_is_edge_mean"] == 1.0
+    assert random["first_participation_mean"] < 0.05
+    # the disorder-free lattice (k1 = 1e-5): a bulk zigzag in the middle of the strip, rows alternating
+    # in z, i.e. a wavelength of two row spacings, sqrt(3) cell sizes (measured 1.733 by the structure factor)
+    lattice = rows["lattice"]
+    assert lattice["first_edge_weight_mean"] < 0.1 and lattice["bulk_participation_mean"] > 0.05
+    assert lattice["wavelength_fft_mean"] == pytest.approx(np.sqrt(3.0), rel=0.05)
+    assert lattice["s_bulk_mean"] == pytest.approx(lattice["s_first_mean"])
