@@ -1,5 +1,7 @@
 """External loads and constraints: dead forces and torques, anchor springs
-(eq ``fix1``) and the projectors ``P_i``, ``Q_i`` of eqs ``relaxF``, ``relaxM``.
+(eq ``fix1``), the projectors ``P_i``, ``Q_i`` of eqs ``relaxF``, ``relaxM``,
+and an optional per-link factor on the rest lengths (``ell`` of eq ``Fpara``:
+an imposed growth or contraction, e.g. apical constriction).
 
 Constraints are per degree of freedom in the lab frame: each of a particle's
 three translations and three rotations is free or fixed. "Along one axis"
@@ -49,16 +51,26 @@ class Loads:
         a fixed coordinate with a finite target is moved there before the
         solve (and in increments by load stepping); NaN (default): held
         where it is.
+    rest_scale : array_like (M,) or float, optional
+        Per-link factor on the tissue's rest lengths ``ell`` (eq ``Fpara``),
+        positive: the energy, forces and stiffness under these loads use
+        ``rest_scale * ell`` (:meth:`applied_to`; the tissue itself is not
+        changed). ``M`` is the tissue's link count; a scalar applies to every
+        link. Default None: factor 1 (nothing stored). Load stepping ramps
+        forces and targets, not this factor.
 
     Raises
     ------
     InvalidLoadsError
-        Wrong shapes, NaN/Inf, negative stiffness, naming the first bad particle.
+        Wrong shapes, NaN/Inf, negative stiffness, naming the first bad particle
+        (for ``rest_scale``: the first bad link).
     """
 
     #: Every array field, in the order they are stored.
     FIELDS: tuple[str, ...] = ("forces", "torques", "anchor_stiffness", "anchor_points",
                                "free_translation", "free_rotation", "targets")
+    #: Fields that may be None (not stored then): the per-link rest-length factor.
+    OPTIONAL: tuple[str, ...] = ("rest_scale",)
 
     def __init__(
         self,
@@ -70,9 +82,11 @@ class Loads:
         free_translation=None,
         free_rotation=None,
         targets=None,
+        rest_scale=None,
     ) -> None:
         n = tissue.n_particles
         self.n_particles = n
+        self.rest_scale = None if rest_scale is None else _rest_scale(rest_scale, tissue.n_links)
         self.forces = _vectors("forces", forces, n)
         self.torques = _vectors("torques", torques, n)
         k0 = np.zeros(n) if anchor_stiffness is None else np.asarray(anchor_stiffness, float)
@@ -320,9 +334,10 @@ class Loads:
         Returns
         -------
         dict of ndarray
-            The arrays of :attr:`FIELDS` (not copied).
+            The arrays of :attr:`FIELDS` and of the :attr:`OPTIONAL` ones that are set (not copied).
         """
-        return {prefix + k: getattr(self, k) for k in self.FIELDS}
+        keys = self.FIELDS + tuple(k for k in self.OPTIONAL if getattr(self, k) is not None)
+        return {prefix + k: getattr(self, k) for k in keys}
 
     @classmethod
     def from_arrays(cls, tissue, arrays, prefix: str = "loads/") -> Loads:
@@ -349,7 +364,8 @@ class Loads:
         missing = [k for k in cls.FIELDS if prefix + k not in arrays and k != "targets"]  # targets: newer
         if missing:
             raise InvalidLoadsError(missing[0], "is missing from the stored arrays")
-        return cls(tissue, **{k: np.array(arrays[prefix + k]) for k in cls.FIELDS if prefix + k in arrays})
+        keys = cls.FIELDS + cls.OPTIONAL  # an absent optional field is None (rest_scale: factor 1)
+        return cls(tissue, **{k: np.array(arrays[prefix + k]) for k in keys if prefix + k in arrays})
 
     # ---------------------------------------------------------------- queries
     def copy(self) -> Loads:
@@ -395,6 +411,37 @@ class Loads:
         for name in ("forces", "torques", "anchor_points"):
             _checked(name, getattr(self, name), (self.n_particles, 3))
         _checked("anchor_stiffness", self.anchor_stiffness, (self.n_particles,))
+        if self.rest_scale is not None:
+            _rest_scale(self.rest_scale, tissue.n_links)
+
+    def applied_to(self, tissue):
+        """The tissue whose energy these loads' equilibria minimise: ``tissue`` itself, or with
+        ``rest_scale`` a copy whose rest lengths are ``rest_scale * ell`` (eq ``Fpara``).
+
+        The one place where the factor reaches the kernels: :func:`equitissue.equilibrate`,
+        :func:`equitissue.continuation`, :func:`equitissue.check_stability` and
+        :func:`equitissue.stiffness_matrix` evaluate the links on this tissue.
+
+        Parameters
+        ----------
+        tissue : Tissue
+            The tissue the loads were built for.
+
+        Returns
+        -------
+        Tissue
+            ``tissue`` (no factor) or a new tissue (factor applied).
+
+        Raises
+        ------
+        InvalidLoadsError
+            ``rest_scale`` does not fit the tissue's links.
+        """
+        if self.rest_scale is None:
+            return tissue
+        scaled = tissue.copy()
+        scaled.rest_length = tissue.rest_length * _rest_scale(self.rest_scale, tissue.n_links)
+        return scaled
 
     def anchor_forces(self, positions: np.ndarray) -> np.ndarray:
         """Forces of the anchor springs ``-k0 (r - r0)`` (eq ``fix1``), (N, 3).
@@ -432,7 +479,9 @@ class Loads:
         return (
             f"Loads(n_particles={self.n_particles}, loaded={loaded}, "
             f"anchored={int((self.anchor_stiffness > 0).sum())}, "
-            f"fixed_dofs={int((~self.free_translation).sum() + (~self.free_rotation).sum())})"
+            f"fixed_dofs={int((~self.free_translation).sum() + (~self.free_rotation).sum())}"
+            + (")" if self.rest_scale is None else f", rest_scale in [{self.rest_scale.min():.4g}, "
+               f"{self.rest_scale.max():.4g}])")
         )
 
 
@@ -444,6 +493,23 @@ def _checked(field: str, a: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
         i = int(np.flatnonzero(bad.reshape(shape[0], -1).any(axis=1))[0])
         raise InvalidLoadsError(field, "is NaN or infinite", i)
     return a
+
+
+def _rest_scale(value, n_links: int) -> np.ndarray:
+    """The per-link rest-length factor as a checked (M,) array: finite and > 0, else an error naming the link."""
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InvalidLoadsError("rest_scale", f"not convertible to float ({exc})") from None
+    if arr.ndim == 0:
+        arr = np.full(n_links, float(arr))
+    if arr.shape != (n_links,):
+        raise InvalidLoadsError("rest_scale", f"has shape {arr.shape}, expected ({n_links},): one factor per link")
+    bad = ~(np.isfinite(arr) & (arr > 0))
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise InvalidLoadsError("rest_scale", f"link {i}: must be finite and > 0, got {arr[i]!r}", i)
+    return arr
 
 
 def _vectors(field: str, value, n: int) -> np.ndarray:

@@ -125,6 +125,9 @@ def test_tissue_and_loads_arrays_round_trip_bit_for_bit(sheet):
     lb = et.Loads.from_arrays(back, arrays)
     for k in et.Loads.FIELDS:
         assert np.array_equal(getattr(lb, k), getattr(loads, k), equal_nan=True), k
+    assert lb.rest_scale is None and "loads/rest_scale" not in arrays  # optional fields: None is not stored
+    loads.rest_scale = np.linspace(0.5, 1.5, sheet.n_links)
+    assert np.array_equal(et.Loads.from_arrays(back, loads.to_arrays()).rest_scale, loads.rest_scale)
 
 
 def test_from_arrays_names_the_missing_field_and_validates(sheet):

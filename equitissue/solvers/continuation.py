@@ -151,6 +151,7 @@ class System:
     def __init__(self, tissue, loads_at: Callable[[float], Loads], planar: bool, linear_solver: str,
                  workspace: Workspace, reference: Loads, span: float) -> None:
         self.tissue, self.loads_at, self.planar = tissue.copy(), loads_at, planar
+        self.rest_length = tissue.rest_length.copy()  # ell; times Loads.rest_scale per parameter value
         self.b = 3 if planar else 6
         self.pos, self.rot = POSITION[self.b], ROTATION[self.b]
         self.p = len(self.pos)
@@ -202,14 +203,17 @@ class System:
             G[:, : self.p] += loads.anchor_stiffness[:, None] * (positions - loads.anchor_points)[:, self.pos]
         return G
 
-    def terms(self, positions: np.ndarray, orientations: np.ndarray, order: int):
-        """Link terms (:func:`link_terms`) at a state."""
+    def terms(self, positions: np.ndarray, orientations: np.ndarray, order: int, s: float):
+        """Link terms (:func:`link_terms`) at a state, the rest lengths those of ``loads_at(s)``
+        (``ell`` times its ``rest_scale``, :meth:`Loads.applied_to`)."""
+        scale = self.loads(s).rest_scale
+        self.tissue.rest_length = self.rest_length if scale is None else self.rest_length * scale
         self.tissue.positions, self.tissue.orientations = positions, orientations
         return link_terms(self.tissue, planar=self.planar, twist=self.twist, order=order)
 
-    def gradient_blocks(self, positions, orientations, s: float, terms=None) -> np.ndarray:
+    def gradient_blocks(self, positions, orientations, s: float) -> np.ndarray:
         """``grad Pi`` per particle block (N, b) at a state and parameter."""
-        terms = self.terms(positions, orientations, 1) if terms is None else terms
+        terms = self.terms(positions, orientations, 1, s)
         return self.layout.gradient(terms.g) + self._load_part(positions, self.loads(s))
 
     def residual(self, G: np.ndarray) -> float:
@@ -227,11 +231,13 @@ class System:
 
     def g_s(self, positions, orientations, s: float, G: np.ndarray) -> np.ndarray:
         """``dG/ds`` on the free unknowns (pins zeroed), ``G`` the gradient blocks at ``(x, s)``:
-        the load change, and where ``s`` moves prescribed coordinates a forward finite
-        difference of the gradient (step ``1e-6 |stop - start|``; relative error ~1e-6, which
-        only the corrector's Jacobian and the predictor see, never the converged points)."""
+        the load change, and where ``s`` moves prescribed coordinates or rest lengths
+        (``Loads.rest_scale``) a forward finite difference of the gradient (step ``1e-6 |stop -
+        start|``; relative error ~1e-6, which only the corrector's Jacobian and the predictor
+        see, never the converged points)."""
         here, ahead = self.loads(s), self.loads(s + self.h)
-        if here.has_targets and not np.array_equal(here.targets, ahead.targets, equal_nan=True):
+        moves = here.has_targets and not np.array_equal(here.targets, ahead.targets, equal_nan=True)
+        if moves or not _same_scale(here.rest_scale, ahead.rest_scale):
             Ghi = self.gradient_blocks(self.place(positions, s + self.h), orientations, s + self.h)
             return self.reduced((Ghi - G) / self.h)
         return self.reduced((self._load_part(positions, ahead) - self._load_part(positions, here)) / self.h)
@@ -251,7 +257,7 @@ class System:
         FactorizationError
             ``K`` is singular (a zero pivot).
         """
-        terms = self.terms(positions, orientations, 2)
+        terms = self.terms(positions, orientations, 2, s)
         diag = None
         loads = self.loads(s)
         if loads.has_anchors:
@@ -327,6 +333,14 @@ class System:
         theta = np.zeros_like(positions)
         theta[:, self.rot] = blocks[:, self.p :]
         return self.place(P, s), expmap(theta) @ orientations
+
+
+def _same_scale(a: np.ndarray | None, b: np.ndarray | None) -> bool:
+    """Equal rest-length factors (None is a factor of 1)."""
+    if a is None and b is None:
+        return True
+    n = len(a) if a is not None else len(b)
+    return np.array_equal(np.ones(n) if a is None else a, np.ones(n) if b is None else b)
 
 
 def _dense_negative(K, triangle: str) -> int:

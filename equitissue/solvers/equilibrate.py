@@ -50,8 +50,10 @@ def equilibrate(
     tissue : Tissue
         Not modified; the result holds a new tissue.
     loads : Loads, optional
-        External forces, torques, anchors (eq ``fix1``) and constraints.
-        Default: none (a free tissue).
+        External forces, torques, anchors (eq ``fix1``) and constraints, and a
+        rest-length factor (``Loads.rest_scale``: the links are evaluated with
+        ``rest_scale * ell``; the result's tissue keeps ``ell``, its reactions
+        are those of the scaled links). Default: none (a free tissue).
     method : {"newton", "rk4"}
         ``"newton"``: Newton's method on the exact sparse Hessian (default).
         ``"rk4"``: the paper's overdamped RK4 relaxation (reference path).
@@ -150,6 +152,7 @@ def equilibrate(
         tissue.validate()
     if loads is not None:
         loads.check(tissue)
+    given, tissue = tissue, _with_rest_scale(tissue, loads)
     planar_guess = dofs.is_planar(tissue, loads) if options.get("planar") is None else options["planar"]
     unknowns = tissue.n_particles * (3 if planar_guess else 6)
     with limited(for_unknowns(unknowns, threads)):
@@ -166,9 +169,16 @@ def equilibrate(
         if stable:
             result = _to_minimum(result, tissue, loads, args, {**options, "gauge": gauge}, escapes)
     _offset_hint(result, tissue, tol)
+    if tissue is not given:  # the factor belongs to the loads: the result keeps the tissue's own rest lengths
+        result.tissue.rest_length = given.rest_length.copy()
     if raise_on_failure and not result.converged:
         raise ConvergenceError(f"{method} did not converge: {result.message}", result)
     return result
+
+
+def _with_rest_scale(tissue, loads: Loads | None):
+    """``tissue`` with the loads' rest-length factor applied (:meth:`Loads.applied_to`), solved on throughout."""
+    return tissue if loads is None else loads.applied_to(tissue)
 
 
 def _solve(tissue, loads, method, tol, linear_solver, max_iter, callback, continuation, options) -> Equilibrium:

@@ -132,6 +132,7 @@ def check_stability(tissue: Tissue, loads: Loads | None = None, *, planar: bool 
     from .workspace import Workspace
 
     loads = Loads(tissue) if loads is None else loads
+    tissue = loads.applied_to(tissue)  # rest lengths times Loads.rest_scale, if set
     planar = dofs.is_planar(tissue, loads) if planar is None else planar
     free = dofs.free_unknowns(loads, tissue.n_particles, planar)
     pins, _ = dofs.zero_mode_pins(tissue, loads, planar, free)

@@ -33,8 +33,9 @@ def stiffness_matrix(tissue, loads: Loads | None = None, *, planar: bool | None 
     tissue : Tissue
         The state at which the Hessian is taken.
     loads : Loads, optional
-        Constraints (remove unknowns) and anchors (add ``k0`` to the
-        translational diagonal, eq ``fix1``); default none.
+        Constraints (remove unknowns), anchors (add ``k0`` to the
+        translational diagonal, eq ``fix1``) and the rest-length factor
+        (``Loads.rest_scale``); default none.
     planar : bool, optional
         Solve for ``(x, y, theta_z)`` only; default None detects a planar
         scene.
@@ -56,6 +57,7 @@ def stiffness_matrix(tissue, loads: Loads | None = None, *, planar: bool | None 
         Only with ``return_layout=True``.
     """
     loads = Loads(tissue) if loads is None else loads
+    tissue = loads.applied_to(tissue)  # rest lengths times Loads.rest_scale, if set
     use_planar = dofs.is_planar(tissue, loads) if planar is None else planar
     free = dofs.free_unknowns(loads, tissue.n_particles, use_planar)
     layout = DofLayout(tissue.n_particles, tissue.links, use_planar, free, triangle)
