@@ -29,6 +29,7 @@ import fig5_relaxation  # noqa: E402
 import fig6_creep  # noqa: E402
 import fig7_convergent_extension  # noqa: E402
 import fig8_autocorrelation  # noqa: E402
+import fold  # noqa: E402
 import wrinkling  # noqa: E402
 
 
@@ -241,3 +242,17 @@ def test_wrinkling_quick(results):
     assert lattice["first_edge_weight_mean"] < 0.1 and lattice["bulk_participation_mean"] > 0.05
     assert lattice["wavelength_fft_mean"] == pytest.approx(np.sqrt(3.0), rel=0.05)
     assert lattice["s_bulk_mean"] == pytest.approx(lattice["s_first_mean"])
+
+
+def test_fold_quick(results):
+    res = fold.run(quick=True, workers=1, quiet=True)
+    check_outputs(res, results, "fold", ("runs.jsonl", "runs.csv", "summary.csv", "path_bilayer_seed0.npz",
+                                         "fold.pvd"))
+    rows = {r["kind"]: r for r in res["rows"]}
+    bilayer, single = rows["bilayer"], rows["single_shrink"]
+    # shrinking the apical links of a stripe bends the bilayer towards its apical side, stably;
+    # measured on the 2 x 100 bilayer: 8.3 degrees at s = 0.2
+    assert bilayer["angle_end_mean"] > 5.0 and bilayer["stable_fraction_mean"] == 1.0
+    assert single["angle_end_mean"] == pytest.approx(0.0, abs=1e-6)  # a single layer stays planar by symmetry
+    vtus = list((results / "quick" / "fold").glob("fold_*.vtu"))
+    assert len(vtus) == bilayer["points_mean"]  # one ParaView frame per point of the path
