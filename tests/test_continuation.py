@@ -204,3 +204,20 @@ def test_points_whose_corrector_fails_are_never_recorded():
                            progress=False)
     assert max_residual(path, loads_at) < 1e-9
     assert (path.iterations <= 1).all() and len(path) == 60  # tiny steps, each corrected in one iteration
+
+
+def test_skipped_factorisations_find_the_same_critical_points():
+    """inertia_every > 1: points between counted ones keep the previous factorisation; a change of the
+    inertia seen at a counted point is traced back to the skipped points and located as with 1."""
+    t = et.triangular_sheet(12, 5, k1=0.01, k2=0.01)
+    loads_at = lambda s: et.scenes.stretch(t, -s)  # noqa: E731
+    every = et.continuation(t, loads_at, 0.0, 0.012, step=0.0001, planar=False, progress=False, inertia_every=1)
+    skip = et.continuation(t, loads_at, 0.0, 0.012, step=0.0001, planar=False, progress=False, inertia_every=6)
+    assert (every.factorizations[1:] >= 1).all() and (skip.factorizations == 0).sum() >= len(skip) // 3
+    assert len(skip.bifurcations) == len(every.bifurcations) >= 2
+    np.testing.assert_allclose(skip.parameter[skip.bifurcations], every.parameter[every.bifurcations], rtol=1e-4)
+    for path in (every, skip):  # the inertia per point is the one an eigenvalue scan gives (located points,
+        for i in set(range(0, len(path), 3)) - set(path.bifurcations):  # eigenvalue ~1e-10 there, left out)
+            lam = np.linalg.eigvalsh(et.stiffness_matrix(path.states[i], loads_at(path.parameter[i]),
+                                                         planar=False)[0].toarray())
+            assert path.negative_modes[i] == int((lam < -1e-9).sum()), (i, path.parameter[i])

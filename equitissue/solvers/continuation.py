@@ -31,8 +31,13 @@ track of stability on the way (Keller's pseudo-arclength method):
   did not reach ``tol`` is never recorded (the step is halved and retried).
 * **Stability** at every point: the inertia of the factorisation of ``K``
   there (Sylvester's law: the negative pivots of LDL' are its negative
-  eigenvalues; a successful Cholesky proves none). A change of the count
-  between two points is a critical point (``det K`` changes sign); it is
+  eigenvalues; a successful Cholesky proves none). To save factorisations,
+  a point whose corrector converged in at most ``REUSE_ITERATIONS`` chord
+  steps keeps the previous factorisation for its tangent (up to
+  ``inertia_every - 1`` points in a row); its inertia is taken from the next
+  counted point when that equals the last counted one's, else the skipped
+  points are factorised in order to find where it changed. A change of the
+  count between two points is a critical point (``det K`` changes sign); it is
   located by bisection in arclength on the inertia (accelerated by a
   safeguarded secant on the eigenvalue nearest zero) and classified as a
   limit point when ``t_s`` changes sign there, a bifurcation otherwise.
@@ -71,6 +76,10 @@ __all__ = ["continuation"]
 DENSE_INERTIA_LIMIT = 3000
 #: A chord step (previous point's factorisation) is kept up while it cuts the residual at least this much.
 CHORD_CONTRACTION = 0.5
+#: Default of ``continuation(..., inertia_every=)``: factorise at least every this many points.
+INERTIA_EVERY = 3
+#: A point keeps the previous factorisation only if its corrector converged in at most this many chord steps.
+REUSE_ITERATIONS = 2
 
 
 @dataclass
@@ -84,6 +93,7 @@ class Options:
     locate_tol: float
     max_points: int
     stable_only: bool
+    inertia_every: int = 1
 
 
 @dataclass
@@ -111,8 +121,16 @@ class PointData:
     seconds : float
         Wall time it took (failed attempts and, for a located point, the bisection included).
     chord : tuple or None
-        ``(solve, b, token)``: the factorisation at this point, ``b = K^-1 G_s``, valid
-        while ``System.factorizations == token`` (the next corrector's chord steps).
+        ``(solve, b, token)``: the kept factorisation (at this point, or at an earlier one when
+        the inertia was not counted here), ``b = K^-1 G_s`` with it, valid while
+        ``System.factorizations == token`` (the next corrector's chord steps).
+    counted : bool
+        True if ``K`` was factorised at this point (its inertia counted); False: the inertia of
+        the last counted point, confirmed or corrected when the next one is counted.
+    step_length : float
+        The arclength of the step that reached this point from the previous one.
+    gradient : ndarray (N, b) or None
+        The gradient blocks at the point (the corrector's last evaluation).
     """
 
     positions: np.ndarray
@@ -125,6 +143,9 @@ class PointData:
     factorizations: int = 0
     seconds: float = 0.0
     chord: tuple | None = None
+    counted: bool = True
+    step_length: float = 0.0
+    gradient: np.ndarray | None = None
 
 
 class System:
@@ -335,6 +356,11 @@ class System:
         return self.place(P, s), expmap(theta) @ orientations
 
 
+def _same_inertia(a: PointData, b: PointData) -> bool:
+    """Equal negative-mode counts (an unknown count, None, is never a change)."""
+    return a.negative_modes is None or b.negative_modes is None or a.negative_modes == b.negative_modes
+
+
 def _same_scale(a: np.ndarray | None, b: np.ndarray | None) -> bool:
     """Equal rest-length factors (None is a factor of 1)."""
     if a is None and b is None:
@@ -400,7 +426,7 @@ class Corrector:
             if not np.isfinite(res) or (it > 1 and res > 1e3 * last):
                 return None
             if res <= self.options.tol and abs(N) <= 1e-9 * max(abs(border.sigma), 1e-300):
-                return PointData(P, R, s, np.zeros(0), None, res, it, sys.factorizations - spent)
+                return PointData(P, R, s, np.zeros(0), None, res, it, sys.factorizations - spent, gradient=G)
             if it == self.options.max_corrector:
                 return None
             if chord is not None and (chords == 0 or res <= CHORD_CONTRACTION * last):
@@ -476,30 +502,68 @@ class Tracer:
         self.corrector = Corrector(system, options, weight)
 
     # --------------------------------------------------------------- tangent
-    def finish(self, point: PointData, previous: np.ndarray) -> PointData:
-        """Factorise at a converged point: its inertia and its tangent, oriented along ``previous``."""
+    def finish(self, point: PointData, previous: np.ndarray, reuse: PointData | None = None) -> PointData:
+        """Tangent at a converged point, oriented along ``previous``, and its inertia.
+
+        Factorises ``K`` there (the inertia counted), or with ``reuse`` (the previous point,
+        whose kept factorisation is still valid) solves for the tangent with that factorisation
+        and leaves the inertia to be counted later (``counted = False``, provisionally
+        ``reuse``'s): the tangent is then that of a nearby matrix, which only the predictor and
+        the arclength row see, never the converged points.
+        """
         sys = self.system
         spent = sys.factorizations
-        solve, negative, G = sys.factorise(point.positions, point.orientations, point.s)
+        if reuse is not None:
+            solve, negative, token = reuse.chord[0], reuse.negative_modes, reuse.chord[2]
+            G = point.gradient if point.gradient is not None else \
+                sys.gradient_blocks(point.positions, point.orientations, point.s)
+        else:
+            solve, negative, G = sys.factorise(point.positions, point.orientations, point.s)
+            token = sys.factorizations
         b = np.asarray(solve(sys.g_s(point.positions, point.orientations, point.s, G))).ravel()
         t = np.concatenate([-b, [1.0]]) / np.sqrt(self.w * b @ b + 1.0)
         if self.inner(t, previous) < 0:
             t = -t
-        point.tangent, point.negative_modes = t, negative
+        point.tangent, point.negative_modes, point.counted = t, negative, reuse is None
+        point.factorizations += sys.factorizations - spent
+        point.chord = (solve, b, token)
+        point.gradient = None
+        return point
+
+    def count(self, point: PointData) -> None:
+        """Factorise ``K`` at a recorded point whose inertia was not counted: its inertia (the tangent kept)."""
+        sys = self.system
+        spent = sys.factorizations
+        solve, negative, G = sys.factorise(point.positions, point.orientations, point.s)
+        b = np.asarray(solve(sys.g_s(point.positions, point.orientations, point.s, G))).ravel()
+        point.negative_modes, point.counted = negative, True
         point.factorizations += sys.factorizations - spent
         point.chord = (solve, b, sys.factorizations)
-        return point
+
+    def reusable(self, point: PointData, new: PointData) -> bool:
+        """May ``new`` (corrected from ``point``) skip its factorisation? Only while the kept
+        factorisation is valid, the corrector needed at most ``REUSE_ITERATIONS`` chord steps, and fewer than
+        ``inertia_every`` points since the last counted one."""
+        sys = self.system
+        if self.options.inertia_every <= 1 or point.chord is None or point.chord[2] != sys.factorizations:
+            return False
+        if new.iterations > REUSE_ITERATIONS or new.factorizations:
+            return False
+        return self.uncounted + 1 < self.options.inertia_every
 
     def inner(self, a: np.ndarray, b: np.ndarray) -> float:
         """The path metric ``w a_x . b_x + a_s b_s``."""
         return float(self.w * a[:-1] @ b[:-1] + a[-1] * b[-1])
 
     # -------------------------------------------------------------- one step
-    def step(self, point: PointData, sigma: float) -> PointData | None:
-        """A predictor-corrector step of arclength ``sigma`` from ``point`` (None: not converged)."""
+    def step(self, point: PointData, sigma: float, count: bool = True) -> PointData | None:
+        """A predictor-corrector step of arclength ``sigma`` from ``point`` (None: not converged);
+        ``count=False`` lets the new point skip its factorisation when :meth:`reusable`."""
         t = point.tangent
         border = Border(self.w * t[:-1], float(t[-1]), sigma)
         new = self.corrector.solve(point, sigma * t[:-1], sigma * float(t[-1]), border)
+        if new is not None and not count and self.reusable(point, new):
+            return self.finish(new, t, reuse=point)
         return self.finished(new, t)
 
     def land(self, point: PointData) -> PointData | None:
@@ -565,6 +629,7 @@ class Tracer:
         ``critical`` lists ``(index, kind)`` of the located critical points in ``points``.
         """
         points, critical = [first], []
+        self.uncounted = 0
         message = f"max_points={self.options.max_points} reached"
         clock = time.perf_counter()
         with progress_bar(self.options.max_points, "continuation", quiet=progress is False) as bar:
@@ -572,7 +637,7 @@ class Tracer:
             while len(points) < self.options.max_points:
                 point = points[-1]
                 landing = self.overshoots(point, sigma)
-                new = self.land(point) if landing else self.step(point, sigma)
+                new = self.land(point) if landing else self.step(point, sigma, count=False)
                 if new is None:
                     sigma *= 0.5
                     if sigma < self.options.min_step:
@@ -589,7 +654,8 @@ class Tracer:
                     message = "reached stop"
                     break
                 if self.options.stable_only and new.negative_modes:
-                    message = f"lost stability at s = {new.s:.6g} (stable_only)"
+                    self.truncate(points, critical)
+                    message = f"lost stability at s = {points[-1].s:.6g} (stable_only)"
                     break
                 if self.direction * (self.start - new.s) > abs(self.stop - self.start):
                     message = f"turned back beyond start by more than |stop - start| (s = {new.s:.6g})"
@@ -598,21 +664,55 @@ class Tracer:
         return points, critical, message
 
     def record(self, points: list, critical: list, new: PointData, sigma: float) -> None:
-        """Append ``new``; first insert the located critical point if the inertia changed."""
-        point = points[-1]
-        changed = (new.negative_modes is not None and point.negative_modes is not None
-                   and new.negative_modes != point.negative_modes)
-        if changed:
-            spent, t0 = self.system.factorizations, time.perf_counter()
-            found = self.locate(point, sigma)
-            if found is not None:
-                found.factorizations = self.system.factorizations - spent
-                found.seconds = time.perf_counter() - t0
-            kind = self.kind(point, new)
-            if found is not None:
-                points.append(found)
-            critical.append((len(points) - (0 if found is None else 1), kind))
+        """Append ``new`` (reached by a step of arclength ``sigma``). When its inertia is counted
+        and differs from the last counted point's, the points in between that were not counted
+        are counted in order, and every change between two neighbours is located (bisection) and
+        its critical point inserted there."""
+        new.step_length = sigma
         points.append(new)
+        if not new.counted:
+            self.uncounted += 1
+            return
+        self.uncounted = 0
+        last = len(points) - 2
+        while last > 0 and not points[last].counted:
+            last -= 1
+        if _same_inertia(points[last], new):
+            for p in points[last + 1 : -1]:
+                p.negative_modes = new.negative_modes  # confirmed: no change in between (assumed)
+            return
+        j = last + 1
+        while j < len(points):
+            if not points[j].counted:
+                self.count(points[j])
+            if not _same_inertia(points[j - 1], points[j]):
+                j = self.insert_located(points, critical, j)
+            j += 1
+
+    def insert_located(self, points: list, critical: list, j: int) -> int:
+        """Locate the change of inertia between ``points[j - 1]`` and ``points[j]``, insert the
+        located point before ``points[j]`` and list it in ``critical``; the index of ``points[j]`` after."""
+        before, after = points[j - 1], points[j]
+        spent, t0 = self.system.factorizations, time.perf_counter()
+        found = self.locate(before, after.step_length)
+        kind = self.kind(before, after)
+        if found is None:
+            critical.append((j, kind))
+            return j
+        found.factorizations = self.system.factorizations - spent
+        found.seconds = time.perf_counter() - t0
+        found.step_length = after.step_length
+        points.insert(j, found)
+        critical.append((j, kind))
+        return j + 1
+
+    def truncate(self, points: list, critical: list) -> None:
+        """``stable_only``: drop the points after the first unstable one (after the first two
+        when it is a located critical point: it and the point past it, as they were reached)."""
+        first = next((i for i, p in enumerate(points) if p.negative_modes), len(points) - 1)
+        keep = first + 2 if any(i == first for i, _ in critical) else first + 1
+        del points[keep:]
+        critical[:] = [(i, kind) for i, kind in critical if i < keep]
 
     def adapt(self, sigma: float, iterations: int) -> float:
         """The next step: longer after easy corrections, shorter after hard ones."""
@@ -626,7 +726,7 @@ def continuation(tissue, loads_at: Callable[[float], Loads], start: float, stop:
                  workspace: Workspace | None = None, progress: bool | None = None,
                  measure: Callable | None = None, tol: float = 1e-10, planar: bool | None = False,
                  linear_solver: str = "auto", max_corrector: int = 12, locate_tol: float = 1e-4,
-                 threads: int | str | None = "auto"):
+                 threads: int | str | None = "auto", inertia_every: int = INERTIA_EVERY):
     """Follow the equilibria of ``tissue`` under ``loads_at(s)`` from ``s = start`` towards ``stop``.
 
     Pseudo-arclength continuation of ``grad Pi(x; s) = 0`` (``Pi`` of
@@ -678,6 +778,12 @@ def continuation(tissue, loads_at: Callable[[float], Loads], start: float, stop:
     threads : int, "auto" or None
         BLAS/OpenMP threads, as in :func:`equitissue.equilibrate` (``"auto"``:
         one below ``threads.SINGLE_THREAD_BELOW`` unknowns).
+    inertia_every : int, default ``INERTIA_EVERY``
+        Factorise (count the inertia) at least every this many points. In between, a point
+        whose corrector converged in one chord step keeps the previous factorisation for its
+        tangent; its inertia is that of the next counted point when it equals the last counted
+        one's, else the skipped points are counted in order and each change is located as
+        usual. 1: factorise at every point.
 
     Returns
     -------
@@ -699,6 +805,8 @@ def continuation(tissue, loads_at: Callable[[float], Loads], start: float, stop:
         A free body carries a net load.
     """
     start, stop, sigma_step = _check_arguments(tissue, loads_at, start, stop, step, max_points, tol, measure)
+    if isinstance(inertia_every, bool) or not isinstance(inertia_every, int | np.integer) or inertia_every < 1:
+        raise ValueError(f"inertia_every must be an integer >= 1, not {inertia_every!r}")
     tissue.validate()
     first_loads, last_loads = loads_at(start), loads_at(stop)
     for name, value in (("loads_at(start)", first_loads), ("loads_at(stop)", last_loads)):
@@ -711,18 +819,18 @@ def continuation(tissue, loads_at: Callable[[float], Loads], start: float, stop:
         system = System(tissue, loads_at, bool(planar), linear_solver, workspace or Workspace(), last_loads,
                         abs(stop - start))
         _check_soft_rotations(system, first_loads, start)
-        return _trace(tissue, system, start, stop, sigma_step, tol, linear_solver, locate_tol, max_corrector,
-                      max_points, stable_only, progress, measure, first_loads, last_loads)
+        options = Options(tol, max_corrector, 0.0, 0.0, locate_tol, int(max_points), bool(stable_only),
+                          int(inertia_every))
+        return _trace(tissue, system, start, stop, sigma_step, linear_solver, options, progress, measure,
+                      first_loads, last_loads)
 
 
-def _trace(tissue, system: System, start: float, stop: float, sigma_step: float, tol: float, linear_solver: str,
-           locate_tol: float, max_corrector: int, max_points: int, stable_only: bool, progress, measure,
-           first_loads: Loads, last_loads: Loads):
+def _trace(tissue, system: System, start: float, stop: float, sigma_step: float, linear_solver: str,
+           options: Options, progress, measure, first_loads: Loads, last_loads: Loads):
     """The first point, the metric and the trace of :func:`continuation`; the :class:`~.path.Path`."""
     from .path import Path, default_measure
 
-    options = Options(tol, max_corrector, 0.0, 0.0, locate_tol, int(max_points), bool(stable_only))
-    first = _first_point(tissue, system, start, tol, linear_solver)
+    first = _first_point(tissue, system, start, options.tol, linear_solver)
     weight = _weight(first)
     sigma = abs(sigma_step) * np.sqrt(weight * first.tangent[:-1] @ first.tangent[:-1] / first.tangent[-1] ** 2 + 1.0)
     options.min_step, options.max_step = sigma / 1000.0, 4.0 * sigma
