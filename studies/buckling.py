@@ -24,7 +24,8 @@ shape: the number of half-waves of the null mode's mean z-profile along x (bins 
 over the free span; extrema above 10% of the largest).
 
 Run: ``python studies/buckling.py [--quick] [--workers N] [--out DIR]``; the cost benchmark
-(``studies/BENCHMARKS.md``): ``python studies/buckling.py --bench [--runs 3]``.
+(``studies/BENCHMARKS.md``): ``python studies/buckling.py --bench [--runs 3]``; where a smooth
+point's time goes: ``python studies/buckling.py --profile 1`` (or ``3``: ``inertia_every``).
 Writes ``results/buckling/`` (``--quick``: ``results/quick/buckling/``): ``runs.jsonl``,
 ``runs.csv``, ``summary.csv`` (by N, k1, k2, ends), ``buckling.png`` and ``path_<case>.npz`` (the
 first seed's paths); prints a table.
@@ -229,53 +230,80 @@ def ldl_time(K, repeat: int = 5) -> float:
     return bench_newton.best_of(lambda: factor.cholesky_inplace(lower), repeat)
 
 
-def bench_one(n: int, path_points: int) -> dict:
-    """One benchmark run on an N-particle sheet (k1 = k2 = 0.01, clamped compression, 6N)."""
+def bench_one(n: int, path_points: int, inertia_every: int) -> dict:
+    """One benchmark run on an N-particle sheet (k1 = k2 = 0.01, clamped compression, 6N).
+
+    Smooth part: the flat branch to 0.8 ``s_c`` in 40 initial steps; per point the mean and the
+    median wall time (refactorisation-equivalents) and the mean factorisations (with
+    ``inertia_every > 1`` points alternate between cheap ones and counted ones: the mean is the cost).
+    """
     sheet = et.random_sheet(n, seed=0, k1=0.01, k2=0.01)
     loads_at = lambda s: et.scenes.stretch(sheet, -s, FRACTION)  # noqa: E731
     K, _ = et.stiffness_matrix(sheet, loads_at(0.0), planar=False)
     refactor, ldl = bench_newton.refactor_time(K), ldl_time(K)
-    probe = et.continuation(sheet, loads_at, 0.0, 0.05, step=0.001, stable_only=True, progress=False)
+    opts = dict(progress=False, inertia_every=inertia_every)
+    probe = et.continuation(sheet, loads_at, 0.0, 0.05, step=0.001, stable_only=True, **opts)
     s_c = float(probe.parameter[probe.bifurcations[0]])
-    smooth = et.continuation(sheet, loads_at, 0.0, 0.8 * s_c, step=0.8 * s_c / 40, max_points=41,
-                             progress=False)
+    smooth = et.continuation(sheet, loads_at, 0.0, 0.8 * s_c, step=0.8 * s_c / 40, max_points=41, **opts)
     t0 = time.perf_counter()
-    located = et.continuation(sheet, loads_at, 0.0, 1.5 * s_c, step=s_c / 10, stable_only=True, progress=False)
+    located = et.continuation(sheet, loads_at, 0.0, 1.5 * s_c, step=s_c / 10, stable_only=True, **opts)
     located_wall = time.perf_counter() - t0
     i = int(located.bifurcations[0])
-    out = dict(n=n, unknowns=K.shape[0], refactor_ms=1e3 * refactor, ldl_over_refactor=ldl / refactor, s_c=s_c,
-               smooth_points=len(smooth) - 1,
-               smooth_point_refactors=float(np.median(smooth.seconds[1:])) / refactor,
-               smooth_point_factorizations=float(np.median(smooth.factorizations[1:])),
+    out = dict(n=n, unknowns=K.shape[0], inertia_every=inertia_every, refactor_ms=1e3 * refactor,
+               ldl_over_refactor=ldl / refactor, s_c=s_c, smooth_points=len(smooth) - 1,
+               smooth_point_refactors=float(np.mean(smooth.seconds[1:])) / refactor,
+               smooth_point_refactors_median=float(np.median(smooth.seconds[1:])) / refactor,
+               smooth_point_factorizations=float(np.mean(smooth.factorizations[1:])),
                locate_refactors=float(located.seconds[i]) / refactor,
                locate_factorizations=int(located.factorizations[i]), located_path_wall=located_wall)
     if path_points:
         t0 = time.perf_counter()
         long = et.continuation(sheet, loads_at, 0.0, 10.0 * s_c, step=10.0 * s_c / (4 * path_points),
-                               max_points=path_points, progress=False)  # steps grow at most 4x: max_points ends it
+                               max_points=path_points, **opts)  # steps grow at most 4x: max_points ends it
         critical = np.concatenate([long.bifurcations, long.limit_points]).astype(int)
         out.update(long_points=len(long), long_wall=time.perf_counter() - t0, long_critical=len(critical),
                    long_wall_on_critical=float(long.seconds[critical].sum()), long_reached=float(long.parameter[-1]),
-                   long_message=long.message)
+                   long_factorizations=int(long.factorizations.sum()), long_message=long.message)
     return out
 
 
-def bench(runs: int = 3) -> list[dict]:
+def bench(runs: int = 3, inertia_every: tuple[int, ...] = (1, 3)) -> list[dict]:
     """Cost per continuation point and per located bifurcation in refactorisation-equivalents
     (one CHOLMOD supernodal numeric refactorisation of the start's 6N matrix,
-    ``bench_newton.refactor_time``), ``runs`` runs: min, median, max; and a 400-point path at N = 1100."""
+    ``bench_newton.refactor_time``), ``runs`` runs: min, median, max; and a 400-point path at N = 1100;
+    for each ``inertia_every`` (1: a factorisation at every point), the settings interleaved run by
+    run so that they see the same machine load."""
     rows = []
     for n, points in ((400, 0), (1100, 400)):
-        samples = [bench_one(n, points) for _ in range(runs)]
-        row = {"n": n, "runs": runs}
-        for key, value in samples[0].items():
-            if isinstance(value, float) and key not in ("n",):
-                vals = sorted(s[key] for s in samples)
-                row[key] = (vals[0], float(np.median(vals)), vals[-1])
-            else:
-                row[key] = value
-        rows.append(row)
+        paired = [[bench_one(n, points, every) for every in inertia_every] for _ in range(runs)]  # interleaved
+        for k in range(len(inertia_every)):
+            samples = [run[k] for run in paired]
+            row = {"n": n, "runs": runs}
+            for key, value in samples[0].items():
+                if isinstance(value, float) and key not in ("n",):
+                    vals = sorted(s[key] for s in samples)
+                    row[key] = (vals[0], float(np.median(vals)), vals[-1])
+                else:
+                    row[key] = value
+            rows.append(row)
     return rows
+
+
+def profile(n: int = 1100, inertia_every: int = 1, top: int = 12) -> None:
+    """Where a smooth point's time goes: cProfile of the smooth part of :func:`bench_one`, by function."""
+    import cProfile
+    import pstats
+
+    sheet = et.random_sheet(n, seed=0, k1=0.01, k2=0.01)
+    loads_at = lambda s: et.scenes.stretch(sheet, -s, FRACTION)  # noqa: E731
+    probe = et.continuation(sheet, loads_at, 0.0, 0.05, step=0.001, stable_only=True, progress=False)
+    s_c = float(probe.parameter[probe.bifurcations[0]])
+    prof = cProfile.Profile()
+    prof.enable()
+    et.continuation(sheet, loads_at, 0.0, 0.8 * s_c, step=0.8 * s_c / 40, max_points=41, progress=False,
+                    inertia_every=inertia_every)
+    prof.disable()
+    pstats.Stats(prof).sort_stats("tottime").print_stats(top)
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -283,7 +311,12 @@ def main(argv: list[str] | None = None) -> dict:
     parser = common.parser(__doc__)
     parser.add_argument("--bench", action="store_true", help="the cost benchmark instead of the study")
     parser.add_argument("--runs", type=int, default=3, help="benchmark runs (min, median, max)")
+    parser.add_argument("--profile", type=int, default=0, metavar="EVERY",
+                        help="profile the smooth part at N = 1100 with inertia_every=EVERY instead of the study")
     args = parser.parse_args(argv)
+    if args.profile:
+        profile(inertia_every=args.profile)
+        return {}
     if args.bench:
         print("load average before:", os.getloadavg())
         rows = bench(args.runs)

@@ -533,11 +533,12 @@ class Tracer:
     def count(self, point: PointData) -> None:
         """Factorise ``K`` at a recorded point whose inertia was not counted: its inertia (the tangent kept)."""
         sys = self.system
-        spent = sys.factorizations
+        spent, t0 = sys.factorizations, time.perf_counter()
         solve, negative, G = sys.factorise(point.positions, point.orientations, point.s)
         b = np.asarray(solve(sys.g_s(point.positions, point.orientations, point.s, G))).ravel()
         point.negative_modes, point.counted = negative, True
         point.factorizations += sys.factorizations - spent
+        point.seconds += time.perf_counter() - t0
         point.chord = (solve, b, sys.factorizations)
 
     def reusable(self, point: PointData, new: PointData) -> bool:
@@ -650,12 +651,12 @@ class Tracer:
                 clock = time.perf_counter()
                 bar.update(1)
                 bar.set_postfix_str(f"s={new.s:.4g}")
+                if self.options.stable_only and any(p.negative_modes for p in points):
+                    s_lost = self.truncate(points, critical)
+                    message = f"lost stability at s = {s_lost:.6g} (stable_only)"
+                    break
                 if landing:
                     message = "reached stop"
-                    break
-                if self.options.stable_only and new.negative_modes:
-                    self.truncate(points, critical)
-                    message = f"lost stability at s = {points[-1].s:.6g} (stable_only)"
                     break
                 if self.direction * (self.start - new.s) > abs(self.stop - self.start):
                     message = f"turned back beyond start by more than |stop - start| (s = {new.s:.6g})"
@@ -687,6 +688,8 @@ class Tracer:
                 self.count(points[j])
             if not _same_inertia(points[j - 1], points[j]):
                 j = self.insert_located(points, critical, j)
+                if self.options.stable_only:  # the first loss of stability is all that is wanted
+                    return
             j += 1
 
     def insert_located(self, points: list, critical: list, j: int) -> int:
@@ -706,13 +709,15 @@ class Tracer:
         critical.append((j, kind))
         return j + 1
 
-    def truncate(self, points: list, critical: list) -> None:
+    def truncate(self, points: list, critical: list) -> float:
         """``stable_only``: drop the points after the first unstable one (after the first two
-        when it is a located critical point: it and the point past it, as they were reached)."""
+        when it is a located critical point: it and the point past it, as they were reached);
+        the parameter of the last point kept."""
         first = next((i for i, p in enumerate(points) if p.negative_modes), len(points) - 1)
         keep = first + 2 if any(i == first for i, _ in critical) else first + 1
         del points[keep:]
         critical[:] = [(i, kind) for i, kind in critical if i < keep]
+        return points[-1].s
 
     def adapt(self, sigma: float, iterations: int) -> float:
         """The next step: longer after easy corrections, shorter after hard ones."""
