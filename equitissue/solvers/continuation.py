@@ -697,6 +697,8 @@ class Tracer:
         located point before ``points[j]`` and list it in ``critical``; the index of ``points[j]`` after."""
         before, after = points[j - 1], points[j]
         spent, t0 = self.system.factorizations, time.perf_counter()
+        if after.chord is not None and after.chord[2] == self.system.factorizations:
+            before = replace(before, chord=after.chord)  # the first trial's chord steps: the kept factorisation
         found = self.locate(before, after.step_length)
         kind = self.kind(before, after)
         if found is None:
