@@ -29,7 +29,9 @@ import fig5_relaxation  # noqa: E402
 import fig6_creep  # noqa: E402
 import fig7_convergent_extension  # noqa: E402
 import fig8_autocorrelation  # noqa: E402
+import fold  # noqa: E402
 import growth  # noqa: E402
+import wrinkling  # noqa: E402
 
 
 @pytest.fixture
@@ -241,3 +243,34 @@ def test_growth_quick(results):
     # growth stores elastic energy; the link events relax much of it (measured 0.285 against 0.748 F0 d0
     # at 40 s, with 34 and 31 patch cells; the no-division control of the full run: studies/RESULTS.md)
     assert elastic["energy_mean"] > 1.5 * plastic["energy_mean"]
+
+
+def test_wrinkling_quick(results):
+    res = wrinkling.run(quick=True, workers=1, quiet=True)
+    check_outputs(res, results, "wrinkling", ("runs.jsonl", "runs.csv", "summary.csv", "modes.csv"))
+    rows = {r["sheet"]: r for r in res["rows"]}
+    # random sheet, seed 0, k1 = 1e-3: the planar state first loses stability to a mode of a few particles
+    # at a free edge (measured: s = 0.0234, participation 0.009, 69% of the mode within 1.5 cells of an edge)
+    random = rows["random"]
+    assert 0.0 < random["s_first_mean"] < 0.04 and random["first_is_edge_mean"] == 1.0
+    assert random["first_participation_mean"] < 0.05
+    # the disorder-free lattice (k1 = 1e-5): a bulk zigzag in the middle of the strip, rows alternating
+    # in z, i.e. a wavelength of two row spacings, sqrt(3) cell sizes (measured 1.733 by the structure factor)
+    lattice = rows["lattice"]
+    assert lattice["first_edge_weight_mean"] < 0.1 and lattice["bulk_participation_mean"] > 0.05
+    assert lattice["wavelength_fft_mean"] == pytest.approx(np.sqrt(3.0), rel=0.05)
+    assert lattice["s_bulk_mean"] == pytest.approx(lattice["s_first_mean"])
+
+
+def test_fold_quick(results):
+    res = fold.run(quick=True, workers=1, quiet=True)
+    check_outputs(res, results, "fold", ("runs.jsonl", "runs.csv", "summary.csv", "path_bilayer_seed0.npz",
+                                         "fold.pvd"))
+    rows = {r["kind"]: r for r in res["rows"]}
+    bilayer, single = rows["bilayer"], rows["single_shrink"]
+    # shrinking the apical links of a stripe bends the bilayer towards its apical side, stably;
+    # measured on the 2 x 100 bilayer: 8.3 degrees at s = 0.2
+    assert bilayer["angle_end_mean"] > 5.0 and bilayer["stable_fraction_mean"] == 1.0
+    assert single["angle_end_mean"] == pytest.approx(0.0, abs=1e-6)  # a single layer stays planar by symmetry
+    vtus = list((results / "quick" / "fold").glob("fold_*.vtu"))
+    assert len(vtus) == bilayer["points_mean"]  # one ParaView frame per point of the path
