@@ -40,6 +40,11 @@ class InvalidTissueError(EquitissueError, ValueError):
         super().__init__(f"{where}: {message}")
         self.field = field
         self.index = index
+        self._message = message
+
+    def __reduce__(self):
+        """Rebuild from the constructor's arguments (so the error crosses process pools)."""
+        return type(self), (self.field, self._message, self.index)
 
 
 class InvalidLoadsError(EquitissueError, ValueError):
@@ -60,6 +65,11 @@ class InvalidLoadsError(EquitissueError, ValueError):
         super().__init__(f"{where}: {message}")
         self.field = field
         self.index = index
+        self._message = message
+
+    def __reduce__(self):
+        """Rebuild from the constructor's arguments (so the error crosses process pools)."""
+        return type(self), (self.field, self._message, self.index)
 
 
 class NoEquilibriumError(EquitissueError):

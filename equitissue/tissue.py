@@ -187,9 +187,11 @@ class Tissue:
         ``k2`` are torques (units ``k3 d0^2 = F0 d0``), ``k3`` is a force per
         length.
     f_star : float or array_like (L,), optional
-        Bell force scale ``F*`` of eq ``link_removal``, > 0, in ``F0``. Default
-        ``F0/3`` with ``F0 = k3 d0`` and ``d0`` the mean rest length (paper's
-        section "Intercellular forces").
+        Bell force scale ``F*`` of eq ``link_removal``, > 0, an absolute force
+        in model units (``k3`` times length), compared with the link's force
+        as it is. Default ``F0/3`` with ``F0 = k3 d0`` and ``d0`` the mean rest
+        length, i.e. ``et.force_unit(tissue) / 3`` (paper's section
+        "Intercellular forces").
     cell_type : int or array_like (N,) of int, optional
         A non-negative label per particle (default 0). It has no mechanical
         meaning; events select cells by it and it follows every edit.

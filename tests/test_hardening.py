@@ -253,3 +253,14 @@ def test_checkpoint_with_a_malformed_time_is_refused(checkpoint):
     edited(checkpoint, meta={"time": "soon"})
     with pytest.raises(CheckpointError, match="malformed field"):
         Plasticity.resume(checkpoint, progress=False)
+
+
+def test_input_errors_survive_pickling():
+    """Errors raised in a worker process reach the parent intact (a process pool pickles them)."""
+    import pickle
+
+    from equitissue.errors import InvalidLoadsError, InvalidTissueError
+
+    for cls in (InvalidLoadsError, InvalidTissueError):
+        err = pickle.loads(pickle.dumps(cls("forces", "must be finite", 7)))
+        assert type(err) is cls and str(err) == "forces[7]: must be finite" and err.index == 7
