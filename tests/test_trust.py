@@ -84,19 +84,7 @@ def sheared():
     return s, et.scenes.shear(s, force=8.0 * et.force_unit(s))
 
 
-def _load_path(s, force: float, increments: int):
-    """The equilibrium reached by loading in small increments, each solved from the last."""
-    current = s
-    for f in np.linspace(0, force, increments + 1)[1:]:
-        loads = et.scenes.shear(s, force=f)
-        loads = et.Loads(current, forces=loads.forces, free_translation=loads.free_translation,
-                         free_rotation=loads.free_rotation)
-        current = et.equilibrate(current, loads, continuation=False, corotational=False,
-                                 globalization="line-search", raise_on_failure=True).tissue
-    return current
-
-
-def test_trust_region_newton_reaches_the_load_path_equilibrium_in_fewer_iterations(sheared):
+def test_trust_region_newton_reaches_the_line_search_equilibrium_in_fewer_iterations(sheared):
     s, loads = sheared
     tr = et.equilibrate(s, loads, continuation=False)
     ls = et.equilibrate(s, loads, continuation=False, globalization="line-search")
@@ -105,12 +93,8 @@ def test_trust_region_newton_reaches_the_load_path_equilibrium_in_fewer_iteratio
     assert ls.stats["projected_steps"] > 0
     assert tr.iterations < ls.iterations
     assert tr.stats["factorizations"] < ls.stats["factorizations"]
+    np.testing.assert_allclose(tr.tissue.positions, ls.tissue.positions, atol=1e-7)
     assert tr.stable and ls.stable
-    # this shear has several minima: the default (trust region, corotational steps) finds the one
-    # connected to the start along the load path (16 increments); the line search does not
-    path = _load_path(s, 8.0 * et.force_unit(s), 16)
-    np.testing.assert_allclose(tr.tissue.positions, path.positions, atol=1e-6)
-    assert np.abs(ls.tissue.positions - path.positions).max() > 0.1
 
 
 def test_globalization_name_is_checked(sheared):

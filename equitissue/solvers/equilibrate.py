@@ -118,8 +118,8 @@ def equilibrate(
         ("trust-region", the default: where the Hessian is indefinite a
         Steihaug-CG trust-region step on it, :mod:`equitissue.solvers.trust`;
         "line-search": PSD-projected / damped steps), ``corotational`` (default
-        True: steps that turn particles move positions along the turned links,
-        :mod:`equitissue.solvers.corotation`), ``max_rotation`` (rad per
+        "auto": in 6N solves, steps that turn particles move positions along
+        the turned links, :mod:`equitissue.solvers.corotation`), ``max_rotation`` (rad per
         step), ``max_link_change`` (largest relative change of any link
         vector per step, default 0.5, so no link collapses in one step),
         ``max_time`` (wall-clock s), ``workspace`` (a :class:`Workspace` that keeps

@@ -65,7 +65,7 @@ def newton(
     gauge: bool = True,
     follow_saddles: bool = True,
     globalization: str = "trust-region",
-    corotational: bool = True,
+    corotational: bool | str = "auto",
 ) -> Equilibrium:
     """Minimise ``Pi`` by Newton's method; see :func:`equitissue.equilibrate`.
 
@@ -114,11 +114,14 @@ def newton(
         Where the Hessian is indefinite: a trust-region step on it that
         follows negative curvature (:mod:`.trust`), or (the earlier method)
         the PSD-projected / damped step with a line search.
-    corotational : bool, default True
+    corotational : bool or "auto", default "auto"
         A step that turns particles by more than
         :data:`~.corotation.MIN_ROTATION` moves positions along the turned
         links (:mod:`.corotation`; same tangent as the linear step, so the
-        quadratic phase is unchanged); False: linear position updates.
+        quadratic phase is unchanged); False: linear position updates;
+        "auto": corotational in 3D (6N) solves, linear in planar ones (a
+        triangulated sheet cannot deform in its plane without stretching,
+        and there the update was measured to cost, not save, iterations).
 
     Returns
     -------
@@ -140,6 +143,8 @@ def newton(
     loads.check(tissue)
     if hessian not in ("exact", "projected"):
         raise ValueError(f"hessian must be 'exact' or 'projected', not {hessian!r}")
+    if not (isinstance(corotational, bool) or corotational == "auto"):
+        raise ValueError(f"corotational must be True, False or 'auto', not {corotational!r}")
     if globalization not in ("trust-region", "line-search"):
         raise ValueError(f"globalization must be 'trust-region' or 'line-search', not {globalization!r}")
     options = NewtonOptions(tol=tol, linear_solver=linear_solver, max_iter=max_iter, planar=planar,
@@ -147,7 +152,7 @@ def newton(
                             max_time=max_time, callback=callback,
                             workspace=Workspace() if workspace is None else workspace, gauge=gauge,
                             follow_saddles=follow_saddles, globalization=globalization,
-                            corotational=bool(corotational))
+                            corotational=corotational)
     return Newton(tissue, loads, options).solve()
 
 

@@ -70,9 +70,10 @@ class NewtonOptions:
         Where the Hessian is indefinite, a trust-region step on the exact
         Hessian that uses its negative curvature (:mod:`.trust`), or the
         PSD-projected / damped descent step with a line search.
-    corotational : bool
+    corotational : bool or "auto"
         Steps that turn particles move positions along the turned links
-        (:mod:`.corotation`) instead of linearly.
+        (:mod:`.corotation`) instead of linearly; "auto": in 3D (6N) solves,
+        where a sheet's bending is nearly inextensional, not in planar ones.
     """
 
     tol: float = 1e-10
@@ -88,7 +89,7 @@ class NewtonOptions:
     gauge: bool = True
     follow_saddles: bool = True
     globalization: str = "trust-region"
-    corotational: bool = True
+    corotational: bool | str = "auto"
 
 
 @dataclass
@@ -201,7 +202,8 @@ class Problem:
             self.pin_index = self.layout.index[np.flatnonzero(self.pins.ravel())]
         self.reuse = workspace.reuse_factor and self.solver.direct
         self.corotation = None
-        if options.corotational and len(tissue.links):
+        corotate = (not planar) if options.corotational == "auto" else bool(options.corotational)
+        if corotate and len(tissue.links):
             self.corotation = Corotation(tissue.links, tissue.n_particles, self.user_free[:, : self.p], planar)
         n = tissue.n_particles
         self.ext = np.zeros((n, self.b))
