@@ -52,6 +52,15 @@ class RegaugedChord:
 
     def __init__(self, base: Chord, old: np.ndarray, new: np.ndarray, groups: list) -> None:
         self.base, self.old, self.new, self.groups = base, old, new, groups
+        self._balance = [self._balance_of(rows, V, at_new) for rows, V, _, at_new in groups]
+
+    @staticmethod
+    def _balance_of(rows: np.ndarray, V: np.ndarray, at_new: np.ndarray) -> tuple:
+        """What :meth:`solve` needs of one component, computed once per chord (it serves several steps):
+        ``(new pin rows, V_pins^T, other rows, V_others^T, V_pins, rows, V)``."""
+        rest = np.ones(len(rows), bool)
+        rest[at_new] = False
+        return rows[at_new], V[at_new].T, rows[rest], V[rest].T, V[at_new], rows, V
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
         """``K^-1 rhs`` on the current pins (``rhs`` zero there, as Newton passes it).
@@ -72,14 +81,12 @@ class RegaugedChord:
             A singular pin block or Woodbury capacitance matrix.
         """
         rhs = np.array(rhs, dtype=float)
-        for rows, V, _, at_new in self.groups:  # the balance V^T g = 0 gives g on the new pins
-            rest = np.ones(len(rows), bool)
-            rest[at_new] = False
-            rhs[rows[at_new]] = np.linalg.solve(V[at_new].T, -V[rest].T @ rhs[rows[rest]])
+        for pins, VpT, others, VoT, *_ in self._balance:  # the balance V^T g = 0 gives g on the new pins
+            rhs[pins] = np.linalg.solve(VpT, -VoT @ rhs[others])
         rhs[self.old] = 0.0
         y = np.asarray(self.base.solve(rhs), dtype=float).copy()
-        for rows, V, _, at_new in self.groups:
-            y[rows] += V @ np.linalg.solve(V[at_new], -y[rows[at_new]])
+        for pins, _, _, _, Vp, rows, V in self._balance:
+            y[rows] += V @ np.linalg.solve(Vp, -y[pins])
         return y
 
 

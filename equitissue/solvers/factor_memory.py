@@ -90,12 +90,20 @@ class Chord:
     def __init__(self, solver, rows: np.ndarray | None = None, coef: np.ndarray | None = None,
                  C: np.ndarray | None = None, W: np.ndarray | None = None) -> None:
         self.solver, self.rows, self.coef, self.C, self.W = solver, rows, coef, C, W
+        if W is not None:  # row index len(W) is the "no unknown" slot: read as zero
+            self._none = self.rows >= len(W)
+            self._at = np.where(self._none, 0, self.rows)
         self.S = None if W is None else np.eye(len(C)) + C @ self._project(W)
 
     def _project(self, x: np.ndarray) -> np.ndarray:
-        """``U^T x`` for a vector (n,) or matrix (n, k)."""
-        ext = np.concatenate([x, np.zeros((1,) + x.shape[1:])])  # row n: the "no unknown" slot
-        picked = ext[self.rows]  # (q, 2b) or (q, 2b, k)
+        """``U^T x`` for a vector (n,) or matrix (n, k).
+
+        Only the ``q x 2b`` rows the links touch are read (no copy of ``x``):
+        the "no unknown" slot contributes an exact zero, as a zero row would.
+        """
+        picked = x[self._at]  # (q, 2b) or (q, 2b, k)
+        none = self._none.reshape(self._none.shape + (1,) * (x.ndim - 1))
+        picked = np.where(none, 0.0, picked)
         return np.einsum("qj,qj...->q...", self.coef, picked)
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
