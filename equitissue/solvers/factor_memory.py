@@ -27,7 +27,6 @@ from __future__ import annotations
 from types import SimpleNamespace
 
 import numpy as np
-import scipy.linalg
 import scipy.sparse as sp
 
 from ..mechanics.law import STIFFNESSES
@@ -56,6 +55,18 @@ class _Links:
 
     def link_vectors(self):
         return Tissue.link_vectors(self)
+
+
+def _block_diagonal(blocks: list[np.ndarray]) -> np.ndarray:
+    """The block-diagonal matrix of square ``blocks`` (what ``scipy.linalg.block_diag`` gives, without its
+    per-call overhead: the Woodbury matrix ``C`` is built at the start of every solve)."""
+    sizes = [len(h) for h in blocks]
+    out = np.zeros((sum(sizes), sum(sizes)))
+    at = 0
+    for h, m in zip(blocks, sizes, strict=True):
+        out[at:at + m, at:at + m] = h
+        at += m
+    return out
 
 
 def _slots(layout: DofLayout) -> np.ndarray:
@@ -239,7 +250,7 @@ class FactorMemory:
         rows = np.concatenate([r for r, _, _ in parts])
         coef = np.concatenate([c for _, c, _ in parts])
         W = np.concatenate([w for _, _, w in parts], axis=1)
-        return Chord(solver, rows, coef, scipy.linalg.block_diag(*[blocks[k] for k in keys]), W)
+        return Chord(solver, rows, coef, _block_diagonal([blocks[k] for k in keys]), W)
 
     def _link_columns(self, layout: DofLayout, solver, key: tuple[int, int]):
         """``U^T`` rows (free-unknown indices, coefficients) of the link
