@@ -25,6 +25,7 @@ and after each run are recorded beside it (the machine is shared).
     .venv/bin/python studies/bench_plasticity.py --sizes 1100,10000 --runs 3
     .venv/bin/python studies/bench_plasticity.py --quick         # N = 300, seconds
     .venv/bin/python studies/bench_plasticity.py --threads       # BLAS threads vs bit-reproducibility
+    .venv/bin/python studies/bench_plasticity.py --profile fig8:1100:200   # finer split (cProfile)
 
 Writes ``results/bench_plasticity/runs.csv`` (one row per run), ``summary.csv`` and
 ``summary.md`` (min / median / max per scene and size); ``--quick`` writes to
@@ -312,6 +313,78 @@ def run(quick: bool = False, out: Path | None = None, *, sizes: tuple[int, ...] 
     return dict(rows=table, runs=rows, out=out, files=files, wall_time=time.perf_counter() - t0)
 
 
+#: Where one event's time goes, finer than the engine's phases (``--profile``): label -> the
+#: functions (``file:function`` as :mod:`cProfile` names them) whose cumulative time it is.
+PROFILE_PARTS = {
+    "zero-mode pins (set-up)": ("solvers/dofs.py:zero_mode_pins",),
+    "layout, solver lookup (set-up)": ("solvers/workspace.py:prepare",),
+    "kept-factor chord: changed links, Woodbury columns": ("solvers/factor_memory.py:chord",),
+    "  of which Woodbury columns (one solve per new link)": ("solvers/factor_memory.py:_link_columns",),
+    "free-sheet regauging: components, rigid modes": ("plasticity/regauge.py:_groups",),
+    "chord steps (solve, trial state, residual)": ("solvers/chord.py:chord_step",),
+    "  of which the chord direction (kept factor, Woodbury, regauging)": ("solvers/factor_memory.py:solve",
+                                                                         "plasticity/regauge.py:solve"),
+    "  of which trial state: kernels, gradient, Pi": ("solvers/problem.py:trial",),
+    "Newton steps with a new factorisation": ("solvers/newton.py:newton_iteration",),
+    "residual check, paper-form forces": ("solvers/result.py:measured",),
+    "result (check included)": ("solvers/result.py:equilibrium",),
+    "rigid-motion gauge (commit)": ("solvers/gauge.py:remove_rigid_motion",),
+    "all triangular solves (CHOLMOD)": ("solvers/linsolve.py:solve",),
+    "rates (removal, insertion; candidates included)": ("plasticity/link_events.py:rates",),
+    "  of which insertion candidates": ("plasticity/link_events.py:candidates",),
+    "whole re-equilibration": ("plasticity/reequilibrate.py:relax",),
+    "whole step": ("plasticity/engine.py:step",),
+}
+
+
+def profile(name: str, n: int, events: int, seed: int = 1) -> list[tuple[str, float, float]]:
+    """One run under :mod:`cProfile`: the cumulative time per event of :data:`PROFILE_PARTS`.
+
+    cProfile adds a fixed cost to every Python call, so the parts made of many small calls read
+    high; the whole step is given in the same units for comparison.
+
+    Parameters
+    ----------
+    name : str
+        The scene (:data:`SCENES`).
+    n : int
+        Cells.
+    events : int
+        Link events of the run.
+    seed : int
+        The run's seed.
+
+    Returns
+    -------
+    list of (label, ms per event, refactorisation-equivalents per event)
+        The unit is :func:`refactor_seconds` of the start, timed without the profiler.
+    """
+    import cProfile
+    import pstats
+
+    params = PlasticityParams()
+    with pinned_blas_threads(1):
+        tissue, loads = scene(name, n)
+        ref = refactor_seconds(tissue, loads, params)
+        prof = cProfile.Profile()
+        prof.enable()
+        run = Plasticity(params).run(tissue, loads, events=events, seed=seed, progress=False,
+                                     observe=Observers(interval=1.0, positions=False))
+        prof.disable()
+    stats = pstats.Stats(prof).stats  # (file, line, function) -> (calls, primitive, tottime, cumtime, callers)
+    k = max(run.n_events, 1)
+    out = []
+    for label, names in PROFILE_PARTS.items():
+        seconds = 0.0
+        for key, value in stats.items():
+            where = f"{Path(key[0]).parent.name}/{Path(key[0]).name}:{key[2]}"
+            if where in names:
+                seconds += value[3]
+        out.append((label, 1e3 * seconds / k, seconds / k / ref))
+    out.append(("one refactorisation (unit, ms)", 1e3 * ref, 1.0))
+    return out
+
+
 def trajectory_hash(pinned: bool) -> str:
     """Hash of a short run's trajectory (40 events, N = 3000, ``fig5``), BLAS pinned to 1 thread or not."""
     with pinned_blas_threads(1):
@@ -341,7 +414,15 @@ def main(argv: list[str] | None = None) -> dict | None:
     ap.add_argument("--scenes", default=",".join(SCENES), help="comma-separated, among fig5,fig8")
     ap.add_argument("--runs", type=int, default=3, help="runs per scene and size (seeds 1..runs)")
     ap.add_argument("--out", type=Path, default=None, help="output folder")
+    ap.add_argument("--profile", default=None, metavar="SCENE:N:EVENTS",
+                    help="one run under cProfile: where an event's time goes (e.g. fig8:1100:200)")
     args = ap.parse_args(argv)
+    if args.profile:
+        name, n, events = args.profile.split(":")
+        print(f"| {name}, N = {n}, {events} events | ms / event | refactorisation-equivalents |\n|---|---|---|")
+        for label, ms, eq in profile(name, int(float(n)), int(events)):
+            print(f"| {label} | {ms:.2f} | {eq:.3f} |")
+        return None
     if args.threads:
         threads_check()
         return None
