@@ -58,8 +58,21 @@ class _Links:
 
 
 def _block_diagonal(blocks: list[np.ndarray]) -> np.ndarray:
-    """The block-diagonal matrix of square ``blocks`` (what ``scipy.linalg.block_diag`` gives, without its
-    per-call overhead: the Woodbury matrix ``C`` is built at the start of every solve)."""
+    """The block-diagonal matrix of square ``blocks`` (the Woodbury matrix ``C``).
+
+    What ``scipy.linalg.block_diag`` gives, without its per-call overhead (``C`` is built at the
+    start of every solve that uses the kept factorisation).
+
+    Parameters
+    ----------
+    blocks : list of ndarray (m_i, m_i)
+        Local Hessian changes of the changed links, docs/design.md, eq. (H).
+
+    Returns
+    -------
+    ndarray (sum m_i, sum m_i)
+        Zero outside the blocks.
+    """
     sizes = [len(h) for h in blocks]
     out = np.zeros((sum(sizes), sum(sizes)))
     at = 0
