@@ -27,7 +27,6 @@ from __future__ import annotations
 from types import SimpleNamespace
 
 import numpy as np
-import scipy.linalg
 import scipy.sparse as sp
 
 from ..mechanics.law import STIFFNESSES
@@ -56,6 +55,31 @@ class _Links:
 
     def link_vectors(self):
         return Tissue.link_vectors(self)
+
+
+def _block_diagonal(blocks: list[np.ndarray]) -> np.ndarray:
+    """The block-diagonal matrix of square ``blocks`` (the Woodbury matrix ``C``).
+
+    What ``scipy.linalg.block_diag`` gives, without its per-call overhead (``C`` is built at the
+    start of every solve that uses the kept factorisation).
+
+    Parameters
+    ----------
+    blocks : list of ndarray (m_i, m_i)
+        Local Hessian changes of the changed links, docs/design.md, eq. (H).
+
+    Returns
+    -------
+    ndarray (sum m_i, sum m_i)
+        Zero outside the blocks.
+    """
+    sizes = [len(h) for h in blocks]
+    out = np.zeros((sum(sizes), sum(sizes)))
+    at = 0
+    for h, m in zip(blocks, sizes, strict=True):
+        out[at:at + m, at:at + m] = h
+        at += m
+    return out
 
 
 def _slots(layout: DofLayout) -> np.ndarray:
@@ -90,12 +114,20 @@ class Chord:
     def __init__(self, solver, rows: np.ndarray | None = None, coef: np.ndarray | None = None,
                  C: np.ndarray | None = None, W: np.ndarray | None = None) -> None:
         self.solver, self.rows, self.coef, self.C, self.W = solver, rows, coef, C, W
+        if W is not None:  # row index len(W) is the "no unknown" slot: read as zero
+            self._none = self.rows >= len(W)
+            self._at = np.where(self._none, 0, self.rows)
         self.S = None if W is None else np.eye(len(C)) + C @ self._project(W)
 
     def _project(self, x: np.ndarray) -> np.ndarray:
-        """``U^T x`` for a vector (n,) or matrix (n, k)."""
-        ext = np.concatenate([x, np.zeros((1,) + x.shape[1:])])  # row n: the "no unknown" slot
-        picked = ext[self.rows]  # (q, 2b) or (q, 2b, k)
+        """``U^T x`` for a vector (n,) or matrix (n, k).
+
+        Only the ``q x 2b`` rows the links touch are read (no copy of ``x``):
+        the "no unknown" slot contributes an exact zero, as a zero row would.
+        """
+        picked = x[self._at]  # (q, 2b) or (q, 2b, k)
+        none = self._none.reshape(self._none.shape + (1,) * (x.ndim - 1))
+        picked = np.where(none, 0.0, picked)
         return np.einsum("qj,qj...->q...", self.coef, picked)
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
@@ -231,7 +263,7 @@ class FactorMemory:
         rows = np.concatenate([r for r, _, _ in parts])
         coef = np.concatenate([c for _, c, _ in parts])
         W = np.concatenate([w for _, _, w in parts], axis=1)
-        return Chord(solver, rows, coef, scipy.linalg.block_diag(*[blocks[k] for k in keys]), W)
+        return Chord(solver, rows, coef, _block_diagonal([blocks[k] for k in keys]), W)
 
     def _link_columns(self, layout: DofLayout, solver, key: tuple[int, int]):
         """``U^T`` rows (free-unknown indices, coefficients) of the link
