@@ -47,6 +47,7 @@ from ..solvers import Equilibrium
 from ..solvers.gauge import remove_rigid_motion
 from ..tissue import Tissue
 from .events import EventKind, choose_index, event_codes, waiting_time
+from .leap import Exclusion, relaxation_window
 from .link_events import LinkInsertion, LinkRemoval
 from .observers import Observers, Recorder
 from .params import PlasticityError
@@ -250,12 +251,20 @@ class Engine:
             An event type returned invalid rates or an invalid :class:`Change`
             (the message names the type).
         """
-        p, rng, now = self.setup.params, self.rng, self.state
         t_start = time.perf_counter()
         measured = self._measured()
-        saved = rng.bit_generator.state
         ctx = self.context()
         parts = self._rates(ctx)
+        if targets.leap is not None:
+            return self._leap_step(targets, path, ctx, parts, (t_start, measured))
+        return self._gillespie(targets, path, ctx, parts, (t_start, measured))
+
+    def _gillespie(self, targets: Targets, path: str | Path | None, ctx: Context, parts: list[np.ndarray],
+                   clock: tuple[float, float]) -> bool:
+        """The exact step of :meth:`step` from the rates ``parts`` of ``ctx`` (``clock``: its start, phases)."""
+        p, rng, now = self.setup.params, self.rng, self.state
+        t_start, measured = clock
+        saved = rng.bit_generator.state
         every = parts[0] if len(parts) == 1 else np.concatenate([np.zeros(0), *parts])
         total = float(every.sum())
         schedule = self.setup.schedule
@@ -292,6 +301,85 @@ class Engine:
         self._log(step, total, eq, substeps)
         self.solver.counters.add_phase("bookkeeping", time.perf_counter() - t_start - (self._measured() - measured))
         return kind is not EventKind.FINAL_ADVANCE
+
+    def _leap_step(self, targets: Targets, path: str | Path | None, ctx: Context, parts: list[np.ndarray],
+                   clock: tuple[float, float]) -> bool:
+        """A leap step (:mod:`.leap`): a window of link events, one re-equilibration.
+
+        Falls back to the exact step (same draws, the generator rewound) when
+        the window is empty (its first draw is a wait cut by ``max_wait``,
+        ``until`` or a load change, or an event of another type) or when the
+        window's re-equilibration fails.
+        """
+        p, rng, now = self.setup.params, self.rng, self.state
+        saved = rng.bit_generator.state
+        every = parts[0] if len(parts) == 1 else np.concatenate([np.zeros(0), *parts])
+        total = float(every.sum())
+        chosen = self._window(ctx, parts, every, total, targets) if total > 0 else []
+        if not chosen:
+            rng.bit_generator.state = saved
+            return self._gillespie(targets, path, ctx, parts, clock)
+        t_new = chosen[-1][0]
+        work = now.tissue.copy()
+        work.rest_length = advance_rest_lengths(work.rest_length, t_new - now.time, p.d0, p.relaxation_rate,
+                                                p.sigma, rng)
+        changes = self._apply_window(ctx, chosen, work)
+        self.solver.ensure_pattern(work)
+        eq, substeps = self.solver.relax(now.tissue, work, None, -1)
+        if eq is None or not eq.converged:
+            rng.bit_generator.state = saved
+            return self._gillespie(targets, path, ctx, parts, clock)
+        self.recorder.sample_before(t_new, now.tissue, now.reactions, now.potential)
+        self._commit(eq, now.tissue)
+        now.time = t_new
+        now.n_steps += 1
+        now.n_events += len(chosen)
+        cost = self.solver.cost
+        for k, ((t, i, _), change) in enumerate(zip(chosen, changes, strict=True)):
+            last = k == len(chosen) - 1
+            self.recorder.log(time=t, kind=self.codes[i], a=change.a, b=change.b, value=change.value,
+                              rate_total=total, n_links=eq.tissue.n_links, iterations=cost.iterations if last else 0,
+                              substeps=substeps if last else 0, factorizations=cost.factorizations if last else 0,
+                              residual=eq.residual, wall=cost.wall if last else 0.0)
+        t_start, measured = clock
+        self.solver.counters.add_phase("bookkeeping", time.perf_counter() - t_start - (self._measured() - measured))
+        return True
+
+    def _window(self, ctx: Context, parts: list[np.ndarray], every: np.ndarray, total: float,
+                targets: Targets) -> list[tuple[float, int, int]]:
+        """The events of a leap window, ``(time, event type, candidate)`` in time order (:mod:`.leap`)."""
+        p, now = self.setup.params, self.state
+        schedule = self.setup.schedule
+        change_at = None if schedule is None else schedule.next_change(now.time)
+        tau = relaxation_window(ctx.tissue, p, float(targets.leap))
+        exclusion = Exclusion(ctx.tissue, targets.leap_hops, float(targets.leap))
+        cumulative = np.cumsum(every)
+        t, chosen = now.time, []
+        while True:
+            wait = self.rng.standard_exponential() / total
+            t_next, first = t + wait, not chosen
+            if ((p.max_wait is not None and wait > p.max_wait) or (not first and t_next - now.time > tau)
+                    or (targets.until is not None and t_next >= targets.until)
+                    or (change_at is not None and t_next >= change_at)):
+                return chosen
+            index = min(int(np.searchsorted(cumulative, self.rng.random() * total, side="right")), len(every) - 1)
+            i, index = _locate(index, parts)
+            ev = self.events[i]
+            if not isinstance(ev, (LinkRemoval, LinkInsertion)) or not exclusion.admit(*ev.particles(ctx, index),
+                                                                                        first):
+                return chosen
+            chosen.append((t_next, i, index))
+            t = t_next
+
+    def _apply_window(self, ctx: Context, chosen: list[tuple[float, int, int]], work: Tissue) -> list[Change]:
+        """Apply the window's events to ``work``: removals by decreasing link index, then insertions (appended)."""
+        order = sorted(range(len(chosen)), key=lambda k: (not isinstance(self.events[chosen[k][1]], LinkRemoval),
+                                                           -chosen[k][2]))
+        changes: list[Change | None] = [None] * len(chosen)
+        for k in order:
+            _, i, index = chosen[k]
+            changes[k] = self.events[i].apply(ctx, index, work, self.rng)
+        return changes
 
     def _measured(self) -> float:
         """Seconds counted so far in the named phases other than ``bookkeeping``."""

@@ -98,6 +98,23 @@ class LinkRemoval(_Cached):
         self.last_timings = {"removal_rates": time.perf_counter() - t0}
         return rates
 
+    def particles(self, ctx: Context, index: int) -> tuple[int, int]:
+        """The particles of candidate ``index`` (the link's ends), without applying it.
+
+        Parameters
+        ----------
+        ctx : Context
+            The state the rates were computed in.
+        index : int
+            The candidate.
+
+        Returns
+        -------
+        tuple of int
+        """
+        a, b = ctx.tissue.links[index]
+        return int(a), int(b)
+
     def apply(self, ctx: Context, index: int, tissue: Tissue, rng: np.random.Generator) -> Change:
         """Remove link ``index`` from ``tissue`` (no random draws).
 
@@ -181,6 +198,23 @@ class LinkInsertion(_Cached):
         self._ctx, self._cache = ctx, (pairs, distance)
         self.last_timings = {"candidates": t1 - t0, "insertion_rates": time.perf_counter() - t1}
         return rates
+
+    def particles(self, ctx: Context, index: int) -> tuple[int, int]:
+        """The particles of candidate pair ``index``, without applying it.
+
+        Parameters
+        ----------
+        ctx : Context
+            The state the rates were computed in.
+        index : int
+            The candidate.
+
+        Returns
+        -------
+        tuple of int
+        """
+        pairs, _ = self._cached(ctx)
+        return int(pairs[index, 0]), int(pairs[index, 1])
 
     def apply(self, ctx: Context, index: int, tissue: Tissue, rng: np.random.Generator) -> Change:
         """Link candidate ``index`` stress free in ``tissue`` (no random draws).

@@ -78,7 +78,7 @@ class Plasticity:
             observe: Observers | None = None, checkpoint: str | Path | None = None, checkpoint_every: int = 1000,
             checkpoint_seconds: float = 300.0, out: str | Path | None = None,
             blas_threads: int | None = 1, progress: bool | None = None,
-            load_interval: float | None = None) -> PlasticRun:
+            load_interval: float | None = None, leap: float | None = None, leap_hops: int = 2) -> PlasticRun:
         """Run Gillespie plasticity from ``tissue`` under ``loads``.
 
         Parameters
@@ -152,7 +152,7 @@ class Plasticity:
         """
         if events is None and until is None:
             raise ValueError("give events= and/or until=")
-        targets = Targets(events, until, checkpoint_every, checkpoint_seconds, out)
+        targets = Targets(events, until, checkpoint_every, checkpoint_seconds, out, leap, leap_hops)
         schedule = LoadSchedule.of(loads, load_interval)
         with limited(blas_threads):
             setup, start = Setup.prepare(self.params, tissue, None if schedule else loads, hardened, seed=seed,

@@ -298,12 +298,17 @@ class Targets:
         Wall-clock seconds between checkpoints.
     out : str or None
         Directory the results are saved to at the end (stored absolute).
+    leap : float or None
+        Leap mode's ``eps`` (:mod:`.leap`); None: exact Gillespie.
+    leap_hops : int
+        Leap mode's exclusion radius in link hops (:data:`.leap.DEFAULT_HOPS`).
 
     Raises
     ------
     ValueError
         Negative or non-integer ``events``, a negative or non-finite
-        ``until``, a non-positive checkpoint schedule.
+        ``until``, a non-positive checkpoint schedule, a ``leap`` not in
+        (0, 1] or a negative ``leap_hops``.
     """
 
     events: int | None
@@ -311,6 +316,8 @@ class Targets:
     checkpoint_every: int = 1000
     checkpoint_seconds: float = 300.0
     out: str | None = None
+    leap: float | None = None
+    leap_hops: int = 2
 
     def __post_init__(self) -> None:
         if self.events is not None and not (isinstance(self.events, (int, np.integer)) and self.events >= 0):
@@ -321,6 +328,12 @@ class Targets:
             raise ValueError(f"checkpoint_every must be a positive integer, got {self.checkpoint_every}")
         if not self.checkpoint_seconds > 0:
             raise ValueError(f"checkpoint_seconds must be > 0, got {self.checkpoint_seconds}")
+        if self.leap is not None and (isinstance(self.leap, bool) or not (isinstance(self.leap, (int, float))
+                                                                and 0 < self.leap <= 1)):
+            raise ValueError(f"leap must be None or a relative rate change in (0, 1], got {self.leap!r}")
+        if isinstance(self.leap_hops, bool) or not (isinstance(self.leap_hops, (int, np.integer))
+                                                    and self.leap_hops >= 0):
+            raise ValueError(f"leap_hops must be an integer >= 0, got {self.leap_hops!r}")
         if self.out is not None:  # absolute: a resume from another directory writes where the run did
             self.out = str(Path(self.out).absolute())
 
