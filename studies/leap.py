@@ -1,0 +1,238 @@
+"""Work-precision of leap mode: Figs. 5 and 8 statistics against exact Gillespie.
+
+Leap mode (``Plasticity.run(..., leap=eps)``, :mod:`equitissue.plasticity.leap`)
+applies a window of link events per re-equilibration. For each ``eps`` (and
+``None``, the exact algorithm) the same seeds are run on two scenes:
+
+* Fig. 8 (free sheet, isotropic plasticity, positions every second;
+  :mod:`fig8_autocorrelation`): the correlation time ``tau_v`` of ``C_t``
+  (eq ``Ct``) and ``C_r(v, r = 1)`` (eq ``Cr``) for the velocity lag
+  ``Delta t`` (10 s; quick 2 s), and the rms speed;
+* Fig. 5 (stretched sheet held by clamps at the ``fig2`` load, 3.2 F0 per
+  side, ``F* = F0/3``; :mod:`fig5_relaxation`): the plateau ``p`` and time
+  ``tau`` of ``p + (1 - p) exp(-t/tau)`` fitted to each run's held force.
+
+Per ``eps`` and statistic: the mean over seeds and its standard error, the
+difference from the exact mean and the combined standard error of that
+difference (``agree``: the difference is within two of them), the mean wall
+time per run and the events per equilibrium.
+
+Run: ``python studies/leap.py [--quick] [--out DIR] [--n N] [--seeds S] [--until8 T] [--until5 T]
+[--eps E ...] [--scenes fig8 fig5]``
+Writes ``results/leap/`` (``--quick``: ``results/quick/leap/``): ``runs.jsonl``
+(one record per run, reused by a rerun), ``runs.csv``, ``summary.csv`` and
+``leap.png`` (wall time per run against the error of each statistic).
+Quick: N = 100, 2 seeds, eps 0.1, 10 s (Fig. 8) and 2 s (Fig. 5).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+import equitissue as et
+from equitissue.plasticity import Plasticity, PlasticityParams
+from equitissue.plasticity.observers import Observers
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import common  # noqa: E402
+import fig5_relaxation  # noqa: E402
+import fig8_autocorrelation  # noqa: E402
+
+NAME = "leap"
+EPS = (0.02, 0.05, 0.1, 0.2)
+QUICK_EPS = (0.1,)
+#: Statistics per scene (keys of the run records).
+STATS = {"fig8": ("tau_v", "Cr_v_at_r1", "speed_rms"), "fig5": ("plateau", "tau")}
+
+
+def fig8_run(n: int, seed: int, eps: float | None, until: float, lag: float) -> dict:
+    """One Fig. 8 run (free sheet): its ``C_t``/``C_r`` statistics for the lag ``lag`` (s), cost."""
+    sheet = et.random_sheet(n, seed=seed)
+    t0 = time.perf_counter()
+    run = Plasticity(PlasticityParams()).run(sheet, until=until, seed=seed, observe=Observers(interval=1.0),
+                                             progress=False, leap=eps)
+    wall = time.perf_counter() - t0
+    s = run.samples
+    row, _, _ = fig8_autocorrelation._lag_row(s["positions"][:, :, :2], s["time"], lag)
+    return dict(tau_v=row["tau_v"], Cr_v_at_r1=row["Cr_v_at_r1"], speed_rms=row["speed_rms"], wall=wall,
+                events=run.n_events, steps=run.n_steps)
+
+
+def fig5_run(n: int, seed: int, eps: float | None, until: float) -> dict:
+    """One Fig. 5 run (clamped at the ``fig2`` load, ``F* = F0/3``): fitted plateau and tau, cost."""
+    tissue, loads, _ = fig5_relaxation.scene(n, seed, "fig2")
+    params = PlasticityParams(f_star=et.force_unit(tissue) / 3.0)
+    t0 = time.perf_counter()
+    run = Plasticity(params).run(tissue, loads, until=until, seed=seed,
+                                 observe=Observers(interval=until / 40.0, positions=False), progress=False, leap=eps)
+    wall = time.perf_counter() - t0
+    s = run.samples
+    held = s["group_force"][:, 1, 0]
+    plateau, tau, _, _ = fig5_relaxation.fit(s["time"], held / held[0])
+    return dict(plateau=plateau, tau=tau, wall=wall, events=run.n_events, steps=run.n_steps)
+
+
+def _key(scene: str, eps: float | None, seed: int) -> str:
+    return f"{scene}/{eps}/{seed}"
+
+
+def simulate(study: common.Study, plan: list[dict], quiet: bool) -> list[dict]:
+    """Run every planned case not yet in ``runs.jsonl`` (appended one by one); all records."""
+    path = study.path("runs.jsonl")
+    done = {}
+    if path.exists():
+        for line in path.read_text().splitlines():
+            rec = json.loads(line)
+            done[_key(rec["scene"], rec["eps"], rec["seed"])] = rec
+    for case in plan:
+        key = _key(case["scene"], case["eps"], case["seed"])
+        if key in done:
+            continue
+        if case["scene"] == "fig8":
+            rec = fig8_run(case["n"], case["seed"], case["eps"], case["until"], case["lag"])
+        else:
+            rec = fig5_run(case["n"], case["seed"], case["eps"], case["until"])
+        rec = {**case, **rec}
+        done[key] = rec
+        with path.open("a") as f:
+            f.write(json.dumps(rec) + "\n")
+        if not quiet:
+            print(f"{key}: {rec['events']} events, {rec['steps']} steps, {rec['wall']:.1f} s", flush=True)
+    return [done[_key(c["scene"], c["eps"], c["seed"])] for c in plan]
+
+
+def _mean_se(values: list[float]) -> tuple[float, float]:
+    v = np.asarray([x for x in values if math.isfinite(x)], float)
+    if len(v) == 0:
+        return math.nan, math.nan
+    return float(v.mean()), float(v.std(ddof=1) / math.sqrt(len(v))) if len(v) > 1 else math.nan
+
+
+def analyse(records: list[dict]) -> list[dict]:
+    """One row per (scene, eps, statistic): mean, standard error, difference from exact, cost.
+
+    Parameters
+    ----------
+    records : list of dict
+        Run records of :func:`simulate`.
+
+    Returns
+    -------
+    list of dict
+        ``summary.csv`` rows; ``agree`` is |mean - exact| <= 2 combined standard errors.
+    """
+    rows = []
+    for scene, stats in STATS.items():
+        recs = [r for r in records if r["scene"] == scene]
+        if not recs:
+            continue
+        exact = [r for r in recs if r["eps"] is None]
+        for eps in sorted({r["eps"] for r in recs}, key=lambda e: -1.0 if e is None else e):
+            group = [r for r in recs if r["eps"] == eps]
+            wall = float(np.mean([r["wall"] for r in group]))
+            per_eq = float(np.mean([r["events"] / max(r["steps"], 1) for r in group]))
+            for stat in stats:
+                m, se = _mean_se([r[stat] for r in group])
+                mx, sex = _mean_se([r[stat] for r in exact])
+                diff, comb = m - mx, math.hypot(se, sex)
+                rows.append(dict(scene=scene, eps="exact" if eps is None else eps, stat=stat, runs=len(group),
+                                 mean=m, se=se, exact=mx, diff=diff, diff_se=comb,
+                                 agree=bool(abs(diff) <= 2 * comb) if math.isfinite(comb) else None,
+                                 wall_per_run=wall, events_per_equilibrium=per_eq,
+                                 events_per_run=float(np.mean([r["events"] for r in group]))))
+    return rows
+
+
+def figure(rows: list[dict]):
+    """Wall time per run against |difference from exact| (relative, with 2 SE bars), per statistic."""
+    plt = common.pyplot()
+    stats = [(sc, st) for sc, sts in STATS.items() for st in sts if any(r["stat"] == st for r in rows)]
+    fig, axes = plt.subplots(1, max(len(stats), 1), figsize=(3.2 * max(len(stats), 1), 3.2), squeeze=False)
+    for ax, (scene, stat) in zip(axes[0], stats, strict=False):
+        sel = [r for r in rows if r["scene"] == scene and r["stat"] == stat]
+        for r in sel:
+            scale = abs(r["exact"]) or 1.0
+            ax.errorbar(abs(r["diff"]) / scale, r["wall_per_run"], xerr=2 * r["diff_se"] / scale, fmt="o")
+            ax.annotate(str(r["eps"]), (abs(r["diff"]) / scale, r["wall_per_run"]), fontsize=7)
+        ax.set(xlabel=f"|{stat} - exact| / exact", ylabel="wall s per run", title=f"{scene}: {stat}")
+    fig.tight_layout()
+    return fig
+
+
+def plan(quick: bool, n: int | None, seeds: int | None, until8: float | None, until5: float | None,
+         eps: tuple | None, scenes: tuple) -> list[dict]:
+    """The cases: every scene x (exact, eps...) x seed."""
+    n = n or (100 if quick else 1100)
+    seeds = seeds or (2 if quick else 3)
+    eps = tuple(eps or (QUICK_EPS if quick else EPS))
+    lag = 2.0 if quick else 10.0
+    cases = []
+    for scene in scenes:
+        until = (until8 or (10.0 if quick else 60.0)) if scene == "fig8" else (until5 or (2.0 if quick else 20.0))
+        for e in (None, *eps):
+            for s in range(1, seeds + 1):
+                cases.append(dict(scene=scene, n=n, seed=s, eps=e, until=until, lag=lag))
+    return cases
+
+
+def run(quick: bool = False, out: Path | None = None, *, n: int | None = None, seeds: int | None = None,
+        until8: float | None = None, until5: float | None = None, eps: tuple | None = None,
+        scenes: tuple = ("fig8", "fig5"), quiet: bool = False) -> dict:
+    """Run (or reuse) the cases and analyse them (:mod:`common` outputs).
+
+    Parameters
+    ----------
+    quick : bool
+        N = 100, 2 seeds, eps 0.1, 10 s / 2 s instead of N = 1100, 3 seeds, eps 0.02-0.2, 60 s / 20 s.
+    out : Path, optional
+        Output folder (default ``results/leap/``, quick ``results/quick/leap/``).
+    n, seeds : int, optional
+        Particles and seeds per case.
+    until8, until5 : float, optional
+        Simulated time of the Fig. 8 and Fig. 5 runs, s.
+    eps : tuple of float, optional
+        Leap tolerances (the exact algorithm is always run too).
+    scenes : tuple of str
+        ``"fig8"`` and/or ``"fig5"``.
+    quiet : bool
+        No per-run lines.
+
+    Returns
+    -------
+    dict
+        ``rows`` (summary), ``records`` and ``out``, ``png``, ``files``, ``wall_time``.
+    """
+    study = common.Study(NAME, quick, out)
+    records = simulate(study, plan(quick, n, seeds, until8, until5, eps, tuple(scenes)), quiet)
+    rows = analyse(records)
+    study.table([{k: v for k, v in r.items()} for r in records], "runs")
+    study.table(rows, "summary")
+    study.figure(figure(rows), dpi=130)
+    return study.result(rows=rows, records=records)
+
+
+def main(argv: list[str] | None = None) -> dict:
+    """Command line (module docstring); prints the summary."""
+    parser = common.parser(__doc__, sweep=False)
+    parser.add_argument("--n", type=int, default=None, help="particles (default 1100, quick 100)")
+    parser.add_argument("--seeds", type=int, default=None, help="seeds per case (default 3, quick 2)")
+    parser.add_argument("--until8", type=float, default=None, help="Fig. 8 simulated time, s (default 60)")
+    parser.add_argument("--until5", type=float, default=None, help="Fig. 5 simulated time, s (default 20)")
+    parser.add_argument("--eps", type=float, nargs="+", default=None, help="leap tolerances")
+    parser.add_argument("--scenes", nargs="+", default=["fig8", "fig5"], choices=["fig8", "fig5"])
+    args = parser.parse_args(argv)
+    res = run(**common.sweep_options(args), n=args.n, seeds=args.seeds, until8=args.until8, until5=args.until5,
+              eps=None if args.eps is None else tuple(args.eps), scenes=tuple(args.scenes))
+    common.print_rows(res["rows"], 4)
+    common.print_done(res)
+    return res
+
+
+if __name__ == "__main__":
+    main()
