@@ -22,7 +22,7 @@ Run: ``python studies/leap.py [--quick] [--out DIR] [--n N] [--seeds S] [--until
 Writes ``results/leap/`` (``--quick``: ``results/quick/leap/``): ``runs.jsonl``
 (one record per run, reused by a rerun), ``runs.csv``, ``summary.csv`` and
 ``leap.png`` (wall time per run against the error of each statistic).
-Quick: N = 100, 2 seeds, eps 0.1, 10 s (Fig. 8) and 2 s (Fig. 5).
+Quick: N = 100, 2 seeds, eps 0.5, 10 s (Fig. 8) and 2 s (Fig. 5).
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ import fig8_autocorrelation  # noqa: E402
 
 NAME = "leap"
 EPS = (0.02, 0.05, 0.1, 0.2)
-QUICK_EPS = (0.1,)
+QUICK_EPS = (0.5,)
 #: Statistics per scene (keys of the run records).
 STATS = {"fig8": ("tau_v", "Cr_v_at_r1", "speed_rms"), "fig5": ("plateau", "tau")}
 
@@ -189,7 +189,7 @@ def run(quick: bool = False, out: Path | None = None, *, n: int | None = None, s
     Parameters
     ----------
     quick : bool
-        N = 100, 2 seeds, eps 0.1, 10 s / 2 s instead of N = 1100, 3 seeds, eps 0.02-0.2, 60 s / 20 s.
+        N = 100, 2 seeds, eps 0.5, 10 s / 2 s instead of N = 1100, 3 seeds, eps 0.02-0.2, 60 s / 20 s.
     out : Path, optional
         Output folder (default ``results/leap/``, quick ``results/quick/leap/``).
     n, seeds : int, optional

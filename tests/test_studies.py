@@ -9,6 +9,7 @@ studies/RESULTS.md (N = 150 sheets for Figs. 2-4) or from the quick runs themsel
 
 from __future__ import annotations
 
+import math
 import sys
 from pathlib import Path
 
@@ -31,6 +32,7 @@ import fig7_convergent_extension  # noqa: E402
 import fig8_autocorrelation  # noqa: E402
 import fold  # noqa: E402
 import growth  # noqa: E402
+import leap  # noqa: E402
 import wrinkling  # noqa: E402
 
 
@@ -188,6 +190,19 @@ def test_fig8_quick(results):
         assert 0.3 * r["delta_t"] < r["tau_v"] < r["delta_t"]
         # movements correlated over neighbours (measured C_r(v, r = 1) = 0.38-0.46), much less at r = 10
         assert r["Cr_v_at_r1"] > 0.2 and abs(r["Cr_v_at_r10"]) < 0.5 * r["Cr_v_at_r1"]
+
+
+def test_leap_quick(results):
+    res = leap.main(["--quick"])
+    check_outputs(res, results, "leap", ("runs.csv", "summary.csv"))
+    rows = res["rows"]
+    for scene in ("fig8", "fig5"):
+        exact, leaped = by(rows, scene=scene, eps="exact")[0], by(rows, scene=scene, eps=0.5)[0]
+        assert exact["events_per_equilibrium"] <= 1.0 < 1.3 < leaped["events_per_equilibrium"]
+        # same event rate (measured 67 exact, 72 leap per 10 s run on Fig. 8): no events lost or doubled
+        assert abs(leaped["events_per_run"] - exact["events_per_run"]) < 0.5 * exact["events_per_run"]
+    for r in by(rows, scene="fig8"):
+        assert math.isfinite(r["mean"]) and math.isfinite(r["se"])
 
 
 def test_demo(tmp_path):
