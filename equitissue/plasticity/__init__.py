@@ -26,6 +26,8 @@ Modules, one job each (design notes: ``docs/design.md``):
 * :mod:`.cells`: the :class:`Division` and :class:`Extrusion` event types
   (cells that divide and leave);
 * :mod:`.engine`: the event loop;
+* :mod:`.leap`: leap mode's window bounds (``Plasticity.run(..., leap=eps)``:
+  several link events per re-equilibration);
 * :mod:`.state`: the run's state and its checkpoint format;
 * :mod:`.run`: :class:`Plasticity` (run, resume); :mod:`.result`:
   :class:`PlasticRun`; :mod:`.observers`: samples, event log and files.

@@ -126,6 +126,26 @@ class Plasticity:
             False: no progress bar. Otherwise a tqdm bar (events or simulated
             time, events so far, steps per second) when standard error is a
             terminal and ``EQUITISSUE_QUIET`` is unset (:mod:`equitissue.io.progress`).
+        leap : float, optional
+            Leap mode's ``eps`` in (0, 1] (:mod:`.leap`; None, the default:
+            exact Gillespie, one re-equilibration per event). A step then
+            draws a window of link events with the rates of its start frozen,
+            applies them together and re-equilibrates once. The window ends
+            before the first event that comes later than the time over which
+            the rest-length relaxation (eq ``linklength``, mean drift plus one
+            standard deviation of its noise) is predicted to change some
+            removal rate by more than ``eps`` relative, that falls within
+            ``leap_hops`` link hops of an event of the window, or that would
+            make those neighbourhoods cover more than a fraction ``eps`` of
+            the particles. Other event types (e.g. division, extrusion),
+            capped waits, load changes and the end of the run are exact
+            steps, and so is a window whose re-equilibration fails.
+            ``PlasticityParams.local_hops`` is not used by leap windows.
+            Accuracy against the exact algorithm: ``studies/leap.py``,
+            ``studies/RESULTS.md``. Stored in the checkpoint: a resume keeps
+            the mode.
+        leap_hops : int, default 2
+            Exclusion radius of leap mode, link hops (>= 0).
 
         Returns
         -------
@@ -143,7 +163,8 @@ class Plasticity:
             has no equilibrium under ``loads``.
         ValueError
             Neither ``events`` nor ``until`` given, a negative ``events``,
-            ``until`` or ``seed``, a non-positive checkpoint schedule, or
+            ``until`` or ``seed``, a non-positive checkpoint schedule, a
+            ``leap`` outside (0, 1] or a negative ``leap_hops``, or
             an event type that inserts links while the link rule finds no
             parameter for them (the default rule names the tissue's missing
             default: pass a ``link_rule``).
@@ -171,7 +192,8 @@ class Plasticity:
         """Continue a run from its checkpoint, bit-identically.
 
         The stop targets, checkpoint schedule and ``out`` default to those of
-        the original run; the checkpoint keeps being written to the same file.
+        the original run, whose leap mode (``leap``, ``leap_hops`` of
+        :meth:`run`) is kept; the checkpoint keeps being written to the same file.
         ``progress`` as in :meth:`run`.
 
         Parameters
