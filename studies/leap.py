@@ -22,6 +22,9 @@ Run: ``python studies/leap.py [--quick] [--out DIR] [--n N] [--seeds S] [--until
 Writes ``results/leap/`` (``--quick``: ``results/quick/leap/``): ``runs.jsonl``
 (one record per run, reused by a rerun), ``runs.csv``, ``summary.csv`` and
 ``leap.png`` (wall time per run against the error of each statistic).
+``--big N``: the Fig. 8 scene at N cells in leap mode (``--eps``, default
+:data:`DEFAULT_EPS`) for ``--until8`` s (default 600), checkpointed in
+``big_n<N>_eps<eps>/`` and resumed if interrupted; prints its wall time.
 Quick: N = 100, 2 seeds, eps 0.5, 10 s (Fig. 8) and 2 s (Fig. 5).
 """
 
@@ -29,6 +32,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -47,6 +51,8 @@ import fig8_autocorrelation  # noqa: E402
 NAME = "leap"
 EPS = (0.02, 0.05, 0.1, 0.2)
 QUICK_EPS = (0.5,)
+#: The eps this study recommends (agrees with exact Gillespie within the error bars at N = 1100).
+DEFAULT_EPS = 0.2
 #: Statistics per scene (keys of the run records).
 STATS = {"fig8": ("tau_v", "Cr_v_at_r1", "speed_rms"), "fig5": ("plateau", "tau")}
 
@@ -76,6 +82,47 @@ def fig5_run(n: int, seed: int, eps: float | None, until: float) -> dict:
     held = s["group_force"][:, 1, 0]
     plateau, tau, _, _ = fig5_relaxation.fit(s["time"], held / held[0])
     return dict(plateau=plateau, tau=tau, wall=wall, events=run.n_events, steps=run.n_steps)
+
+
+def big_run(out: Path, n: int, until: float, eps: float, hops: int = 2, quiet: bool = False) -> dict:
+    """The Fig. 8 scene at ``n`` cells in leap mode for ``until`` s, checkpointed (resumed if interrupted).
+
+    Parameters
+    ----------
+    out : Path
+        Study folder; the run goes to ``big_n<n>_eps<eps>/`` (``checkpoint.npz``, ``run/``).
+    n : int
+        Particles.
+    until : float
+        Simulated time, s.
+    eps : float
+        Leap tolerance.
+    hops : int
+        Leap exclusion radius.
+    quiet : bool
+        No progress bar.
+
+    Returns
+    -------
+    dict
+        ``n``, ``until``, ``eps``, ``time`` reached, ``events``, ``steps``, ``wall`` (s, this
+        call), ``wall_total`` (s, all calls: the run's statistics), the load average at the end.
+    """
+    folder = out / f"big_n{n}_eps{eps:g}"
+    folder.mkdir(parents=True, exist_ok=True)
+    ck, res = folder / "checkpoint.npz", folder / "run"
+    t0 = time.perf_counter()
+    show = False if quiet else None
+    if ck.exists():
+        run = Plasticity.resume(ck, until=until, out=res, progress=show)
+    else:
+        sheet = et.random_sheet(n, seed=1)
+        run = Plasticity(PlasticityParams()).run(sheet, until=until, seed=1, observe=Observers(interval=1.0),
+                                                 checkpoint=ck, checkpoint_every=10**9, checkpoint_seconds=120.0,
+                                                 out=res, progress=show, leap=eps, leap_hops=hops)
+    return dict(n=n, until=until, eps=eps, hops=hops, time=run.time, events=run.n_events, steps=run.n_steps,
+                wall=time.perf_counter() - t0, wall_total=run.stats.get("wall_time", float("nan")),
+                load=os.getloadavg()[0])
 
 
 def _key(scene: str, eps: float | None, seed: int) -> str:
@@ -226,7 +273,14 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--until5", type=float, default=None, help="Fig. 5 simulated time, s (default 20)")
     parser.add_argument("--eps", type=float, nargs="+", default=None, help="leap tolerances")
     parser.add_argument("--scenes", nargs="+", default=["fig8", "fig5"], choices=["fig8", "fig5"])
+    parser.add_argument("--big", type=int, default=None,
+                        help="instead: the Fig. 8 scene at this many cells in leap mode (--until8, one --eps)")
     args = parser.parse_args(argv)
+    if args.big is not None:
+        eps = args.eps[0] if args.eps else DEFAULT_EPS
+        row = big_run(common.output_dir(NAME, args.quick, args.out), args.big, args.until8 or 600.0, eps)
+        common.print_rows([row], 4)
+        return row
     res = run(**common.sweep_options(args), n=args.n, seeds=args.seeds, until8=args.until8, until5=args.until5,
               eps=None if args.eps is None else tuple(args.eps), scenes=tuple(args.scenes))
     common.print_rows(res["rows"], 4)
