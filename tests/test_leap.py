@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import equitissue as et
-from equitissue.plasticity import EventKind, Plasticity, PlasticityParams
+from equitissue.plasticity import EventKind, Plasticity, PlasticityParams, builtin_events
 from equitissue.plasticity.leap import Exclusion, relaxation_window
 from equitissue.plasticity.state import read_targets
 
@@ -92,3 +92,17 @@ def test_exclusion_blocks_neighbourhoods_and_caps_the_budget(sheet):
 def test_bad_leap_is_refused(sheet, bad):
     with pytest.raises(ValueError, match="leap"):
         Plasticity().run(sheet, until=1.0, leap=bad, progress=False)
+
+
+def test_divisions_are_applied_singly_in_leap_mode(sheet):
+    events = [*builtin_events(), et.Division(0.02)]
+    run = Plasticity(PlasticityParams(), events=events).run(sheet, until=2.0, seed=3, progress=False, leap=1.0,
+                                                            leap_hops=1)
+    code = next(c for c, name in run.event_names.items() if name == et.Division.name)
+    kinds = run.events["kind"]
+    divisions = int(np.sum(kinds == code))
+    assert divisions > 0 and run.tissue.n_particles == sheet.n_particles + divisions
+    # a division is a step of its own: the row after it starts a new window, its row has the solve
+    rows = np.flatnonzero(kinds == code)
+    assert np.all(run.events["iterations"][rows] > 0)
+    assert run.n_events > 2 * run.n_steps - divisions  # link events still leap
