@@ -18,7 +18,7 @@ difference (``agree``: the difference is within two of them), the mean wall
 time per run and the events per equilibrium.
 
 Run: ``python studies/leap.py [--quick] [--out DIR] [--n N] [--seeds S] [--until8 T] [--until5 T]
-[--eps E ...] [--scenes fig8 fig5]``
+[--eps E ...] [--scenes fig8 fig5] [--hops K] [--big N]``
 Writes ``results/leap/`` (``--quick``: ``results/quick/leap/``): ``runs.jsonl``
 (one record per run, reused by a rerun), ``runs.csv``, ``summary.csv`` and
 ``leap.png`` (wall time per run against the error of each statistic).
@@ -49,7 +49,7 @@ import fig5_relaxation  # noqa: E402
 import fig8_autocorrelation  # noqa: E402
 
 NAME = "leap"
-EPS = (0.02, 0.05, 0.1, 0.2)
+EPS = (0.1, 0.2, 0.4)
 QUICK_EPS = (0.5,)
 #: The eps this study recommends (agrees with exact Gillespie within the error bars at N = 1100).
 DEFAULT_EPS = 0.2
@@ -57,12 +57,12 @@ DEFAULT_EPS = 0.2
 STATS = {"fig8": ("tau_v", "Cr_v_at_r1", "speed_rms"), "fig5": ("plateau", "tau")}
 
 
-def fig8_run(n: int, seed: int, eps: float | None, until: float, lag: float) -> dict:
+def fig8_run(n: int, seed: int, eps: float | None, until: float, lag: float, hops: int = 2) -> dict:
     """One Fig. 8 run (free sheet): its ``C_t``/``C_r`` statistics for the lag ``lag`` (s), cost."""
     sheet = et.random_sheet(n, seed=seed)
     t0 = time.perf_counter()
     run = Plasticity(PlasticityParams()).run(sheet, until=until, seed=seed, observe=Observers(interval=1.0),
-                                             progress=False, leap=eps)
+                                             progress=False, leap=eps, leap_hops=hops)
     wall = time.perf_counter() - t0
     s = run.samples
     row, _, _ = fig8_autocorrelation._lag_row(s["positions"][:, :, :2], s["time"], lag)
@@ -70,13 +70,14 @@ def fig8_run(n: int, seed: int, eps: float | None, until: float, lag: float) -> 
                 events=run.n_events, steps=run.n_steps)
 
 
-def fig5_run(n: int, seed: int, eps: float | None, until: float) -> dict:
+def fig5_run(n: int, seed: int, eps: float | None, until: float, hops: int = 2) -> dict:
     """One Fig. 5 run (clamped at the ``fig2`` load, ``F* = F0/3``): fitted plateau and tau, cost."""
     tissue, loads, _ = fig5_relaxation.scene(n, seed, "fig2")
     params = PlasticityParams(f_star=et.force_unit(tissue) / 3.0)
     t0 = time.perf_counter()
     run = Plasticity(params).run(tissue, loads, until=until, seed=seed,
-                                 observe=Observers(interval=until / 40.0, positions=False), progress=False, leap=eps)
+                                 observe=Observers(interval=until / 40.0, positions=False), progress=False, leap=eps,
+                                 leap_hops=hops)
     wall = time.perf_counter() - t0
     s = run.samples
     held = s["group_force"][:, 1, 0]
@@ -125,8 +126,9 @@ def big_run(out: Path, n: int, until: float, eps: float, hops: int = 2, quiet: b
                 load=os.getloadavg()[0])
 
 
-def _key(scene: str, eps: float | None, seed: int) -> str:
-    return f"{scene}/{eps}/{seed}"
+def _key(rec: dict) -> str:
+    hops = rec.get("hops", 2)
+    return f"{rec['scene']}/{rec['eps']}/{rec['seed']}" + ("" if hops == 2 or rec["eps"] is None else f"/hops{hops}")
 
 
 def simulate(study: common.Study, plan: list[dict], quiet: bool) -> list[dict]:
@@ -136,22 +138,22 @@ def simulate(study: common.Study, plan: list[dict], quiet: bool) -> list[dict]:
     if path.exists():
         for line in path.read_text().splitlines():
             rec = json.loads(line)
-            done[_key(rec["scene"], rec["eps"], rec["seed"])] = rec
+            done[_key(rec)] = rec
     for case in plan:
-        key = _key(case["scene"], case["eps"], case["seed"])
+        key = _key(case)
         if key in done:
             continue
         if case["scene"] == "fig8":
-            rec = fig8_run(case["n"], case["seed"], case["eps"], case["until"], case["lag"])
+            rec = fig8_run(case["n"], case["seed"], case["eps"], case["until"], case["lag"], case["hops"])
         else:
-            rec = fig5_run(case["n"], case["seed"], case["eps"], case["until"])
+            rec = fig5_run(case["n"], case["seed"], case["eps"], case["until"], case["hops"])
         rec = {**case, **rec}
         done[key] = rec
         with path.open("a") as f:
             f.write(json.dumps(rec) + "\n")
         if not quiet:
             print(f"{key}: {rec['events']} events, {rec['steps']} steps, {rec['wall']:.1f} s", flush=True)
-    return [done[_key(c["scene"], c["eps"], c["seed"])] for c in plan]
+    return [done[_key(c)] for c in plan]
 
 
 def _mean_se(values: list[float]) -> tuple[float, float]:
@@ -180,15 +182,18 @@ def analyse(records: list[dict]) -> list[dict]:
         if not recs:
             continue
         exact = [r for r in recs if r["eps"] is None]
-        for eps in sorted({r["eps"] for r in recs}, key=lambda e: -1.0 if e is None else e):
-            group = [r for r in recs if r["eps"] == eps]
+        modes = sorted({(r["eps"], r.get("hops", 2) if r["eps"] is not None else 2) for r in recs},
+                       key=lambda m: (-1.0 if m[0] is None else m[0], m[1]))
+        for eps, hops in modes:
+            group = [r for r in recs if r["eps"] == eps and (eps is None or r.get("hops", 2) == hops)]
             wall = float(np.mean([r["wall"] for r in group]))
             per_eq = float(np.mean([r["events"] / max(r["steps"], 1) for r in group]))
             for stat in stats:
                 m, se = _mean_se([r[stat] for r in group])
                 mx, sex = _mean_se([r[stat] for r in exact])
                 diff, comb = m - mx, math.hypot(se, sex)
-                rows.append(dict(scene=scene, eps="exact" if eps is None else eps, stat=stat, runs=len(group),
+                rows.append(dict(scene=scene, eps="exact" if eps is None else eps, hops=hops, stat=stat,
+                                 runs=len(group),
                                  mean=m, se=se, exact=mx, diff=diff, diff_se=comb,
                                  agree=bool(abs(diff) <= 2 * comb) if math.isfinite(comb) else None,
                                  wall_per_run=wall, events_per_equilibrium=per_eq,
@@ -213,7 +218,7 @@ def figure(rows: list[dict]):
 
 
 def plan(quick: bool, n: int | None, seeds: int | None, until8: float | None, until5: float | None,
-         eps: tuple | None, scenes: tuple) -> list[dict]:
+         eps: tuple | None, scenes: tuple, hops: int = 2) -> list[dict]:
     """The cases: every scene x (exact, eps...) x seed."""
     n = n or (100 if quick else 1100)
     seeds = seeds or (2 if quick else 3)
@@ -221,22 +226,22 @@ def plan(quick: bool, n: int | None, seeds: int | None, until8: float | None, un
     lag = 2.0 if quick else 10.0
     cases = []
     for scene in scenes:
-        until = (until8 or (10.0 if quick else 60.0)) if scene == "fig8" else (until5 or (2.0 if quick else 20.0))
+        until = (until8 or (10.0 if quick else 60.0)) if scene == "fig8" else (until5 or (2.0 if quick else 40.0))
         for e in (None, *eps):
             for s in range(1, seeds + 1):
-                cases.append(dict(scene=scene, n=n, seed=s, eps=e, until=until, lag=lag))
+                cases.append(dict(scene=scene, n=n, seed=s, eps=e, until=until, lag=lag, hops=hops))
     return cases
 
 
 def run(quick: bool = False, out: Path | None = None, *, n: int | None = None, seeds: int | None = None,
         until8: float | None = None, until5: float | None = None, eps: tuple | None = None,
-        scenes: tuple = ("fig8", "fig5"), quiet: bool = False) -> dict:
+        scenes: tuple = ("fig8", "fig5"), hops: int = 2, quiet: bool = False) -> dict:
     """Run (or reuse) the cases and analyse them (:mod:`common` outputs).
 
     Parameters
     ----------
     quick : bool
-        N = 100, 2 seeds, eps 0.5, 10 s / 2 s instead of N = 1100, 3 seeds, eps 0.02-0.2, 60 s / 20 s.
+        N = 100, 2 seeds, eps 0.5, 10 s / 2 s instead of N = 1100, 3 seeds, eps 0.1, 0.2, 0.4, 60 s / 40 s.
     out : Path, optional
         Output folder (default ``results/leap/``, quick ``results/quick/leap/``).
     n, seeds : int, optional
@@ -247,6 +252,8 @@ def run(quick: bool = False, out: Path | None = None, *, n: int | None = None, s
         Leap tolerances (the exact algorithm is always run too).
     scenes : tuple of str
         ``"fig8"`` and/or ``"fig5"``.
+    hops : int
+        Leap exclusion radius (``leap_hops``) of the leap runs.
     quiet : bool
         No per-run lines.
 
@@ -256,7 +263,7 @@ def run(quick: bool = False, out: Path | None = None, *, n: int | None = None, s
         ``rows`` (summary), ``records`` and ``out``, ``png``, ``files``, ``wall_time``.
     """
     study = common.Study(NAME, quick, out)
-    records = simulate(study, plan(quick, n, seeds, until8, until5, eps, tuple(scenes)), quiet)
+    records = simulate(study, plan(quick, n, seeds, until8, until5, eps, tuple(scenes), hops), quiet)
     rows = analyse(records)
     study.table([{k: v for k, v in r.items()} for r in records], "runs")
     study.table(rows, "summary")
@@ -270,19 +277,20 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--n", type=int, default=None, help="particles (default 1100, quick 100)")
     parser.add_argument("--seeds", type=int, default=None, help="seeds per case (default 3, quick 2)")
     parser.add_argument("--until8", type=float, default=None, help="Fig. 8 simulated time, s (default 60)")
-    parser.add_argument("--until5", type=float, default=None, help="Fig. 5 simulated time, s (default 20)")
+    parser.add_argument("--until5", type=float, default=None, help="Fig. 5 simulated time, s (default 40)")
     parser.add_argument("--eps", type=float, nargs="+", default=None, help="leap tolerances")
     parser.add_argument("--scenes", nargs="+", default=["fig8", "fig5"], choices=["fig8", "fig5"])
+    parser.add_argument("--hops", type=int, default=2, help="leap exclusion radius, link hops (default 2)")
     parser.add_argument("--big", type=int, default=None,
                         help="instead: the Fig. 8 scene at this many cells in leap mode (--until8, one --eps)")
     args = parser.parse_args(argv)
     if args.big is not None:
         eps = args.eps[0] if args.eps else DEFAULT_EPS
-        row = big_run(common.output_dir(NAME, args.quick, args.out), args.big, args.until8 or 600.0, eps)
+        row = big_run(common.output_dir(NAME, args.quick, args.out), args.big, args.until8 or 600.0, eps, args.hops)
         common.print_rows([row], 4)
         return row
     res = run(**common.sweep_options(args), n=args.n, seeds=args.seeds, until8=args.until8, until5=args.until5,
-              eps=None if args.eps is None else tuple(args.eps), scenes=tuple(args.scenes))
+              eps=None if args.eps is None else tuple(args.eps), scenes=tuple(args.scenes), hops=args.hops)
     common.print_rows(res["rows"], 4)
     common.print_done(res)
     return res
