@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 import equitissue as et
-from equitissue.mechanics.geometry import expmap
-from equitissue.solvers.corotation import Corotation, rotate
+from equitissue.mechanics.geometry import expmap, rotate
+from equitissue.solvers.corotation import Corotation
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["expmap", "hat", "link_normal", "rotation_error", "unit"]
+__all__ = ["expmap", "hat", "link_normal", "rotate", "rotation_error", "unit"]
 
 
 def hat(v: np.ndarray) -> np.ndarray:
@@ -22,6 +22,17 @@ def hat(v: np.ndarray) -> np.ndarray:
     )
 
 
+def _rodrigues(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``sin|t| / |t|`` and ``(1 - cos|t|) / |t|^2`` per rotation vector (series below 1e-4 rad)."""
+    angle = np.linalg.norm(theta, axis=-1)
+    small = angle < 1e-4
+    a2 = angle * angle
+    safe = np.where(small, 1.0, angle)
+    s = np.where(small, 1.0 - a2 / 6.0 + a2 * a2 / 120.0, np.sin(safe) / safe)
+    c = np.where(small, 0.5 - a2 / 24.0 + a2 * a2 / 720.0, (1.0 - np.cos(safe)) / (safe * safe))
+    return s, c
+
+
 def expmap(theta: np.ndarray) -> np.ndarray:
     """Rotation matrices ``exp([theta]x)`` by Rodrigues' formula, (..., 3) -> (..., 3, 3).
 
@@ -29,15 +40,30 @@ def expmap(theta: np.ndarray) -> np.ndarray:
     (series expansion below 1e-4 rad).
     """
     theta = np.asarray(theta, dtype=float)
-    angle = np.linalg.norm(theta, axis=-1)
-    small = angle < 1e-4
-    a2 = angle * angle
-    safe = np.where(small, 1.0, angle)
-    s = np.where(small, 1.0 - a2 / 6.0 + a2 * a2 / 120.0, np.sin(safe) / safe)
-    c = np.where(small, 0.5 - a2 / 24.0 + a2 * a2 / 720.0, (1.0 - np.cos(safe)) / (safe * safe))
+    s, c = _rodrigues(theta)
     K = hat(theta)
     eye = np.broadcast_to(np.eye(3), K.shape)
     return eye + s[..., None, None] * K + c[..., None, None] * (K @ K)
+
+
+def rotate(theta: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``exp([theta]x) v`` row by row, without forming the matrices (:func:`expmap`'s coefficients).
+
+    Parameters
+    ----------
+    theta : ndarray (..., 3)
+        Rotation vectors (axis times angle, rad).
+    v : ndarray (..., 3)
+        Vectors to turn.
+
+    Returns
+    -------
+    ndarray (..., 3)
+    """
+    theta = np.asarray(theta, dtype=float)
+    s, c = _rodrigues(theta)
+    tv = np.cross(theta, v)
+    return v + s[..., None] * tv + c[..., None] * np.cross(theta, tv)
 
 
 def rotation_error(R: np.ndarray) -> np.ndarray:

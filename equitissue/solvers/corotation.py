@@ -28,39 +28,16 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
+from ..mechanics.geometry import rotate
 from .linsolve import choose_solver, make_solver
 
-__all__ = ["MIN_ROTATION", "Corotation", "rotate"]
+__all__ = ["MIN_ROTATION", "Corotation"]
 
 #: Steps whose largest particle rotation is below this (rad) keep the linear update
 #: (the correction is of order ``phi^2``, far below any tolerance's effect).
 MIN_ROTATION = 1e-3
 #: Diagonal regularisation of the Laplacian's free block (fixes its rigid translations at zero correction).
 _REGULARISATION = 1e-9
-
-
-def rotate(w: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """``exp([w]x) v`` row by row (Rodrigues' formula).
-
-    Parameters
-    ----------
-    w : ndarray (L, 3)
-        Rotation vectors (axis times angle, rad).
-    v : ndarray (L, 3)
-        Vectors to turn.
-
-    Returns
-    -------
-    ndarray (L, 3)
-    """
-    angle = np.linalg.norm(w, axis=1)
-    small = angle < 1e-4
-    safe = np.where(small, 1.0, angle)
-    a2 = angle * angle
-    s = np.where(small, 1.0 - a2 / 6.0, np.sin(safe) / safe)
-    c = np.where(small, 0.5 - a2 / 24.0, (1.0 - np.cos(safe)) / (safe * safe))
-    wv = np.cross(w, v)
-    return v + s[:, None] * wv + c[:, None] * np.cross(w, wv)
 
 
 class Corotation:
@@ -85,12 +62,15 @@ class Corotation:
         self.incidence = sp.csr_matrix((np.r_[-np.ones(m), np.ones(m)], (rows, np.r_[links[:, 0], links[:, 1]])),
                                        shape=(m, n_particles))
         self.free = free
-        self._factors: dict[bytes, tuple[np.ndarray, object]] | None = None
+        self._factors: dict[bytes, tuple[np.ndarray, object]] = {}
+        self._laplacian: sp.csc_matrix | None = None
 
     def _factor(self, column: np.ndarray) -> tuple[np.ndarray, object]:
         """Free indices of one coordinate and the factorisation of their Laplacian block."""
         idx = np.flatnonzero(column)
-        lap = (self.incidence.T @ self.incidence).tocsc()[idx][:, idx]
+        if self._laplacian is None:
+            self._laplacian = (self.incidence.T @ self.incidence).tocsc()
+        lap = self._laplacian[idx][:, idx]
         block = (lap + _REGULARISATION * sp.identity(len(idx), format="csc")).tocsc()
         solver = make_solver(choose_solver(3 * len(idx)), len(idx))
         solver.factor(block)
@@ -164,8 +144,6 @@ class Corotation:
         target = rotate(w, e + de - np.cross(w, e))
         p = positions.shape[1]
         rhs = self.incidence.T @ (target - e - de)[:, :p]
-        if self._factors is None:
-            self._factors = {}
         out = np.zeros_like(dr)
         for c in range(p):
             key = self.free[:, c].tobytes()
