@@ -346,6 +346,19 @@ class Tissue:
         """
         return np.bincount(self.links.ravel(), minlength=self.n_particles)
 
+    def adjacency(self):
+        """The link graph as a symmetric sparse matrix (N, N): nonzero where two particles are linked.
+
+        Returns
+        -------
+        scipy.sparse.csr_matrix
+            Entry ``(i, j)`` counts the links between ``i`` and ``j`` (both triangles).
+        """
+        import scipy.sparse as sp
+
+        a, b, n = self.links[:, 0], self.links[:, 1], self.n_particles
+        return sp.csr_matrix((np.ones(2 * len(a)), (np.r_[a, b], np.r_[b, a])), shape=(n, n))
+
     # ---------------------------------------------------------- serialisation
     def to_arrays(self, prefix: str = "tissue/") -> dict[str, np.ndarray]:
         """Every field as named arrays, plus the metadata as a JSON string array.

@@ -129,12 +129,10 @@ def test_bench_plasticity_quick(tmp_path, monkeypatch):
 
 # ------------------------------------------------------------ local relaxation
 def test_neighbourhood_counts_link_hops():
-    from types import SimpleNamespace
-
     from equitissue.plasticity.reequilibrate import neighbourhood
 
     links = np.array([[0, 1], [1, 2], [2, 3], [3, 4], [5, 6]])
-    chain = SimpleNamespace(links=links, n_particles=7, n_links=len(links))  # what neighbourhood reads
+    chain = et.Tissue(np.c_[np.arange(7.0), np.zeros(7), np.zeros(7)], links=links)  # a chain and a pair
     assert neighbourhood(chain, (2, 2), 0).tolist() == [False, False, True, False, False, False, False]
     assert np.flatnonzero(neighbourhood(chain, (2, 2), 1)).tolist() == [1, 2, 3]
     assert np.flatnonzero(neighbourhood(chain, (0, 6), 2)).tolist() == [0, 1, 2, 5, 6]

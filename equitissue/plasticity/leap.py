@@ -45,7 +45,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import scipy.sparse as sp
 
 from ..tissue import Tissue
 from .params import PlasticityParams
@@ -123,9 +122,7 @@ class Exclusion:
 
     def __init__(self, tissue: Tissue, hops: int, budget: float) -> None:
         n = tissue.n_particles
-        links = tissue.links
-        adj = sp.coo_matrix((np.ones(2 * len(links)), (np.r_[links[:, 0], links[:, 1]],
-                                                       np.r_[links[:, 1], links[:, 0]])), shape=(n, n)).tocsr()
+        adj = tissue.adjacency()
         self._indptr, self._indices = adj.indptr, adj.indices
         self.hops, self.limit = int(hops), budget * n
         self.blocked = np.zeros(n, dtype=bool)

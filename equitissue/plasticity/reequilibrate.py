@@ -29,7 +29,6 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 
 from ..build import delaunay_links
 from ..errors import NoEquilibriumError
@@ -110,9 +109,7 @@ def neighbourhood(tissue: Tissue, around: tuple[int, int], hops: int) -> np.ndar
         True within reach (``around`` included).
     """
     n = tissue.n_particles
-    adjacency = sp.coo_matrix((np.ones(2 * tissue.n_links), (np.concatenate([tissue.links[:, 0], tissue.links[:, 1]]),
-                                                            np.concatenate([tissue.links[:, 1], tissue.links[:, 0]]))),
-                              shape=(n, n)).tocsr()
+    adjacency = tissue.adjacency()
     reach = np.zeros(n, dtype=bool)
     reach[list(around)] = True
     for _ in range(hops):

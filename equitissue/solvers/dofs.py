@@ -23,7 +23,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
-import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from ..errors import NoEquilibriumError
@@ -185,8 +184,7 @@ def zero_mode_pins(tissue, loads, planar: bool, free: np.ndarray) -> tuple[np.nd
     b = free.shape[1]
     p = len(POSITION[b])
     pins = _floppy_rotations(tissue, loads, free, p)
-    adjacency = sp.coo_matrix((np.ones(tissue.n_links), (tissue.links[:, 0], tissue.links[:, 1])), shape=(n, n))
-    n_comp, label = connected_components(adjacency, directed=False)
+    n_comp, label = connected_components(tissue.adjacency(), directed=False)
     forces = np.zeros((n, 3)) if loads is None else loads.forces
     torques = np.zeros((n, 3)) if loads is None else loads.torques
     anchored = np.zeros(n, bool) if loads is None else loads.anchor_stiffness > 0
@@ -271,9 +269,7 @@ def gauge_motions(tissue, loads, planar: bool) -> list[tuple[np.ndarray, np.ndar
 
 def _components(tissue) -> list[np.ndarray]:
     """Particle indices of each connected component (by links)."""
-    n = tissue.n_particles
-    adjacency = sp.coo_matrix((np.ones(tissue.n_links), (tissue.links[:, 0], tissue.links[:, 1])), shape=(n, n))
-    n_comp, label = connected_components(adjacency, directed=False)
+    n_comp, label = connected_components(tissue.adjacency(), directed=False)
     order = np.argsort(label, kind="stable")
     bounds = np.searchsorted(label[order], np.arange(n_comp + 1))
     return [order[bounds[c]:bounds[c + 1]] for c in range(n_comp)]
