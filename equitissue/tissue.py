@@ -349,6 +349,11 @@ class Tissue:
     def adjacency(self):
         """The link graph as a symmetric sparse matrix (N, N): nonzero where two particles are linked.
 
+        Built once per link set: the matrix is kept with a copy of the links it
+        was built from and shared by copies of the tissue (:meth:`copy`) until
+        the links or the number of particles differ (a comparison, not a
+        rebuild, per call). Treat it as read-only.
+
         Returns
         -------
         scipy.sparse.csr_matrix
@@ -356,8 +361,14 @@ class Tissue:
         """
         import scipy.sparse as sp
 
-        a, b, n = self.links[:, 0], self.links[:, 1], self.n_particles
-        return sp.csr_matrix((np.ones(2 * len(a)), (np.r_[a, b], np.r_[b, a])), shape=(n, n))
+        n = self.n_particles
+        kept = self.__dict__.get("_adjacency")
+        if kept is not None and kept[0] == n and np.array_equal(kept[1], self.links):
+            return kept[2]
+        a, b = self.links[:, 0], self.links[:, 1]
+        graph = sp.csr_matrix((np.ones(2 * len(a)), (np.r_[a, b], np.r_[b, a])), shape=(n, n))
+        self.__dict__["_adjacency"] = (n, self.links.copy(), graph)  # a tuple: shared, not copied, by copy()
+        return graph
 
     # ---------------------------------------------------------- serialisation
     def to_arrays(self, prefix: str = "tissue/") -> dict[str, np.ndarray]:

@@ -86,3 +86,31 @@ def test_rk4_with_the_reference_twist_rule_converges_and_differs_in_torque_only(
     # an equilibrium of one rule is not one of the other: the torques differ, the forces agree
     F_e, M_e = et.forces(reference.tissue, loads)
     assert np.abs(M_e).max() > 1e-5 and np.abs(F_e - F).max() <= 1e-12
+
+
+def test_a_large_planar_turn_is_removed_exactly_and_reads_as_the_general_rotation(soft_sheet):
+    from equitissue.solvers.gauge import _displacement
+    turned = soft_sheet.copy()
+    Q = expmap(np.array([0.0, 0.0, 2.5]))  # beyond pi/2: the planar turn is read by atan2
+    turned.positions = turned.positions @ Q.T + [3.0, -1.0, 0.0]
+    turned.orientations = Q @ turned.orientations
+    every = np.arange(soft_sheet.n_particles)
+    planar = _displacement(soft_sheet, turned, every, True).reshape(-1, 3)
+    full = _displacement(soft_sheet, turned, every, False).reshape(-1, 6)
+    np.testing.assert_allclose(planar[:, 2], full[:, 5], atol=1e-13)
+    np.testing.assert_allclose(planar[:, 2], 2.5, atol=1e-13)
+    back = et.remove_rigid_motion(soft_sheet, turned)
+    assert np.abs(back.positions - soft_sheet.positions).max() < 1e-12
+
+
+def test_a_free_component_is_gauged_and_an_anchored_one_left_alone():
+    a, b = et.random_sheet(40, seed=3), et.random_sheet(40, seed=4)
+    both = et.Tissue(np.vstack([a.positions, b.positions + [30.0, 0.0, 0.0]]), np.vstack([a.links, b.links + 40]))
+    anchored = et.Loads(both).anchor(np.arange(40, 80), 1.0)
+    moved = both.copy()
+    moved.positions = moved.positions + [0.2, -0.1, 0.0]
+    for loads in (None, anchored):
+        out = et.remove_rigid_motion(both, moved, loads)
+        assert np.abs(out.positions[:40] - both.positions[:40]).max() < 1e-13  # free: shift removed
+        shift = 0.0 if loads is None else 0.2
+        np.testing.assert_allclose(out.positions[40:, 0] - both.positions[40:, 0], shift, atol=1e-13)

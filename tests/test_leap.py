@@ -106,3 +106,21 @@ def test_divisions_are_applied_singly_in_leap_mode(sheet):
     rows = np.flatnonzero(kinds == code)
     assert np.all(run.events["iterations"][rows] > 0)
     assert run.n_events > 2 * run.n_steps - divisions  # link events still leap
+
+
+def test_a_windows_edits_in_one_go_equal_the_events_one_by_one(sheet):
+    from equitissue.plasticity.protocol import Context, default_link_rule
+    holey = sheet.copy()
+    holey.remove_links(np.arange(0, 90, 3))  # gaps: Delaunay pairs without a link
+    params = PlasticityParams().resolved(holey)
+    ctx = Context(holey, np.zeros((holey.n_particles, 3)), 0.0, et.Loads(holey), params, default_link_rule,
+                  hardened=np.arange(holey.n_particles) % 5 == 0)  # pairs 9, 2 hardened, 5 not
+    rng = np.random.default_rng(0)
+    for ev, picks in ((builtin_events()[0], [40, 17, 3]), (builtin_events()[1], [9, 5, 2])):
+        assert len(ev.rates(ctx)) > max(picks)
+        one, many = holey.copy(), holey.copy()
+        singly = [ev.apply(ctx, j, one, rng) for j in picks]
+        together = ev.apply_many(ctx, picks, many, rng)
+        for name in FIELDS:
+            assert np.array_equal(getattr(one, name), getattr(many, name)), name
+        assert [(c.a, c.b, c.value) for c in singly] == [(c.a, c.b, c.value) for c in together]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from equitissue import InvalidTissueError, Tissue, forces
+from equitissue import InvalidTissueError, Tissue, forces, random_sheet
 from equitissue.mechanics.geometry import expmap
 
 POS = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0.2]])
@@ -244,3 +244,19 @@ def test_remove_then_add_keeps_forces_of_surviving_links():
     np.testing.assert_allclose(F1[:3], Fr, atol=1e-14)
     np.testing.assert_allclose(M1[:3], Mr, atol=1e-14)
     assert np.abs(F1[3]).max() < 1e-14
+
+
+def test_adjacency_is_built_once_per_link_set_and_follows_every_edit():
+    t = random_sheet(60, seed=1)
+    graph = t.adjacency()
+    assert t.adjacency() is graph and t.copy().adjacency() is graph  # kept, shared by copies
+    edited = t.copy()
+    edited.remove_links([0, 5])
+    assert edited.adjacency().nnz == graph.nnz - 4 and t.adjacency() is graph
+    a, b = t.links[0]
+    assert edited.adjacency()[a, b] == 0 and graph[a, b] == 1
+    edited.links = edited.links[::-1].copy()  # a plain assignment is seen too
+    assert (edited.adjacency() != graph).nnz == 4
+    grown = t.copy()
+    grown.add_particles(np.array([[50.0, 50.0, 0.0]]))
+    assert grown.adjacency().shape == (61, 61)

@@ -376,9 +376,11 @@ class Engine:
         order = sorted(range(len(chosen)), key=lambda k: (not isinstance(self.events[chosen[k][1]], LinkRemoval),
                                                            -chosen[k][2]))
         changes: list[Change | None] = [None] * len(chosen)
-        for k in order:
-            _, i, index = chosen[k]
-            changes[k] = self.events[i].apply(ctx, index, work, self.rng)
+        for i in dict.fromkeys(chosen[k][1] for k in order):  # each type's events in one edit, removals first
+            ks = [k for k in order if chosen[k][1] == i]
+            for k, change in zip(ks, _apply_all(self.events[i], ctx, [chosen[k][2] for k in ks], work, self.rng),
+                                 strict=True):
+                changes[k] = change
         return changes
 
     def _measured(self) -> float:
@@ -611,6 +613,14 @@ class _Step:
                 EventKind(self.code), "the final advance")
         a, b = self.change.a, self.change.b
         return f"{self.label} event" + (f" at particles ({a}, {b})" if a >= 0 or b >= 0 else "")
+
+
+def _apply_all(ev, ctx: Context, indices: list[int], work: Tissue, rng: np.random.Generator) -> list[Change]:
+    """Apply candidates ``indices`` of link event type ``ev`` in order: in one edit
+    (``apply_many``) unless a subclass changed what ``apply`` does."""
+    if type(ev).apply in (LinkRemoval.apply, LinkInsertion.apply):
+        return ev.apply_many(ctx, indices, work, rng)
+    return [ev.apply(ctx, j, work, rng) for j in indices]
 
 
 def _locate(index: int, parts: list[np.ndarray]) -> tuple[int, int]:

@@ -133,10 +133,34 @@ class LinkRemoval(_Cached):
         -------
         Change
         """
+        return self.apply_many(ctx, [index], tissue, rng)[0]
+
+    def apply_many(self, ctx: Context, indices, tissue: Tissue, rng: np.random.Generator) -> list[Change]:
+        """Remove several candidate links in one edit (a leap window's removals, :mod:`.leap`).
+
+        Parameters
+        ----------
+        ctx : Context
+            The state the rates were computed in.
+        indices : sequence of int
+            Distinct candidates, in decreasing order (as the window applies them); they index
+            ``ctx.tissue``'s links, and ``tissue`` holds those links at the same indices.
+        tissue : Tissue
+            Working copy of the current equilibrium, rest lengths advanced.
+        rng : numpy.random.Generator
+            The run's generator (unused: no draws).
+
+        Returns
+        -------
+        list of Change
+            One per index, in the given order.
+        """
         (force,) = self._cached(ctx)
-        a, b = ctx.tissue.links[index]
-        tissue.remove_links([index])
-        return Change(tissue, removed_link=int(index), a=int(a), b=int(b), value=float(force[index]))
+        idx = np.asarray(indices, dtype=np.int64)
+        ends = ctx.tissue.links[idx]
+        tissue.remove_links(idx)
+        return [Change(tissue, removed_link=int(i), a=int(a), b=int(b), value=float(force[i]))
+                for i, (a, b) in zip(idx.tolist(), ends.tolist(), strict=True)]
 
 
 @register_event
@@ -234,14 +258,39 @@ class LinkInsertion(_Cached):
         -------
         Change
         """
+        return self.apply_many(ctx, [index], tissue, rng)[0]
+
+    def apply_many(self, ctx: Context, indices, tissue: Tissue, rng: np.random.Generator) -> list[Change]:
+        """Link several candidate pairs in one edit (a leap window's insertions, :mod:`.leap`).
+
+        The link rule is asked once for all pairs; the links are appended in the given order.
+
+        Parameters
+        ----------
+        ctx : Context
+            The state the rates were computed in.
+        indices : sequence of int
+            Distinct candidates.
+        tissue : Tissue
+            Working copy of the current equilibrium, rest lengths advanced.
+        rng : numpy.random.Generator
+            The run's generator (unused: no draws).
+
+        Returns
+        -------
+        list of Change
+            One per index, in the given order.
+        """
         pairs, distance = self._cached(ctx)
-        a, b = (int(x) for x in pairs[index])
-        rule = ctx.link_rule(tissue, pairs[index:index + 1])
-        f_star = np.asarray(rule["f_star"], dtype=float)
-        if ctx.hardened is not None and (ctx.hardened[a] or ctx.hardened[b]):
-            f_star = f_star * ctx.params.hardening
-        tissue.add_links(pairs[index:index + 1], k1=rule["k1"], k2=rule["k2"], k3=rule["k3"], f_star=f_star)
-        return Change(tissue, a=a, b=b, value=float(distance[index]))
+        idx = np.asarray(indices, dtype=np.int64)
+        new = pairs[idx]
+        rule = ctx.link_rule(tissue, new)
+        f_star = np.broadcast_to(np.asarray(rule["f_star"], dtype=float), (len(idx),))
+        if ctx.hardened is not None:
+            f_star = np.where(ctx.hardened[new[:, 0]] | ctx.hardened[new[:, 1]], f_star * ctx.params.hardening, f_star)
+        tissue.add_links(new, k1=rule["k1"], k2=rule["k2"], k3=rule["k3"], f_star=f_star)
+        return [Change(tissue, a=int(a), b=int(b), value=float(distance[i]))
+                for i, (a, b) in zip(idx.tolist(), new.tolist(), strict=True)]
 
 
 def builtin_events() -> list:

@@ -253,12 +253,18 @@ def gauge_motions(tissue, loads, planar: bool) -> list[tuple[np.ndarray, np.ndar
     torques = np.zeros((n, 3)) if loads is None else loads.torques
     anchored = np.zeros(n, bool) if loads is None else loads.anchor_stiffness > 0
     out = []
+    k = 3 if planar else 6
     for members in _components(tissue):
-        V = rigid_modes(tissue.positions[members], planar)
         mask = free[members] & ~floppy[members]
         mask[:, :p] &= ~anchored[members, None]
-        C = _zero_work(forces[members], torques[members], p, V.shape[2])
-        _, modes = _pin_modes(V @ C, mask) if C.shape[1] else (None, None)
+        C = _zero_work(forces[members], torques[members], p, k)
+        if not C.shape[1]:
+            continue
+        if mask.all():  # nothing holds the component: every zero-work motion is a zero mode
+            out.append((members, C))
+            continue
+        V = rigid_modes(tissue.positions[members], planar)
+        _, modes = _pin_modes(V @ C, mask)
         if modes is None:
             continue
         coeff, *_ = np.linalg.lstsq((V * mask[:, :, None]).reshape(-1, V.shape[2]), modes, rcond=None)

@@ -46,9 +46,22 @@ def rotation_vectors(R: np.ndarray) -> np.ndarray:
     return axial * scale[:, None]
 
 
-def _displacement(start, state, members: np.ndarray, planar: bool) -> np.ndarray:
-    """Per-particle blocks ``(dr, dtheta)`` of ``state`` from ``start`` on ``members``, flattened."""
+def _displacement(start, state, members: np.ndarray | slice, planar: bool) -> np.ndarray:
+    """Per-particle blocks ``(dr, dtheta)`` of ``state`` from ``start`` on ``members``, flattened.
+
+    Planar orientations are rotations about z: the turn is read from the 2 x 2
+    blocks (``atan2`` of the relative rotation's antisymmetric and symmetric
+    parts) instead of the logarithm of the whole 3 x 3 product.
+    """
     b = 3 if planar else 6
+    if planar:
+        S, R = state.orientations[members, :2, :2], start.orientations[members, :2, :2]
+        # S R^T on the plane: sin of the turn from its antisymmetric part, cos from its trace
+        sin = S[:, 1, 0] * R[:, 0, 0] + S[:, 1, 1] * R[:, 0, 1] - S[:, 0, 0] * R[:, 1, 0] - S[:, 0, 1] * R[:, 1, 1]
+        cos = S[:, 0, 0] * R[:, 0, 0] + S[:, 0, 1] * R[:, 0, 1] + S[:, 1, 0] * R[:, 1, 0] + S[:, 1, 1] * R[:, 1, 1]
+        dth = np.arctan2(sin, cos)
+        dr = state.positions[members, :2] - start.positions[members, :2]
+        return np.concatenate([dr, dth[:, None]], axis=1).ravel()
     dr = state.positions[members] - start.positions[members]
     dth = rotation_vectors(state.orientations[members] @ np.swapaxes(start.orientations[members], 1, 2))
     return np.concatenate([dr[:, POSITION[b]], dth[:, ROTATION[b]]], axis=1).ravel()
@@ -86,11 +99,14 @@ def remove_rigid_motion(start, state, loads=None, *, planar: bool | None = None,
     p = len(POSITION[b])
     out = state.copy()
     for members, T in dofs.gauge_motions(start, loads, planar):
+        if len(members) == start.n_particles:  # the whole tissue: views instead of copies
+            members = slice(None)
         centre = start.positions[members].mean(axis=0)
         A = dofs.rigid_modes(start.positions[members], planar, centre).reshape(-1, T.shape[0]) @ T
+        normal = A.T @ A  # least squares by its normal equations: A has a few well-scaled columns
         extent = 1.0 + float(np.abs(start.positions[members] - centre).max())
         for _ in range(sweeps):
-            coef, *_ = np.linalg.lstsq(A, _displacement(start, out, members, planar), rcond=None)
+            coef = np.linalg.solve(normal, A.T @ _displacement(start, out, members, planar))
             beta = T @ coef
             t, omega = np.zeros(3), np.zeros(3)
             t[POSITION[b]] = beta[:p]
