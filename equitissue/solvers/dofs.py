@@ -22,7 +22,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 from scipy.sparse.csgraph import connected_components
 
 from ..errors import NoEquilibriumError
@@ -313,8 +312,25 @@ def _pin_modes(V: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray 
     if basis.shape[1] == 0:
         return np.zeros(0, dtype=np.int64), None
     modes = np.einsum("mbk,kj->mbj", V * mask[:, :, None], basis).reshape(-1, basis.shape[1])
-    _, _, piv = scipy.linalg.qr(modes.T, mode="economic", pivoting=True)
-    return piv[: basis.shape[1]], modes
+    return _pivots(modes, basis.shape[1]), modes
+
+
+def _pivots(modes: np.ndarray, k: int) -> np.ndarray:
+    """The first ``k`` pivots of a QR factorisation with column pivoting of ``modes.T`` (M x k modes).
+
+    Greedy Gram-Schmidt: each pivot is the unknown (row of ``modes``) whose
+    part orthogonal to the rows already chosen is the largest (ties: the
+    first), as in LAPACK's ``geqp3``, with the norms recomputed rather than
+    downdated; ``O(M k^2)`` numpy instead of a QR of the whole matrix.
+    """
+    rest = np.array(modes, dtype=float)
+    chosen = np.zeros(k, dtype=np.int64)
+    for j in range(k):
+        i = int(np.argmax(np.einsum("mk,mk->m", rest, rest)))
+        chosen[j] = i
+        q = rest[i] / np.linalg.norm(rest[i])
+        rest -= np.outer(rest @ q, q)
+    return chosen
 
 
 def _rotation_axes(modes: np.ndarray, V: np.ndarray, mask: np.ndarray, p: int) -> np.ndarray:
