@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from conftest import random_state
 
+import equitissue as et
 from equitissue import energy, forces, link_energies
 from equitissue.mechanics.geometry import expmap
 
@@ -78,3 +80,30 @@ def test_reference_twist_rule_changes_torques_not_forces(state3d):
     no_twist.k2 = np.zeros(no_twist.n_links)
     np.testing.assert_allclose(paper_form.forces(no_twist, twist_rule="reference")[1], forces(no_twist)[1],
                                atol=1e-12)  # only the twist term differs
+
+
+def test_planar_paper_form_equals_the_general_one_and_is_used_only_in_the_plane():
+    from equitissue.mechanics import paper_form as pf
+    sheet = et.random_sheet(80, seed=4, k1=0.1, k2=0.05)
+    bent = sheet.copy()
+    rng = np.random.default_rng(1)
+    bent.positions[:, :2] += 0.1 * rng.standard_normal((80, 2))
+    turn = np.zeros((80, 3))
+    turn[:, 2] = 0.3 * rng.standard_normal(80)
+    bent.orientations = expmap(turn) @ bent.orientations
+    bent.rest_length = bent.rest_length * rng.uniform(0.9, 1.1, bent.n_links)
+    assert pf._exactly_planar(bent)
+    general = pf._exactly_planar
+    try:
+        pf._exactly_planar = lambda tissue: False
+        reference = pf.link_forces(bent)
+    finally:
+        pf._exactly_planar = general
+    for ours, theirs in zip(pf.link_forces(bent), reference, strict=True):
+        np.testing.assert_allclose(ours, theirs, rtol=0, atol=1e-15)
+    assert np.abs(reference[0]).max() > 1e-3 and np.abs(reference[1][:, 2]).max() > 1e-3  # loaded, bent
+    lifted = bent.copy()
+    lifted.positions[3, 2] = 1e-14
+    assert not pf._exactly_planar(lifted)
+    with pytest.raises(ValueError, match="twist_rule"):
+        pf.link_forces(bent, twist_rule="bogus")

@@ -114,3 +114,19 @@ def test_a_free_component_is_gauged_and_an_anchored_one_left_alone():
         assert np.abs(out.positions[:40] - both.positions[:40]).max() < 1e-13  # free: shift removed
         shift = 0.0 if loads is None else 0.2
         np.testing.assert_allclose(out.positions[40:, 0] - both.positions[40:, 0], shift, atol=1e-13)
+
+
+@pytest.mark.parametrize("planar", [True, False])
+def test_pin_pivots_are_as_well_conditioned_as_lapacks(planar):
+    import scipy.linalg
+
+    from equitissue.solvers.dofs import _pivots, rigid_modes
+    rng = np.random.default_rng(5)
+    for n in (3, 40, 2000):
+        pos = rng.uniform(0, 10, (n, 3)) * ([1, 1, 0] if planar else 1)
+        V = rigid_modes(pos, planar).reshape(-1, 3 if planar else 6)
+        k = V.shape[1]
+        ours = _pivots(V, k)
+        _, _, lapack = scipy.linalg.qr(V.T, mode="economic", pivoting=True)
+        assert len(set(ours.tolist())) == k and ours[0] == lapack[0]
+        assert np.linalg.cond(V[ours]) <= 2 * np.linalg.cond(V[lapack[:k]])

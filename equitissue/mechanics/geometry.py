@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["expmap", "hat", "link_normal", "rotate", "rotation_error", "unit"]
+__all__ = ["expmap", "hat", "link_normal", "planar_link_vectors", "rotate", "rotation_error", "unit"]
 
 
 def hat(v: np.ndarray) -> np.ndarray:
@@ -109,3 +109,35 @@ def link_normal(u: np.ndarray, rule: str = "sheet") -> np.ndarray:
     parallel = np.linalg.norm(n, axis=1) < 1e-6
     n[parallel] = alt[parallel]
     return unit(n)[0]
+
+
+def planar_link_vectors(tissue) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """In-plane ``d``, ``t_A``, ``t_B`` of the links of a planar tissue (eqs ``rot1``, ``rot2``).
+
+    The body-frame ``t0`` is turned by each particle's angle about z (read
+    from its orientation's first column): cheaper than the 3 x 3 products of
+    :meth:`~equitissue.Tissue.link_vectors`, exact for rotations about z.
+
+    Parameters
+    ----------
+    tissue : Tissue
+        A planar tissue (orientations rotations about z, ``t0`` in the plane).
+
+    Returns
+    -------
+    d, tA, tB : ndarray (L, 2)
+        Link vectors ``r_B - r_A`` (cell sizes) and the lab-frame preferred
+        directions at ends A and B.
+    """
+    a, b = tissue.links[:, 0], tissue.links[:, 1]
+    pos = tissue.positions
+    d = pos[b, :2] - pos[a, :2]
+    R = tissue.orientations
+    c, s = R[:, 0, 0], R[:, 1, 0]
+    t0 = tissue.t0
+
+    def turn(i, v):
+        ci, si = c[i], s[i]
+        return np.stack([ci * v[:, 0] - si * v[:, 1], si * v[:, 0] + ci * v[:, 1]], axis=1)
+
+    return d, turn(a, t0[:, 0]), turn(b, t0[:, 1])

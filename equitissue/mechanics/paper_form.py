@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .geometry import planar_link_vectors
+
 __all__ = ["TWIST_RULES", "energy", "forces", "link_energies", "link_forces", "twist_torque"]
 
 #: Twist torque conventions: ``"energy"`` (default) ``k2 n_A x n_B``, minus the gradient of
@@ -86,6 +88,10 @@ def link_forces(tissue, twist_rule: str = "energy") -> tuple[np.ndarray, np.ndar
     M_A, M_B : ndarray (L, 3)
         Torques on the two ends (eqs ``MA``, ``MB``), in ``F0 d0``.
     """
+    if twist_rule not in TWIST_RULES:
+        raise ValueError(f"twist_rule must be one of {TWIST_RULES}, not {twist_rule!r}")
+    if _exactly_planar(tissue):
+        return _planar_link_forces(tissue)
     d, tA, tB, nA, nB = tissue.link_vectors()
     length = np.linalg.norm(d, axis=1)
     u = d / length[:, None]
@@ -96,6 +102,40 @@ def link_forces(tissue, twist_rule: str = "energy") -> tuple[np.ndarray, np.ndar
     axial = k3 * (length - tissue.rest_length)[:, None] * u  # eq Fpara
     shear = -np.cross(u, M_A + M_B) / length[:, None]  # eq torq_balance solved for F_A
     return axial + shear, M_A, M_B
+
+
+def _exactly_planar(tissue) -> bool:
+    """z = 0, orientations rotations about z, ``t0`` in the plane and ``n0 = +-e_z``, all exactly.
+
+    No tolerance: a state off the plane by any amount takes the general path.
+    """
+    R, t0, n0 = tissue.orientations, tissue.t0, tissue.n0
+    return bool(tissue.n_links and not tissue.positions[:, 2].any() and not R[:, 2, :2].any()
+                and not R[:, :2, 2].any() and (R[:, 2, 2] == 1.0).all() and not t0[:, :, 2].any()
+                and not n0[:, :, :2].any() and (np.abs(n0[:, :, 2]) == 1.0).all())
+
+
+def _planar_link_forces(tissue) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`link_forces` of an exactly planar tissue, in the plane.
+
+    The normals are ``+-e_z`` at both ends, so the twist torque (eq
+    ``Mtorque``, either rule) vanishes and the bending torques (eq
+    ``Mbend``) are about z: ``M_A = k1 (t_A x u)_z``, ``M_B = -k1 (t_B x u)_z``;
+    the force is the same ``F_A = k3 (d - ell) u - u x (M_A + M_B) / d``.
+    """
+    d, tA, tB = planar_link_vectors(tissue)
+    length = np.hypot(d[:, 0], d[:, 1])
+    u = d / length[:, None]
+    mA = tissue.k1 * (tA[:, 0] * u[:, 1] - tA[:, 1] * u[:, 0])  # eq MA
+    mB = -tissue.k1 * (tB[:, 0] * u[:, 1] - tB[:, 1] * u[:, 0])  # eq MB
+    m = (mA + mB) / length
+    stretch = tissue.k3 * (length - tissue.rest_length)  # eq Fpara
+    L = len(length)
+    F_A, M_A, M_B = np.zeros((L, 3)), np.zeros((L, 3)), np.zeros((L, 3))
+    F_A[:, 0] = stretch * u[:, 0] - u[:, 1] * m  # eq torq_balance: -u x (0, 0, M_A + M_B) / d
+    F_A[:, 1] = stretch * u[:, 1] + u[:, 0] * m
+    M_A[:, 2], M_B[:, 2] = mA, mB
+    return F_A, M_A, M_B
 
 
 def forces(tissue, loads=None, *, constrained: bool = True,

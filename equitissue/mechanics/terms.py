@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .geometry import planar_link_vectors
 from .law import TERMS
 
 __all__ = ["LinkTerms", "link_terms", "project_psd"]
@@ -33,23 +34,6 @@ class LinkTerms:
     energy: np.ndarray
     g: np.ndarray | None
     H: np.ndarray | None
-
-
-def _planar_vectors(tissue) -> tuple[np.ndarray, ...]:
-    """In-plane ``d``, ``t_A``, ``t_B`` of a planar tissue, rotating the body
-    vectors by each particle's angle about z (cheaper than 3x3 products)."""
-    a, b = tissue.links[:, 0], tissue.links[:, 1]
-    pos = tissue.positions
-    d = pos[b, :2] - pos[a, :2]
-    R = tissue.orientations
-    c, s = R[:, 0, 0], R[:, 1, 0]
-    t0 = tissue.t0
-
-    def rotate(i, v):
-        ci, si = c[i], s[i]
-        return np.stack([ci * v[:, 0] - si * v[:, 1], si * v[:, 0] + ci * v[:, 1]], axis=1)
-
-    return d, rotate(a, t0[:, 0]), rotate(b, t0[:, 1])
 
 
 def link_terms(tissue, *, planar: bool, twist: bool = True, order: int = 2) -> LinkTerms:
@@ -71,7 +55,7 @@ def link_terms(tissue, *, planar: bool, twist: bool = True, order: int = 2) -> L
 
     suffix = ("e", "eg", "egh")[order]
     if planar:
-        d, tA, tB = _planar_vectors(tissue)
+        d, tA, tB = planar_link_vectors(tissue)
         vectors, K = {"d": d, "tA": tA, "tB": tB}, kernels.planar
     else:
         d, tA, tB, nA, nB = tissue.link_vectors()
