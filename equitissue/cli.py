@@ -144,8 +144,21 @@ def _add_run(sub, common: argparse.ArgumentParser) -> None:
     run.add_argument("--checkpoint-every", type=_positive_int, default=1000,
                      help="plastic scenes: steps between checkpoints (<out>/checkpoint.npz; also every 300 s of "
                           "wall time and at the end); resume with 'equitissue resume' (1000)")
+    run.add_argument("--leap", type=_positive_finite, default=None, metavar="EPS",
+                     help="plastic scenes: leap mode, several link events per equilibrium, each window's "
+                          "predicted relative rate change below EPS (0.2 agrees with exact Gillespie at "
+                          "N = 1100, studies/RESULTS.md); default: exact, one event per equilibrium")
+    run.add_argument("--leap-hops", type=_non_negative_int, default=2, metavar="K",
+                     help="plastic scenes with --leap: no two events of a window within K link hops (2)")
     run.add_argument("--out", type=Path, default=None, help="output folder (default results/<scene>)")
     run.add_argument("--json", action="store_true", help="print a machine-readable summary (also on failure)")
+
+
+def _non_negative_int(text: str) -> int:
+    value = int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text}")
+    return value
 
 
 def _seed(text: str) -> int:
@@ -188,6 +201,9 @@ def _cmd_run(args) -> int:
     scene = args.scene
     if scene not in ELASTIC_SCENES + PLASTIC_SCENES:
         raise BadInput(f"unknown scene {scene!r}; choose from {', '.join(ELASTIC_SCENES + PLASTIC_SCENES)}")
+    if args.leap is not None and scene not in PLASTIC_SCENES:
+        raise BadInput(f"--leap {args.leap}: leap mode is for the plastic scenes ({', '.join(PLASTIC_SCENES)}), "
+                       f"not {scene}")
     args.out = _prepare_out(args.out if args.out is not None else Path("results") / scene)
     if scene in PLASTIC_SCENES:
         return _run_plastic(args)
@@ -272,7 +288,8 @@ def _run_plastic(args) -> int:
     events = args.events if args.events is not None or args.until is not None else 100
     return _plastic_outcome(args, lambda: Plasticity(params).run(
         sheet, loads, events=events, until=args.until, seed=args.seed, hardened=hardened,
-        checkpoint=_checkpoint_of(args), checkpoint_every=args.checkpoint_every, out=args.out))
+        checkpoint=_checkpoint_of(args), checkpoint_every=args.checkpoint_every, out=args.out,
+        leap=args.leap, leap_hops=args.leap_hops))
 
 
 def _clamped(args, sheet):

@@ -88,6 +88,18 @@ def test_clamp_and_relax_runs_the_fig5_plasticity_and_resumes(tmp_path):
     assert with_events["events"] == 7 and with_events["reason"] == "events"
 
 
+def test_leap_mode_from_the_command_line_resumes_and_is_refused_for_elastic_scenes(tmp_path):
+    out = tmp_path / "leap"
+    summary = json.loads(run("run", "clamp-and-relax", "--n", 150, "--until", 3, "--leap", 0.4, "--leap-hops", 1,
+                             "--checkpoint-every", 2, "--json", "--out", out, check_rc=0).stdout)
+    assert summary["reason"] == "until" and summary["events"] > summary["steps"]  # windows of several events
+    resumed = json.loads(run("resume", out / "checkpoint.npz", "--json", check_rc=0).stdout)
+    assert resumed["events"] == summary["events"] and resumed["steps"] == summary["steps"]
+    proc = run("run", "uniaxial", "--n", 30, "--leap", 0.2, "--out", tmp_path / "u", check_rc=2)
+    assert "--leap 0.2" in proc.stderr and "plastic scenes" in proc.stderr and not (tmp_path / "u").exists()
+    assert "must be" in run("run", "clamp-and-relax", "--leap", -1, check_rc=2).stderr
+
+
 def test_resume_corrupt_checkpoint(tmp_path):
     bad = tmp_path / "bad.npz"
     bad.write_bytes(b"not a checkpoint")
