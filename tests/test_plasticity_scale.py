@@ -203,25 +203,13 @@ def test_fig5_local_quick(tmp_path, monkeypatch):
     assert all(r["events"] > 10 and np.isfinite(r["tau"]) for r in res["runs"])
 
 
-def test_kept_triangulation_tests_only_near_what_moved():
-    """Certificates: a local move is re-tested locally, a move beyond a certificate is caught."""
-    points = et.random_sheet(1000, seed=5).positions.copy()
+
+def test_kept_triangulation_reuses_its_edge_list_only_while_unchanged():
+    points = et.random_sheet(300, seed=6).positions.copy()
     tri = PlanarDelaunay()
-    tri.edges(points)
-    tri.edges(points)  # certificates of every triangle from here
-    cert = tri._certificates
-    x, y = points[:, 0], points[:, 1]
-    assert len(cert.at_risk(x, y)) == 0  # nothing moved: nothing to test
-    centre = int(np.argmin(np.linalg.norm(points[:, :2] - points[:, :2].mean(axis=0), axis=1)))
+    first = tri.edges(points)
+    same = tri.edges(points + [1e-12, 0.0, 0.0])
+    assert same is first  # nothing repaired: the same list
     moved = points.copy()
-    moved[centre, :2] += [0.02, -0.01]
-    risky = cert.at_risk(moved[:, 0], moved[:, 1])
-    assert 0 < len(risky) < 0.02 * len(tri.simplices)
-    assert np.isin(centre, tri.simplices[risky])
-    # tiny moves everywhere stay within the certificates
-    jiggled = points.copy()
-    jiggled[:, :2] += 1e-9 * np.random.default_rng(0).standard_normal((1000, 2))
-    assert len(cert.at_risk(jiggled[:, 0], jiggled[:, 1])) < 0.01 * len(tri.simplices)
-    for now in (moved, jiggled):
-        assert np.array_equal(PlanarDelaunay().edges(now), tri.edges(now.copy()))
-        assert np.array_equal(tri.edges(now), delaunay_links(now, math.inf, dims=2))
+    moved[:, :2] += np.random.default_rng(2).normal(scale=3e-2, size=(300, 2))
+    assert np.array_equal(tri.edges(moved), delaunay_links(moved, math.inf, dims=2))

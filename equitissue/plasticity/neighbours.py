@@ -14,12 +14,6 @@ positions, proves it is still the Delaunay triangulation or repairs it by Lawson
    position it is unique, so it is what Qhull would return;
 3. edges that fail 2. are flipped (Lawson), their quadrilaterals' edges checked again.
 
-4. only the triangles and edges whose tests could have changed are tested at all: each keeps a
-   certificate from its last test (how far the orientation and in-circle determinants were from
-   the margin, at which vertex positions), and a bound on how much a determinant can change
-   when its points move by at most ``delta`` (:class:`_Certificates`) proves the others' outcome
-   unchanged, so the answer is the one testing everything would give.
-
 Every test uses a margin relative to the local scale: a configuration within it of a
 degenerate one (an almost flat triangle, four almost cocircular points, an almost straight hull
 angle), an inverted triangle, a hull change, or more than ``max_flips`` flips, makes it
@@ -56,95 +50,6 @@ def _incircle(x: np.ndarray, y: np.ndarray, a, b, c, d) -> np.ndarray:
         np.maximum(adx * adx + ady * ady, bdx * bdx + bdy * bdy), cdx * cdx + cdy * cdy)
 
 
-#: Allowance for the rounding of a computed determinant, relative to its scale (R^2 or R^4).
-_ROUNDING = 1e-13
-
-
-class _Certificates:
-    """Per triangle of a kept triangulation, how far its points may move before a test could change.
-
-    A triangle's tests are its orientation and the in-circle tests of its interior edges, each
-    against the neighbour's far vertex: six points (its three vertices and three far ones; a hull
-    slot repeats a vertex). When the tests pass at some positions (:meth:`record`) with slack
-    ``o_slack = o - MARGIN edge2`` (``o``: twice the signed area, ``edge2 = R^2`` its longest
-    squared edge) and ``e_slack = -det - MARGIN r2^2`` (``r2 = R^2``: the largest squared distance
-    to the far vertex), their outcome cannot change while none of the six points moves by more
-    than ``delta`` from there, if ``delta <= R / 4`` and
-
-    * orientation: ``5 (1 + MARGIN) delta R + 2.25 rho R^2 < o_slack`` (``o`` is a cross product
-      of two edge vectors of length <= R that move by <= 2 delta: it changes by at most
-      ``4 delta R + 4 delta^2 <= 5 delta R``; its margin ``MARGIN edge2`` by as much),
-    * in-circle: ``(48.75 + 27 MARGIN) delta R^3 + 5.07 rho R^4 < e_slack`` (three terms
-      ``|a|^2 (b x c)`` of vectors of length <= R moving by <= 2 delta: each changes by at most
-      ``D2 (1.5 R)^2 + R^2 Dx`` with ``D2, Dx <= 5 delta R``; the margin ``MARGIN r2^2`` by at
-      most ``MARGIN ((R + 2 delta)^4 - R^4) <= 27 MARGIN delta R^3``),
-
-    with ``rho`` an allowance for the rounding of the computed determinants. The largest such
-    ``delta`` over the triangle's tests is kept (``allowed``, -1: unknown); a triangle none of
-    whose six points moved farther needs no test (:meth:`at_risk`). Certificates are renewed for
-    every triangle tested or changed and for its neighbours (whose far vertex may have changed):
-    :meth:`PlanarDelaunay._certify`.
-    """
-
-    def __init__(self) -> None:
-        self.reset(0)
-
-    def reset(self, n_triangles: int) -> None:
-        """Forget everything (a new triangulation): every test is unknown."""
-        self.points = np.zeros((n_triangles, 6), dtype=np.int64)
-        self.px, self.py = np.zeros((n_triangles, 6)), np.zeros((n_triangles, 6))
-        self.allowed2 = np.full(n_triangles, -1.0)  # squared allowed displacement; -1: test it
-
-    def grow(self, n_triangles: int) -> None:
-        """Rows (unknown) for the triangles appended since."""
-        extra = n_triangles - len(self.allowed2)
-        if extra > 0:
-            fresh = _Certificates()
-            fresh.reset(extra)
-            for name in ("points", "px", "py", "allowed2"):
-                setattr(self, name, np.concatenate([getattr(self, name), getattr(fresh, name)]))
-
-    def compact(self, alive: np.ndarray) -> None:
-        """Keep the rows of the triangles that stay (as :meth:`PlanarDelaunay._compact`)."""
-        for name in ("points", "px", "py", "allowed2"):
-            setattr(self, name, getattr(self, name)[alive])
-
-    def at_risk(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """Triangles one of whose six points moved farther than its certificate allows (or unknown)."""
-        dx, dy = x[self.points] - self.px, y[self.points] - self.py
-        moved2 = (dx * dx + dy * dy).max(axis=1)
-        return np.flatnonzero(~(moved2 < self.allowed2))
-
-    def record(self, xy: np.ndarray, s: np.ndarray, nb: np.ndarray, rows: np.ndarray) -> None:
-        """Test triangles ``rows`` afresh (dropped ones are skipped) and keep their certificates."""
-        rows = rows[s[rows, 0] >= 0]
-        if not len(rows):
-            return
-        v = s[rows]
-        a, b, c = xy[v[:, 0]], xy[v[:, 1]], xy[v[:, 2]]
-        edge2 = np.maximum(np.maximum(((b - a) ** 2).sum(1), ((c - b) ** 2).sum(1)), ((a - c) ** 2).sum(1))
-        R = np.sqrt(edge2)
-        allowed = np.minimum(R / 4, (_orient(a, b, c) - MARGIN * edge2 - 2.25 * _ROUNDING * edge2)
-                             / (5 * (1 + MARGIN) * R))
-        points = np.concatenate([v, v], axis=1)  # hull slots keep a vertex of their own
-        t = np.repeat(np.arange(len(rows)), 3)
-        k = np.tile(np.arange(3), len(rows))
-        other = nb[rows[t], k]
-        inner = other >= 0
-        t, k, other = t[inner], k[inner], other[inner]
-        m = np.argmax(nb[other] == rows[t][:, None], axis=1)
-        d = s[other, m]
-        det, r2 = _incircle(xy[:, 0], xy[:, 1], v[t, 0], v[t, 1], v[t, 2], d)
-        Re = np.sqrt(r2)
-        edge_allowed = np.minimum(Re / 4, (-det - MARGIN * r2 * r2 - 5.07 * _ROUNDING * r2 * r2)
-                                  / ((48.75 + 27 * MARGIN) * Re ** 3))
-        np.minimum.at(allowed, t, edge_allowed)
-        points[t, 3 + k] = d
-        self.points[rows] = points
-        self.px[rows], self.py[rows] = xy[points, 0], xy[points, 1]
-        self.allowed2[rows] = np.where(allowed > 0, allowed * allowed, -1.0)
-
-
 class PlanarDelaunay:
     """The Delaunay triangulation of particle positions in the x-y plane, kept across small moves.
 
@@ -165,8 +70,7 @@ class PlanarDelaunay:
         self.neighbors: np.ndarray | None = None
         self._edges = np.zeros((0, 2), dtype=np.int64)
         self._dirty: set[int] = set()
-        self._certificates = _Certificates()
-        self._repaired = True
+        self._repaired = True  # the kept triangulation changed since its edge list was made
         self.rebuilds = self.flips = self.kept = 0
 
     # ----------------------------------------------------------- public
@@ -202,7 +106,7 @@ class PlanarDelaunay:
             self._triangulate(xy)
         else:
             self.kept += 1
-            if self._repaired or len(self._edges) == 0:  # unchanged triangulation: the same edges
+            if self._repaired:  # else the triangulation, and so its edge list, is the last call's
                 self._edges = self._edge_array(n)
         return self._edges
 
@@ -224,7 +128,6 @@ class PlanarDelaunay:
         self._vertices = np.unique(s)
         if len(self._vertices) == len(xy):  # else a point was left out (a duplicate): no incremental updates
             self.simplices, self.neighbors = s, nb
-            self._certificates.reset(len(s))
 
     @staticmethod
     def _qhull_edges(tri: Delaunay, n: int) -> np.ndarray:
@@ -252,15 +155,11 @@ class PlanarDelaunay:
         its inner edge is dropped and the tip inserted where it went, a hull vertex that turned
         reflex gets the triangle that fills its notch, and edges that are not locally Delaunay
         are flipped. Anything else (an inverted inner triangle, a test within the margin) gives
-        up. The first round tests the triangles whose certificates (:class:`_Certificates`) do
-        not prove their outcome unchanged (all of them after a fresh triangulation); later rounds
-        only the triangles repairs changed.
+        up. The first round tests everything; later rounds only the triangles repairs changed.
         """
         x, y = xy[:, 0], xy[:, 1]
-        cert = self._certificates
-        scope, ops = cert.at_risk(x, y), 0
-        touched = set(scope.tolist())
-        untested: set[int] | None = None  # triangles whose edges await the in-circle test (None: the first round's)
+        scope, ops = np.arange(len(self.simplices)), 0
+        untested: set[int] | None = None  # triangles whose edges await the in-circle test (None: all)
         while True:
             self._dirty = set()
             inverted = self._inverted(xy, scope)
@@ -272,7 +171,7 @@ class PlanarDelaunay:
             elif hull[1]:
                 done = self._fill(hull[1])
             else:
-                test = self._around(touched) if untested is None else np.array(sorted(untested), np.int64)
+                test = np.arange(len(self.simplices)) if untested is None else np.array(sorted(untested), np.int64)
                 bad = self._non_delaunay(x, y, test, every=untested is None)
                 if bad is None:
                     return False
@@ -285,31 +184,11 @@ class PlanarDelaunay:
                 return False
             if untested is not None:
                 untested |= self._dirty
-            touched |= self._dirty
             scope = np.array(sorted(self._dirty), dtype=np.int64)
-        self._certify(xy, touched)
         self._compact()
         self.flips += ops
         self._repaired = ops > 0
         return True
-
-    def _certify(self, xy: np.ndarray, touched: set[int]) -> None:
-        """New certificates for the triangles tested or changed and their neighbours (their far vertices)."""
-        cert, nb = self._certificates, self.neighbors
-        cert.grow(len(self.simplices))
-        if not touched:
-            return
-        cert.record(xy, self.simplices, nb, self._around(touched))
-
-    def _around(self, rows: set[int]) -> np.ndarray:
-        """Triangles ``rows`` and their neighbours (sorted): every edge of ``rows`` with both its sides.
-
-        Only they can have a test whose outcome is not proven by a certificate: the others kept
-        their vertices and neighbours, and their certificates held at the round's start.
-        """
-        rows = np.array(sorted(rows), dtype=np.int64)
-        near = self.neighbors[rows].ravel()
-        return np.union1d(rows, near[near >= 0])
 
     def _inverted(self, xy: np.ndarray, scope: np.ndarray) -> np.ndarray | None:
         """Triangles of ``scope`` that are clearly inverted; None if any is within the margin of flat."""
@@ -483,7 +362,6 @@ class PlanarDelaunay:
         new[np.flatnonzero(alive)] = np.arange(int(alive.sum()))
         self.simplices = self.simplices[alive]
         self.neighbors = new[self.neighbors[alive]]  # -1 maps to new[-1] = -1
-        self._certificates.compact(alive)
 
     def _flip(self, xy: np.ndarray, t: int, k: int) -> bool:
         """Flip the edge of triangle ``t`` opposite its vertex ``k`` (False if the quadrilateral is not convex)."""
