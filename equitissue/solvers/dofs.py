@@ -326,9 +326,13 @@ def _pivots(modes: np.ndarray, k: int) -> np.ndarray:
     rest = np.array(modes, dtype=float)
     chosen = np.zeros(k, dtype=np.int64)
     for j in range(k):
-        i = int(np.argmax(np.einsum("mk,mk->m", rest, rest)))
+        norms = np.einsum("mk,mk->m", rest, rest)
+        i = int(np.argmax(norms))
+        if norms[i] == 0.0:  # rank-deficient modes: the next unused rows, as geqp3 leaves them
+            chosen[j:] = np.setdiff1d(np.arange(len(rest)), chosen[:j])[: k - j]
+            break
         chosen[j] = i
-        q = rest[i] / np.linalg.norm(rest[i])
+        q = rest[i] / np.sqrt(norms[i])
         rest -= np.outer(rest @ q, q)
     return chosen
 
