@@ -78,6 +78,29 @@ def test_radius_rules():
     assert not tr.update(float("nan"), 0.5, False) and tr.radius == 0.125
 
 
+@pytest.mark.parametrize("eigenvalues, seed", [(np.array([-2.0, -0.5, 1.0, 3.0, 5.0, 8.0]), 3),
+                                                (np.linspace(1.0, 10.0, 12), 2),
+                                                (np.linspace(0.1, 1e3, 40), 5)])
+def test_a_smaller_radius_cut_from_the_recorded_path_equals_a_new_run(eigenvalues, seed):
+    K, g = _system(eigenvalues, seed=seed)
+    products = []
+
+    def matvec(v):
+        products.append(1)
+        return K @ v
+
+    first = steihaug(matvec, _identity, g, radius=2.0, rtol=1e-10, max_iter=30)
+    for radius in (2.0, 0.9, 0.3, 0.05, 1e-4):
+        n = len(products)
+        cut = first.path.within(radius)
+        assert len(products) == n  # no product with K
+        new = steihaug(lambda v: K @ v, _identity, g, radius, rtol=1e-10, max_iter=30)
+        assert (cut.reason, cut.iterations, cut.m_norm) == (new.reason, new.iterations, new.m_norm)
+        assert np.array_equal(cut.step, new.step)  # bit for bit
+    with pytest.raises(ValueError, match="radius"):
+        first.path.within(3.0)
+
+
 @pytest.fixture(scope="module")
 def sheared():
     s = et.random_sheet(300, seed=3, k1=0.01, k2=0.01)

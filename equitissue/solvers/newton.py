@@ -382,8 +382,9 @@ class Newton:
         """A trust-region step on the exact Hessian (:mod:`.trust`); the stop reason if none was found.
 
         The exact Hessian is indefinite here; the factorisation just made
-        (projected or damped) preconditions Steihaug's CG on it. A rejected
-        step shrinks the radius and CG runs again on the same matrices.
+        (projected or damped) or a kept one preconditions Steihaug's CG on it. A rejected step shrinks the radius
+        and the step is cut from the same CG path
+        (:meth:`~.trust.SteihaugPath.within`: no new CG iterations).
 
         Parameters
         ----------
@@ -403,11 +404,15 @@ class Newton:
         matvec = symmetric_operator(K, prob.layout.triangle)
         if self.trust.radius is None or not self.trust.radius > 0:
             self.trust.radius = float(np.sqrt(max(-(g @ fallback), 0.0)))
+        cg = None
         for _ in range(30):
-            with record.phase("solve"):
-                cg = steihaug(matvec, lambda r: prob.solver.solve(r, 1e-12), g, self.trust.radius,
-                              rtol=min(0.1, np.sqrt(res)), max_iter=_CG_REFRESH)
-            record.stats["trust_cg_iterations"] += cg.iterations
+            if cg is not None and self.trust.radius <= cg.path.radius:  # rejected: the same CG path, cut shorter
+                cg = cg.path.within(self.trust.radius)
+            else:
+                with record.phase("solve"):
+                    cg = steihaug(matvec, lambda r: prob.solver.solve(r, 1e-12), g, self.trust.radius,
+                                  rtol=min(0.1, np.sqrt(res)), max_iter=_CG_REFRESH)
+                record.stats["trust_cg_iterations"] += cg.iterations
             blocks, _ = self.limited(prob.layout.expand(cg.step))
             s = prob.layout.restrict(blocks)
             shrink = float(np.linalg.norm(s)) / max(float(np.linalg.norm(cg.step)), 1e-300)

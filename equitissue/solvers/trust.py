@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["SteihaugResult", "TrustRadius", "model_decrease", "steihaug", "symmetric_operator"]
+__all__ = ["SteihaugPath", "SteihaugResult", "TrustRadius", "model_decrease", "steihaug", "symmetric_operator"]
 
 
 @dataclass
@@ -49,11 +49,67 @@ class SteihaugResult:
     reason: str
     iterations: int
     m_norm: float
+    path: SteihaugPath | None = None
 
     @property
     def on_boundary(self) -> bool:
         """True if the step was cut at the trust-region boundary."""
         return self.reason in ("negative_curvature", "boundary")
+
+
+class SteihaugPath:
+    """The CG iterates of one :func:`steihaug` run, for a smaller radius at no cost.
+
+    Steihaug's iterates do not depend on the radius: it only decides where
+    the run stops (their M-norms grow monotonically, Conn, Gould & Toint
+    2000, Theorem 7.5.1). The step for any radius up to the run's is found
+    on the recorded path by the same tests and the same arithmetic as a new
+    run, so after a rejected trial the shrunken region costs no products
+    with ``K`` and no preconditioner solves.
+    """
+
+    def __init__(self, radius: float, start: np.ndarray) -> None:
+        self.radius, self.start = radius, start
+        self.legs: list[tuple] = []  # (d, alpha, zMz, zMd, dMd, kappa, zMz_next) per CG iteration
+        self.end = "max_iter"  # why the recorded run stopped inside its region
+
+    def add(self, d: np.ndarray, alpha: float, zMz: float, zMd: float, dMd: float, kappa: float,
+            zMz_next: float) -> None:
+        """Record one CG iteration (the direction and the recurrences' scalars)."""
+        self.legs.append((d, alpha, zMz, zMd, dMd, kappa, zMz_next))
+
+    def within(self, radius: float) -> SteihaugResult:
+        """The :func:`steihaug` result for ``radius`` (at most the recorded run's).
+
+        Parameters
+        ----------
+        radius : float
+            The new radius (M-norm), ``<= self.radius``.
+
+        Returns
+        -------
+        SteihaugResult
+            Equal to a new run's, bit for bit.
+
+        Raises
+        ------
+        ValueError
+            ``radius`` exceeds the recorded run's.
+        """
+        if not radius <= self.radius:
+            raise ValueError(f"radius {radius} exceeds the recorded run's {self.radius}")
+        z = self.start
+        for it, (d, alpha, zMz, zMd, dMd, kappa, zMz_next) in enumerate(self.legs, start=1):
+            if kappa <= 0 or not np.isfinite(kappa):
+                tau = _to_boundary(z, d, zMz, zMd, dMd, radius)
+                return SteihaugResult(z + tau * d, "negative_curvature", it, radius, self)
+            if zMz_next >= radius * radius:
+                tau = _to_boundary(z, d, zMz, zMd, dMd, radius)
+                return SteihaugResult(z + tau * d, "boundary", it, radius, self)
+            z = z + alpha * d
+        reason = self.end
+        m_norm = float(np.sqrt(self.legs[-1][6])) if self.legs else 0.0
+        return SteihaugResult(z, reason, len(self.legs), m_norm, self)
 
 
 def symmetric_operator(K: sp.spmatrix, triangle: str) -> Callable[[np.ndarray], np.ndarray]:
@@ -116,21 +172,25 @@ def steihaug(matvec: Callable, precondition: Callable, g: np.ndarray, radius: fl
     zMz = zMd = 0.0
     dMd = ry
     target = rtol * float(np.linalg.norm(g))
+    path = SteihaugPath(radius, z)
     for it in range(1, max_iter + 1):
         Kd = matvec(d)
         kappa = float(d @ Kd)
         if kappa <= 0 or not np.isfinite(kappa):
+            path.add(d, np.nan, zMz, zMd, dMd, kappa, np.inf)
             tau = _to_boundary(z, d, zMz, zMd, dMd, radius)
-            return SteihaugResult(z + tau * d, "negative_curvature", it, radius)
+            return SteihaugResult(z + tau * d, "negative_curvature", it, radius, path)
         alpha = ry / kappa
         zMz_next = zMz + 2 * alpha * zMd + alpha * alpha * dMd
+        path.add(d, alpha, zMz, zMd, dMd, kappa, zMz_next)
         if zMz_next >= radius * radius:
             tau = _to_boundary(z, d, zMz, zMd, dMd, radius)
-            return SteihaugResult(z + tau * d, "boundary", it, radius)
+            return SteihaugResult(z + tau * d, "boundary", it, radius, path)
         z, zMz = z + alpha * d, zMz_next
         r = r + alpha * Kd
         if float(np.linalg.norm(r)) <= target:
-            return SteihaugResult(z, "converged", it, float(np.sqrt(zMz)))
+            path.end = "converged"
+            return SteihaugResult(z, "converged", it, float(np.sqrt(zMz)), path)
         y = precondition(r)
         ry_next = float(r @ y)
         beta = ry_next / ry
@@ -138,7 +198,7 @@ def steihaug(matvec: Callable, precondition: Callable, g: np.ndarray, radius: fl
         dMd = ry_next + beta * beta * dMd
         d = -y + beta * d
         ry = ry_next
-    return SteihaugResult(z, "max_iter", max_iter, float(np.sqrt(zMz)))
+    return SteihaugResult(z, "max_iter", max_iter, float(np.sqrt(zMz)), path)
 
 
 def model_decrease(matvec: Callable, g: np.ndarray, s: np.ndarray) -> float:
