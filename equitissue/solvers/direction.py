@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..mechanics.terms import project_psd
-from . import dofs
+from . import dofs, threads
 from .linsolve import FactorizationError
 from .problem import Problem
 
@@ -108,7 +108,7 @@ def _solve(prob: Problem, K, shift: float, g: np.ndarray, rtol: float, clamp: np
         record.stats["factorizations"] += 1
         if prob.reuse:
             prob.workspace.memory.record(prob.layout, clamp, prob.tissue, K, shift)
-        with record.phase("solve"):
+        with record.phase("solve"), threads.limited(1):  # one right-hand side: a second thread only contends
             return prob.solver.solve(-g, rtol)
     except FactorizationError:
         record.stats["failed_factorizations"] += 1

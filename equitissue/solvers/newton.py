@@ -31,7 +31,7 @@ import numpy as np
 from ..errors import EquitissueError
 from ..loads import Loads
 from ..mechanics.terms import link_terms
-from . import dofs
+from . import dofs, threads
 from .chord import chord_step
 from .direction import descent_direction, soft_rotation_step
 from .linesearch import armijo, line_search, pi_noise, residual_line_search
@@ -195,6 +195,7 @@ class Newton:
         self.terms = None
         self.saddles = options.follow_saddles
         self.trust, self.trust_active = TrustRadius(), False
+        self.link_limited = False  # whether the last step was cut by the link-change limit (:meth:`limited`)
 
     # ------------------------------------------------------------------ loop
     def solve(self) -> Equilibrium:
@@ -374,6 +375,8 @@ class Newton:
             if trial is not None:
                 if full and alpha == 1.0 and prob.reuse and not soft:
                     self.secant_steps = [step]  # a full Newton step starts the secant sequence
+                if trust and mode == "exact" and self.link_limited and not soft:
+                    self.keep_preconditioner(K, alpha * prob.layout.restrict(blocks))
                 self.terms = trial
                 return None
         return self.failure(res)
@@ -409,7 +412,9 @@ class Newton:
             if cg is not None and self.trust.radius <= cg.path.radius:  # rejected: the same CG path, cut shorter
                 cg = cg.path.within(self.trust.radius)
             else:
-                with record.phase("solve"):
+                # CG's triangular solves and vector operations are memory bound: one thread
+                # (a second one never paid and, on a loaded machine, made each iteration 5x slower)
+                with record.phase("solve"), threads.limited(1):
                     cg = steihaug(matvec, lambda r: prob.solver.solve(r, 1e-12), g, self.trust.radius,
                                   rtol=min(0.1, np.sqrt(res)), max_iter=_CG_REFRESH)
                 record.stats["trust_cg_iterations"] += cg.iterations
@@ -429,11 +434,37 @@ class Newton:
                 # stay on the kept factorisation while CG finds negative curvature within the cap;
                 # an interior CG solution suggests a positive definite Hessian (try Cholesky next),
                 # and a CG run to the cap a preconditioner gone stale (refactorise)
-                self.trust_active = cg.reason not in ("converged", "max_iter")
+                # (a step the link-change limit cut was no model minimiser either: keep the factor)
+                self.trust_active = cg.reason != "max_iter" and (cg.reason != "converged" or self.link_limited)
                 return None
             record.stats["trust_rejections"] += 1
             prob.move(start.positions, start.orientations, blocks, 0.0)
         return self.failure(res)
+
+    def keep_preconditioner(self, K, taken: np.ndarray) -> None:
+        """After an exact Newton step cut by the link-change limit: trust-region steps on its factor next.
+
+        The cut step was far from the model's minimiser, so the next state is
+        still far from the solution, where a fresh factorisation per
+        iteration buys little (in-plane shear of a soft sheet: tens of
+        iterations whose links all hit the limit). The exact Hessian's factor
+        just made preconditions Steihaug's CG from the next iteration on
+        (:meth:`trust_iteration`), the radius the M-norm of the step taken;
+        an interior CG step that the limit does not cut refactorises next,
+        so the quadratic phase is exact Newton as before.
+
+        Parameters
+        ----------
+        K : scipy.sparse matrix
+            The exact Hessian just factorised (positive definite).
+        taken : ndarray (n,)
+            The step taken, on the free unknowns.
+        """
+        m_norm2 = float(taken @ symmetric_operator(K, self.prob.layout.triangle)(taken))
+        if m_norm2 > 0:
+            self.trust.radius, self.trust_active = float(np.sqrt(m_norm2)), True
+            stats = self.record.stats
+            stats["kept_preconditioners"] = stats.get("kept_preconditioners", 0) + 1
 
     def limited(self, blocks: np.ndarray) -> tuple[np.ndarray, bool]:
         """Scale a step to the rotation and link-change limits; ``(step, unscaled)``."""
@@ -443,7 +474,8 @@ class Newton:
             blocks *= prob.max_rotation / rot
             full = False
         change = prob.link_change(blocks, prob.max_link_change)
-        if change > prob.max_link_change:
+        self.link_limited = change > prob.max_link_change
+        if self.link_limited:
             blocks *= prob.max_link_change / change
             self.record.stats["limited_steps"] += 1
             full = False
