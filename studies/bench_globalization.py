@@ -24,9 +24,10 @@ median / max over the repeats, with
 iterations, numeric factorisations, whether it converged and whether the
 result is stable, and the load average before and after.
 
-Run: ``.venv/bin/python studies/bench_globalization.py [--repeat 3] [--quick]``
+Run: ``.venv/bin/python studies/bench_globalization.py [--repeat 3] [--quick] [--cases shear,uniaxial]``
 Writes ``results/bench_globalization/globalization.csv`` (``--quick``:
-small sheets, one repeat, into ``results/quick/bench_globalization/``).
+small sheets, one repeat, into ``results/quick/bench_globalization/``;
+``--cases``: only those scenes, into ``globalization_<scenes>.csv``).
 """
 
 from __future__ import annotations
@@ -64,6 +65,23 @@ def cases(quick: bool) -> list[dict]:
     easy = [dict(scene="uniaxial", n=1100, load=1.0), dict(scene="shear", n=1100, load=1.0),
             dict(scene="plate_bending", n=400, load=1e-2)]
     return hard + easy
+
+
+def select(rows: list[dict], scenes: str | None) -> list[dict]:
+    """The cases whose scene is one of the comma-separated ``scenes`` (all if None).
+
+    Raises
+    ------
+    ValueError
+        A name is no scene of :func:`cases`.
+    """
+    if scenes is None:
+        return rows
+    wanted = {name.strip() for name in scenes.split(",") if name.strip()}
+    unknown = wanted - {row["scene"] for row in rows}
+    if unknown:
+        raise ValueError(f"--cases: no such scene {sorted(unknown)}; known: {sorted({r['scene'] for r in rows})}")
+    return [row for row in rows if row["scene"] in wanted]
 
 
 def refactorisation(tissue, loads, planar: bool) -> float:
@@ -131,13 +149,15 @@ def main(argv: list[str] | None = None) -> list[dict]:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--quick", action="store_true", help="small sheets, one repeat (a smoke run)")
     ap.add_argument("--out", type=Path, default=None, help="output folder")
+    ap.add_argument("--cases", default=None,
+                    help="only these scenes, comma separated (e.g. 'shear,uniaxial' or 'plate_bending')")
     args = ap.parse_args(argv)
     out = common.output_dir("bench_globalization", args.quick, args.out)
     repeat = 1 if args.quick else args.repeat
     load0 = os.getloadavg()
     print(f"load average before: {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}; threads: {threads.platform()}")
     rows = []
-    for case in cases(args.quick):
+    for case in select(cases(args.quick), args.cases):
         for row in measure(case, repeat):
             rows.append(row)
             print(f"{row['scene']:>13} N={row['n']:>6} F={row['load']:<7g} {row['method']:>12}: "
@@ -148,7 +168,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
                   f"converged={row['converged']}, stable={row['stable']}, on load path={row['on_path']}", flush=True)
     load1 = os.getloadavg()
     print(f"load average after: {load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f}")
-    path = out / "globalization.csv"
+    path = out / ("globalization.csv" if args.cases is None else f"globalization_{args.cases.replace(',', '_')}.csv")
     with path.open("w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
         writer.writeheader()
