@@ -116,19 +116,19 @@ def load_path_energy(sheet, scene: str, load: float) -> float | None:
     return float(et.energy(current) - np.sum(full.forces * current.positions))
 
 
-def measure(case: dict, repeat: int) -> list[dict]:
-    """Both methods, alternately, ``repeat`` times; one row per method."""
+def measure(case: dict, repeat: int, methods: tuple[str, ...] = tuple(METHODS)) -> list[dict]:
+    """The methods, alternately, ``repeat`` times; one row per method."""
     sheet = et.random_sheet(case["n"], seed=0, k1=0.01, k2=0.01)
     loads = getattr(et.scenes, case["scene"])(sheet, force=case["load"] * et.force_unit(sheet))
     path = load_path_energy(sheet, case["scene"], case["load"]) if case["scene"] == "shear" else None
-    runs = {m: [] for m in METHODS}
+    runs = {m: [] for m in methods}
     for _ in range(repeat):
-        for m in METHODS:
+        for m in methods:
             runs[m].append(solve(sheet, loads, m))
     # one unit for both methods: the median of every refactorisation timed for this case
-    unit = float(np.median([x["refactor_s"] for m in METHODS for x in runs[m]]))
+    unit = float(np.median([x["refactor_s"] for m in methods for x in runs[m]]))
     rows = []
-    for m in METHODS:
+    for m in methods:
         eq = np.array([x["wall_s"] for x in runs[m]]) / unit
         wall = np.array([x["wall_s"] for x in runs[m]])
         last = runs[m][-1]
@@ -151,14 +151,18 @@ def main(argv: list[str] | None = None) -> list[dict]:
     ap.add_argument("--out", type=Path, default=None, help="output folder")
     ap.add_argument("--cases", default=None,
                     help="only these scenes, comma separated (e.g. 'shear,uniaxial' or 'plate_bending')")
+    ap.add_argument("--methods", default=",".join(METHODS), help=f"comma separated, of {', '.join(METHODS)}")
     args = ap.parse_args(argv)
+    methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
+    if not methods or set(methods) - set(METHODS):
+        ap.error(f"--methods: unknown {sorted(set(methods) - set(METHODS))}; known: {', '.join(METHODS)}")
     out = common.output_dir("bench_globalization", args.quick, args.out)
     repeat = 1 if args.quick else args.repeat
     load0 = os.getloadavg()
     print(f"load average before: {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}; threads: {threads.platform()}")
     rows = []
     for case in select(cases(args.quick), args.cases):
-        for row in measure(case, repeat):
+        for row in measure(case, repeat, methods):
             rows.append(row)
             print(f"{row['scene']:>13} N={row['n']:>6} F={row['load']:<7g} {row['method']:>12}: "
                   f"{row['equivalents_min']:7.1f} / {row['equivalents_median']:7.1f} / {row['equivalents_max']:7.1f} "
