@@ -18,6 +18,8 @@ rotations that only the loads stiffen are handled by
 
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 
 from ..mechanics.terms import project_psd
@@ -25,7 +27,7 @@ from . import dofs, threads
 from .linsolve import FactorizationError
 from .problem import Problem
 
-__all__ = ["LADDER", "descent_direction", "soft_rotation_step"]
+__all__ = ["LADDER", "descent_direction", "one_thread", "soft_rotation_step"]
 
 #: The fallback ladder, in order.
 LADDER = ("exact", "projected", "damped")
@@ -99,6 +101,29 @@ def descent_direction(prob: Problem, H: np.ndarray, g: np.ndarray, rtol: float, 
     raise FactorizationError("no descent direction: factorisation failed even with damping")
 
 
+def one_thread(n_unknowns: int):
+    """The thread limit of single right-hand-side solves (Newton step, trust-region CG) of ``n_unknowns``.
+
+    Triangular solves with a kept factor and CG's vector operations are
+    memory bound: a second BLAS / OpenMP thread never made them faster, and
+    on a loaded two-core machine it made each plate CG iteration (N = 1e4,
+    6N) about 5x slower (``studies/BENCHMARKS.md``, "Session 6"). The
+    factorisations keep the solve's setting. Below
+    :data:`~.threads.SINGLE_THREAD_BELOW` unknowns the default solve runs on
+    one thread already (:func:`~.threads.for_unknowns`) and no pool is touched.
+
+    Parameters
+    ----------
+    n_unknowns : int
+        Size of the system.
+
+    Returns
+    -------
+    context manager
+    """
+    return threads.limited(1) if n_unknowns >= threads.SINGLE_THREAD_BELOW else contextlib.nullcontext()
+
+
 def _solve(prob: Problem, K, shift: float, g: np.ndarray, rtol: float, clamp: np.ndarray) -> np.ndarray | None:
     """Factorise ``K + shift I`` (kept in the workspace's memory) and solve; None if it fails."""
     record = prob.record
@@ -108,7 +133,7 @@ def _solve(prob: Problem, K, shift: float, g: np.ndarray, rtol: float, clamp: np
         record.stats["factorizations"] += 1
         if prob.reuse:
             prob.workspace.memory.record(prob.layout, clamp, prob.tissue, K, shift)
-        with record.phase("solve"), threads.limited(1):  # one right-hand side: a second thread only contends
+        with record.phase("solve"), one_thread(len(g)):
             return prob.solver.solve(-g, rtol)
     except FactorizationError:
         record.stats["failed_factorizations"] += 1

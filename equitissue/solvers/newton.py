@@ -31,9 +31,9 @@ import numpy as np
 from ..errors import EquitissueError
 from ..loads import Loads
 from ..mechanics.terms import link_terms
-from . import dofs, threads
+from . import dofs
 from .chord import chord_step
-from .direction import descent_direction, soft_rotation_step
+from .direction import descent_direction, one_thread, soft_rotation_step
 from .linesearch import armijo, line_search, pi_noise, residual_line_search
 from .linsolve import FactorizationError
 from .problem import NewtonOptions, Point, Problem, Record
@@ -412,9 +412,7 @@ class Newton:
             if cg is not None and self.trust.radius <= cg.path.radius:  # rejected: the same CG path, cut shorter
                 cg = cg.path.within(self.trust.radius)
             else:
-                # CG's triangular solves and vector operations are memory bound: one thread
-                # (a second one never paid and, on a loaded machine, made each iteration 5x slower)
-                with record.phase("solve"), threads.limited(1):
+                with record.phase("solve"), one_thread(len(g)):
                     cg = steihaug(matvec, lambda r: prob.solver.solve(r, 1e-12), g, self.trust.radius,
                                   rtol=min(0.1, np.sqrt(res)), max_iter=_CG_REFRESH)
                 record.stats["trust_cg_iterations"] += cg.iterations
