@@ -18,7 +18,8 @@ updated by the exponential map ``R <- exp([theta]x) R``. One iteration
    down the fallback ladder (:mod:`.direction`), step limits, a line search
    on ``Pi`` (:mod:`.linesearch`); where the Hessian is indefinite, a
    trust-region step on it instead (:mod:`.trust`), which follows negative
-   curvature;
+   curvature; after an exact step the link-change limit cut, trust-region
+   steps on that step's factorisation (:meth:`Newton.keep_preconditioner`);
 5. classify a failure (line search, linear solve, floating-point floor).
 
 The result is built by :func:`~.result.equilibrium`, the same way as RK4's.
@@ -384,9 +385,10 @@ class Newton:
     def trust_iteration(self, K, g, fallback, start, res: float) -> tuple[Reason, str] | None:
         """A trust-region step on the exact Hessian (:mod:`.trust`); the stop reason if none was found.
 
-        The exact Hessian is indefinite here; the factorisation just made
-        (projected or damped) or a kept one preconditions Steihaug's CG on it. A rejected step shrinks the radius
-        and the step is cut from the same CG path
+        The exact Hessian is indefinite here (or the last exact step was cut
+        by the link-change limit); the factorisation just made (projected or
+        damped) or a kept one preconditions Steihaug's CG on it. A rejected
+        step shrinks the radius and is cut from the same CG path
         (:meth:`~.trust.SteihaugPath.within`: no new CG iterations).
 
         Parameters
