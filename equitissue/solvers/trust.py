@@ -75,7 +75,21 @@ class SteihaugPath:
 
     def add(self, d: np.ndarray, alpha: float, zMz: float, zMd: float, dMd: float, kappa: float,
             zMz_next: float) -> None:
-        """Record one CG iteration (the direction and the recurrences' scalars)."""
+        """Record one CG iteration (the direction and the recurrences' scalars).
+
+        Parameters
+        ----------
+        d : ndarray (n,)
+            The search direction (kept, not copied: CG makes a new one each iteration).
+        alpha : float
+            The step length along ``d`` (nan where the curvature was not positive).
+        zMz, zMd, dMd : float
+            ``|z|_M^2``, ``z.M d`` and ``|d|_M^2`` at the iteration's start.
+        kappa : float
+            The curvature ``d.K d``.
+        zMz_next : float
+            ``|z + alpha d|_M^2`` (inf where the curvature was not positive).
+        """
         self.legs.append((d, alpha, zMz, zMd, dMd, kappa, zMz_next))
 
     def within(self, radius: float) -> SteihaugResult:
