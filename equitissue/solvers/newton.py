@@ -456,10 +456,13 @@ class Newton:
         Parameters
         ----------
         K : scipy.sparse matrix
-            The exact Hessian just factorised (positive definite).
+            The exact Hessian just factorised (positive definite where the
+            solver is ``definite``, i.e. a Cholesky; otherwise nothing is kept).
         taken : ndarray (n,)
             The step taken, on the free unknowns.
         """
+        if not getattr(self.prob.solver, "definite", False):
+            return  # an LU of an indefinite matrix may have served the exact step: no preconditioner for CG
         m_norm2 = float(taken @ symmetric_operator(K, self.prob.layout.triangle)(taken))
         if m_norm2 > 0:
             self.trust.radius, self.trust_active = float(np.sqrt(m_norm2)), True
