@@ -24,9 +24,10 @@ median / max over the repeats, with
 iterations, numeric factorisations, whether it converged and whether the
 result is stable, and the load average before and after.
 
-Run: ``.venv/bin/python studies/bench_globalization.py [--repeat 3] [--quick]``
+Run: ``.venv/bin/python studies/bench_globalization.py [--repeat 3] [--quick] [--cases shear,uniaxial]``
 Writes ``results/bench_globalization/globalization.csv`` (``--quick``:
-small sheets, one repeat, into ``results/quick/bench_globalization/``).
+small sheets, one repeat, into ``results/quick/bench_globalization/``;
+``--cases``: only those scenes, into ``globalization_<scenes>.csv``).
 """
 
 from __future__ import annotations
@@ -66,6 +67,23 @@ def cases(quick: bool) -> list[dict]:
     return hard + easy
 
 
+def select(rows: list[dict], scenes: str | None) -> list[dict]:
+    """The cases whose scene is one of the comma-separated ``scenes`` (all if None).
+
+    Raises
+    ------
+    ValueError
+        A name is no scene of :func:`cases`.
+    """
+    if scenes is None:
+        return rows
+    wanted = {name.strip() for name in scenes.split(",") if name.strip()}
+    unknown = wanted - {row["scene"] for row in rows}
+    if unknown:
+        raise ValueError(f"--cases: no such scene {sorted(unknown)}; known: {sorted({r['scene'] for r in rows})}")
+    return [row for row in rows if row["scene"] in wanted]
+
+
 def refactorisation(tissue, loads, planar: bool) -> float:
     """Best of 3 CHOLMOD numeric refactorisations of the matrix at ``tissue`` (s; ``bench_newton.refactor_time``)."""
     K, _ = et.stiffness_matrix(tissue, loads, planar=planar)
@@ -98,19 +116,19 @@ def load_path_energy(sheet, scene: str, load: float) -> float | None:
     return float(et.energy(current) - np.sum(full.forces * current.positions))
 
 
-def measure(case: dict, repeat: int) -> list[dict]:
-    """Both methods, alternately, ``repeat`` times; one row per method."""
+def measure(case: dict, repeat: int, methods: tuple[str, ...] = tuple(METHODS)) -> list[dict]:
+    """The methods, alternately, ``repeat`` times; one row per method."""
     sheet = et.random_sheet(case["n"], seed=0, k1=0.01, k2=0.01)
     loads = getattr(et.scenes, case["scene"])(sheet, force=case["load"] * et.force_unit(sheet))
     path = load_path_energy(sheet, case["scene"], case["load"]) if case["scene"] == "shear" else None
-    runs = {m: [] for m in METHODS}
+    runs = {m: [] for m in methods}
     for _ in range(repeat):
-        for m in METHODS:
+        for m in methods:
             runs[m].append(solve(sheet, loads, m))
     # one unit for both methods: the median of every refactorisation timed for this case
-    unit = float(np.median([x["refactor_s"] for m in METHODS for x in runs[m]]))
+    unit = float(np.median([x["refactor_s"] for m in methods for x in runs[m]]))
     rows = []
-    for m in METHODS:
+    for m in methods:
         eq = np.array([x["wall_s"] for x in runs[m]]) / unit
         wall = np.array([x["wall_s"] for x in runs[m]])
         last = runs[m][-1]
@@ -131,14 +149,20 @@ def main(argv: list[str] | None = None) -> list[dict]:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--quick", action="store_true", help="small sheets, one repeat (a smoke run)")
     ap.add_argument("--out", type=Path, default=None, help="output folder")
+    ap.add_argument("--cases", default=None,
+                    help="only these scenes, comma separated (e.g. 'shear,uniaxial' or 'plate_bending')")
+    ap.add_argument("--methods", default=",".join(METHODS), help=f"comma separated, of {', '.join(METHODS)}")
     args = ap.parse_args(argv)
+    methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
+    if not methods or set(methods) - set(METHODS):
+        ap.error(f"--methods: unknown {sorted(set(methods) - set(METHODS))}; known: {', '.join(METHODS)}")
     out = common.output_dir("bench_globalization", args.quick, args.out)
     repeat = 1 if args.quick else args.repeat
     load0 = os.getloadavg()
     print(f"load average before: {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}; threads: {threads.platform()}")
     rows = []
-    for case in cases(args.quick):
-        for row in measure(case, repeat):
+    for case in select(cases(args.quick), args.cases):
+        for row in measure(case, repeat, methods):
             rows.append(row)
             print(f"{row['scene']:>13} N={row['n']:>6} F={row['load']:<7g} {row['method']:>12}: "
                   f"{row['equivalents_min']:7.1f} / {row['equivalents_median']:7.1f} / {row['equivalents_max']:7.1f} "
@@ -148,7 +172,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
                   f"converged={row['converged']}, stable={row['stable']}, on load path={row['on_path']}", flush=True)
     load1 = os.getloadavg()
     print(f"load average after: {load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f}")
-    path = out / "globalization.csv"
+    path = out / ("globalization.csv" if args.cases is None else f"globalization_{args.cases.replace(',', '_')}.csv")
     with path.open("w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
         writer.writeheader()
