@@ -124,7 +124,7 @@ def _planar_link_forces(tissue) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     the force is the same ``F_A = k3 (d - ell) u - u x (M_A + M_B) / d``.
     """
     d, tA, tB = planar_link_vectors(tissue)
-    length = np.hypot(d[:, 0], d[:, 1])
+    length = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])  # the bits of np.linalg.norm of (x, y, 0)
     u = d / length[:, None]
     mA = tissue.k1 * (tA[:, 0] * u[:, 1] - tA[:, 1] * u[:, 0])  # eq MA
     mB = -tissue.k1 * (tB[:, 0] * u[:, 1] - tB[:, 1] * u[:, 0])  # eq MB
