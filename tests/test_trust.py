@@ -125,12 +125,3 @@ def test_globalization_name_is_checked(sheared):
     with pytest.raises(ValueError, match="globalization"):
         et.equilibrate(s, loads, globalization="dogleg")
 
-
-def test_a_step_cut_by_the_link_change_limit_keeps_its_factor(sheared):
-    s, loads = sheared
-    kept = et.equilibrate(s, loads, continuation=False)
-    assert kept.converged and kept.stable
-    assert kept.stats["kept_preconditioners"] > 0 and kept.stats["limited_steps"] > 0
-    # the kept factor preconditions the next steps: fewer factorisations than Newton iterations without a chord step
-    assert kept.stats["factorizations"] < kept.iterations - kept.stats["chord_steps"]
-    assert kept.residual <= 1e-10

@@ -18,8 +18,7 @@ updated by the exponential map ``R <- exp([theta]x) R``. One iteration
    down the fallback ladder (:mod:`.direction`), step limits, a line search
    on ``Pi`` (:mod:`.linesearch`); where the Hessian is indefinite, a
    trust-region step on it instead (:mod:`.trust`), which follows negative
-   curvature; after an exact step the link-change limit cut, trust-region
-   steps on that step's factorisation (:meth:`Newton.keep_preconditioner`);
+   curvature;
 5. classify a failure (line search, linear solve, floating-point floor).
 
 The result is built by :func:`~.result.equilibrium`, the same way as RK4's.
@@ -196,7 +195,6 @@ class Newton:
         self.terms = None
         self.saddles = options.follow_saddles
         self.trust, self.trust_active = TrustRadius(), False
-        self.link_limited = False  # whether the last step was cut by the link-change limit (:meth:`limited`)
 
     # ------------------------------------------------------------------ loop
     def solve(self) -> Equilibrium:
@@ -376,8 +374,6 @@ class Newton:
             if trial is not None:
                 if full and alpha == 1.0 and prob.reuse and not soft:
                     self.secant_steps = [step]  # a full Newton step starts the secant sequence
-                if trust and mode == "exact" and self.link_limited and not soft:
-                    self.keep_preconditioner(K, alpha * prob.layout.restrict(blocks))
                 self.terms = trial
                 return None
         return self.failure(res)
@@ -385,9 +381,8 @@ class Newton:
     def trust_iteration(self, K, g, fallback, start, res: float) -> tuple[Reason, str] | None:
         """A trust-region step on the exact Hessian (:mod:`.trust`); the stop reason if none was found.
 
-        The exact Hessian is indefinite here (or the last exact step was cut
-        by the link-change limit); the factorisation just made (projected or
-        damped) or a kept one preconditions Steihaug's CG on it. A rejected
+        The exact Hessian is indefinite here; the factorisation just made
+        (projected or damped) preconditions Steihaug's CG on it. A rejected
         step shrinks the radius and is cut from the same CG path
         (:meth:`~.trust.SteihaugPath.within`: no new CG iterations).
 
@@ -434,40 +429,11 @@ class Newton:
                 # stay on the kept factorisation while CG finds negative curvature within the cap;
                 # an interior CG solution suggests a positive definite Hessian (try Cholesky next),
                 # and a CG run to the cap a preconditioner gone stale (refactorise)
-                # (a step the link-change limit cut was no model minimiser either: keep the factor)
-                self.trust_active = cg.reason != "max_iter" and (cg.reason != "converged" or self.link_limited)
+                self.trust_active = cg.reason not in ("converged", "max_iter")
                 return None
             record.stats["trust_rejections"] += 1
             prob.move(start.positions, start.orientations, blocks, 0.0)
         return self.failure(res)
-
-    def keep_preconditioner(self, K, taken: np.ndarray) -> None:
-        """After an exact Newton step cut by the link-change limit: trust-region steps on its factor next.
-
-        The cut step was far from the model's minimiser, so the next state is
-        still far from the solution, where a fresh factorisation per
-        iteration buys little (in-plane shear of a soft sheet: tens of
-        iterations whose links all hit the limit). The exact Hessian's factor
-        just made preconditions Steihaug's CG from the next iteration on
-        (:meth:`trust_iteration`), the radius the M-norm of the step taken;
-        an interior CG step that the limit does not cut refactorises next,
-        so the quadratic phase is exact Newton as before.
-
-        Parameters
-        ----------
-        K : scipy.sparse matrix
-            The exact Hessian just factorised (positive definite where the
-            solver is ``definite``, i.e. a Cholesky; otherwise nothing is kept).
-        taken : ndarray (n,)
-            The step taken, on the free unknowns.
-        """
-        if not getattr(self.prob.solver, "definite", False):
-            return  # an LU of an indefinite matrix may have served the exact step: no preconditioner for CG
-        m_norm2 = float(taken @ symmetric_operator(K, self.prob.layout.triangle)(taken))
-        if m_norm2 > 0:
-            self.trust.radius, self.trust_active = float(np.sqrt(m_norm2)), True
-            stats = self.record.stats
-            stats["kept_preconditioners"] = stats.get("kept_preconditioners", 0) + 1
 
     def limited(self, blocks: np.ndarray) -> tuple[np.ndarray, bool]:
         """Scale a step to the rotation and link-change limits; ``(step, unscaled)``."""
@@ -477,8 +443,7 @@ class Newton:
             blocks *= prob.max_rotation / rot
             full = False
         change = prob.link_change(blocks, prob.max_link_change)
-        self.link_limited = change > prob.max_link_change
-        if self.link_limited:
+        if change > prob.max_link_change:
             blocks *= prob.max_link_change / change
             self.record.stats["limited_steps"] += 1
             full = False
