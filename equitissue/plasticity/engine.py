@@ -48,7 +48,7 @@ from ..solvers.gauge import remove_rigid_motion
 from ..tissue import Tissue
 from .events import EventKind, choose_index, event_codes, waiting_time
 from .leap import Exclusion, relaxation_window
-from .link_events import LinkInsertion, LinkRemoval
+from .link_events import LinkInsertion, LinkRemoval, _Cached
 from .observers import Observers, Recorder
 from .params import PlasticityError
 from .protocol import Change, Context, LinkRule
@@ -618,7 +618,7 @@ class _Step:
 def _apply_all(ev, ctx: Context, indices: list[int], work: Tissue, rng: np.random.Generator) -> list[Change]:
     """Apply candidates ``indices`` of link event type ``ev`` in order: in one edit
     (``apply_many``) unless a subclass changed what ``apply`` does."""
-    if type(ev).apply in (LinkRemoval.apply, LinkInsertion.apply):
+    if type(ev).apply is _Cached.apply:
         return ev.apply_many(ctx, indices, work, rng)
     return [ev.apply(ctx, j, work, rng) for j in indices]
 

@@ -47,6 +47,26 @@ class _Cached:
             self.rates(ctx)
         return self._cache
 
+    def apply(self, ctx: Context, index: int, tissue: Tissue, rng: np.random.Generator) -> Change:
+        """Perform candidate ``index`` on ``tissue``: ``apply_many`` of that one (no random draws).
+
+        Parameters
+        ----------
+        ctx : Context
+            The state the rates were computed in.
+        index : int
+            The candidate (index into this type's ``rates(ctx)``).
+        tissue : Tissue
+            Working copy of the current equilibrium, rest lengths advanced.
+        rng : numpy.random.Generator
+            The run's generator (draws here follow the step's own draws).
+
+        Returns
+        -------
+        Change
+        """
+        return self.apply_many(ctx, [index], tissue, rng)[0]
+
     def to_json(self) -> dict:
         """No parameters of its own (they are the run's ``PlasticityParams``).
 
@@ -114,26 +134,6 @@ class LinkRemoval(_Cached):
         """
         a, b = ctx.tissue.links[index]
         return int(a), int(b)
-
-    def apply(self, ctx: Context, index: int, tissue: Tissue, rng: np.random.Generator) -> Change:
-        """Remove link ``index`` from ``tissue`` (no random draws).
-
-        Parameters
-        ----------
-        ctx : Context
-            The state the rates were computed in.
-        index : int
-            The candidate (index into this type's ``rates(ctx)``).
-        tissue : Tissue
-            Working copy of the current equilibrium, rest lengths advanced.
-        rng : numpy.random.Generator
-            The run's generator (draws here follow the step's own draws).
-
-        Returns
-        -------
-        Change
-        """
-        return self.apply_many(ctx, [index], tissue, rng)[0]
 
     def apply_many(self, ctx: Context, indices, tissue: Tissue, rng: np.random.Generator) -> list[Change]:
         """Remove several candidate links in one edit (a leap window's removals, :mod:`.leap`).
@@ -239,26 +239,6 @@ class LinkInsertion(_Cached):
         """
         pairs, _ = self._cached(ctx)
         return int(pairs[index, 0]), int(pairs[index, 1])
-
-    def apply(self, ctx: Context, index: int, tissue: Tissue, rng: np.random.Generator) -> Change:
-        """Link candidate ``index`` stress free in ``tissue`` (no random draws).
-
-        Parameters
-        ----------
-        ctx : Context
-            The state the rates were computed in.
-        index : int
-            The candidate (index into this type's ``rates(ctx)``).
-        tissue : Tissue
-            Working copy of the current equilibrium, rest lengths advanced.
-        rng : numpy.random.Generator
-            The run's generator (draws here follow the step's own draws).
-
-        Returns
-        -------
-        Change
-        """
-        return self.apply_many(ctx, [index], tissue, rng)[0]
 
     def apply_many(self, ctx: Context, indices, tissue: Tissue, rng: np.random.Generator) -> list[Change]:
         """Link several candidate pairs in one edit (a leap window's insertions, :mod:`.leap`).
