@@ -18,7 +18,7 @@ difference (``agree``: the difference is within two of them), the mean wall
 time per run and the events per equilibrium.
 
 Run: ``python studies/leap.py [--quick] [--out DIR] [--n N] [--seeds S] [--until8 T] [--until5 T]
-[--eps E ...] [--scenes fig8 fig5] [--hops K] [--big N]``
+[--eps E ...] [--scenes fig8 fig5] [--hops K] [--defer] [--big N]``
 Writes ``results/leap/`` (``--quick``: ``results/quick/leap/``): ``runs.jsonl``
 (one record per run, reused by a rerun), ``runs.csv``, ``summary.csv`` and
 ``leap.png`` (wall time per run against the error of each statistic).
@@ -57,12 +57,13 @@ DEFAULT_EPS = 0.2
 STATS = {"fig8": ("tau_v", "Cr_v_at_r1", "speed_rms"), "fig5": ("plateau", "tau")}
 
 
-def fig8_run(n: int, seed: int, eps: float | None, until: float, lag: float, hops: int = 2) -> dict:
+def fig8_run(n: int, seed: int, eps: float | None, until: float, lag: float, hops: int = 2,
+             conflicts: str = "end") -> dict:
     """One Fig. 8 run (free sheet): its ``C_t``/``C_r`` statistics for the lag ``lag`` (s), cost."""
     sheet = et.random_sheet(n, seed=seed)
     t0 = time.perf_counter()
     run = Plasticity(PlasticityParams()).run(sheet, until=until, seed=seed, observe=Observers(interval=1.0),
-                                             progress=False, leap=eps, leap_hops=hops)
+                                             progress=False, leap=eps, leap_hops=hops, leap_conflicts=conflicts)
     wall = time.perf_counter() - t0
     s = run.samples
     row, _, _ = fig8_autocorrelation._lag_row(s["positions"][:, :, :2], s["time"], lag)
@@ -70,14 +71,14 @@ def fig8_run(n: int, seed: int, eps: float | None, until: float, lag: float, hop
                 events=run.n_events, steps=run.n_steps)
 
 
-def fig5_run(n: int, seed: int, eps: float | None, until: float, hops: int = 2) -> dict:
+def fig5_run(n: int, seed: int, eps: float | None, until: float, hops: int = 2, conflicts: str = "end") -> dict:
     """One Fig. 5 run (clamped at the ``fig2`` load, ``F* = F0/3``): fitted plateau and tau, cost."""
     tissue, loads, _ = fig5_relaxation.scene(n, seed, "fig2")
     params = PlasticityParams(f_star=et.force_unit(tissue) / 3.0)
     t0 = time.perf_counter()
     run = Plasticity(params).run(tissue, loads, until=until, seed=seed,
                                  observe=Observers(interval=until / 40.0, positions=False), progress=False, leap=eps,
-                                 leap_hops=hops)
+                                 leap_hops=hops, leap_conflicts=conflicts)
     wall = time.perf_counter() - t0
     s = run.samples
     held = s["group_force"][:, 1, 0]
@@ -85,7 +86,8 @@ def fig5_run(n: int, seed: int, eps: float | None, until: float, hops: int = 2) 
     return dict(plateau=plateau, tau=tau, wall=wall, events=run.n_events, steps=run.n_steps)
 
 
-def big_run(out: Path, n: int, until: float, eps: float, hops: int = 2, quiet: bool = False) -> dict:
+def big_run(out: Path, n: int, until: float, eps: float, hops: int = 2, quiet: bool = False,
+            conflicts: str = "end") -> dict:
     """The Fig. 8 scene at ``n`` cells in leap mode for ``until`` s, checkpointed (resumed if interrupted).
 
     Parameters
@@ -102,6 +104,8 @@ def big_run(out: Path, n: int, until: float, eps: float, hops: int = 2, quiet: b
         Leap exclusion radius.
     quiet : bool
         No progress bar.
+    conflicts : str
+        ``leap_conflicts`` (``"defer"``: the folder gets a ``_defer`` suffix).
 
     Returns
     -------
@@ -109,7 +113,7 @@ def big_run(out: Path, n: int, until: float, eps: float, hops: int = 2, quiet: b
         ``n``, ``until``, ``eps``, ``time`` reached, ``events``, ``steps``, ``wall`` (s, this
         call), ``wall_total`` (s, all calls: the run's statistics), the load average at the end.
     """
-    folder = out / f"big_n{n}_eps{eps:g}"
+    folder = out / (f"big_n{n}_eps{eps:g}" + ("" if conflicts == "end" else f"_{conflicts}"))
     folder.mkdir(parents=True, exist_ok=True)
     ck, res = folder / "checkpoint.npz", folder / "run"
     t0 = time.perf_counter()
@@ -120,15 +124,20 @@ def big_run(out: Path, n: int, until: float, eps: float, hops: int = 2, quiet: b
         sheet = et.random_sheet(n, seed=1)
         run = Plasticity(PlasticityParams()).run(sheet, until=until, seed=1, observe=Observers(interval=1.0),
                                                  checkpoint=ck, checkpoint_every=10**9, checkpoint_seconds=120.0,
-                                                 out=res, progress=show, leap=eps, leap_hops=hops)
-    return dict(n=n, until=until, eps=eps, hops=hops, time=run.time, events=run.n_events, steps=run.n_steps,
+                                                 out=res, progress=show, leap=eps, leap_hops=hops,
+                                                 leap_conflicts=conflicts)
+    return dict(n=n, until=until, eps=eps, hops=hops, conflicts=conflicts, time=run.time, events=run.n_events,
+                steps=run.n_steps,
                 wall=time.perf_counter() - t0, wall_total=run.stats.get("wall_time", float("nan")),
                 load=os.getloadavg()[0])
 
 
 def _key(rec: dict) -> str:
-    hops = rec.get("hops", 2)
-    return f"{rec['scene']}/{rec['eps']}/{rec['seed']}" + ("" if hops == 2 or rec["eps"] is None else f"/hops{hops}")
+    if rec["eps"] is None:
+        return f"{rec['scene']}/None/{rec['seed']}"
+    hops, conflicts = rec.get("hops", 2), rec.get("conflicts", "end")
+    return (f"{rec['scene']}/{rec['eps']}/{rec['seed']}" + ("" if hops == 2 else f"/hops{hops}")
+            + ("" if conflicts == "end" else f"/{conflicts}"))
 
 
 def simulate(study: common.Study, plan: list[dict], quiet: bool) -> list[dict]:
@@ -144,9 +153,10 @@ def simulate(study: common.Study, plan: list[dict], quiet: bool) -> list[dict]:
         if key in done:
             continue
         if case["scene"] == "fig8":
-            rec = fig8_run(case["n"], case["seed"], case["eps"], case["until"], case["lag"], case["hops"])
+            rec = fig8_run(case["n"], case["seed"], case["eps"], case["until"], case["lag"], case["hops"],
+                           case["conflicts"])
         else:
-            rec = fig5_run(case["n"], case["seed"], case["eps"], case["until"], case["hops"])
+            rec = fig5_run(case["n"], case["seed"], case["eps"], case["until"], case["hops"], case["conflicts"])
         rec = {**case, **rec}
         done[key] = rec
         with path.open("a") as f:
@@ -161,6 +171,13 @@ def _mean_se(values: list[float]) -> tuple[float, float]:
     if len(v) == 0:
         return math.nan, math.nan
     return float(v.mean()), float(v.std(ddof=1) / math.sqrt(len(v))) if len(v) > 1 else math.nan
+
+
+def _mode(rec: dict) -> tuple:
+    """``(eps, hops, conflicts)`` of a run record (the exact runs: ``(None, 2, "end")``)."""
+    if rec["eps"] is None:
+        return None, 2, "end"
+    return rec["eps"], rec.get("hops", 2), rec.get("conflicts", "end")
 
 
 def analyse(records: list[dict]) -> list[dict]:
@@ -182,17 +199,17 @@ def analyse(records: list[dict]) -> list[dict]:
         if not recs:
             continue
         exact = [r for r in recs if r["eps"] is None]
-        modes = sorted({(r["eps"], r.get("hops", 2) if r["eps"] is not None else 2) for r in recs},
-                       key=lambda m: (-1.0 if m[0] is None else m[0], m[1]))
-        for eps, hops in modes:
-            group = [r for r in recs if r["eps"] == eps and (eps is None or r.get("hops", 2) == hops)]
+        modes = sorted({_mode(r) for r in recs}, key=lambda m: (-1.0 if m[0] is None else m[0], m[1], m[2]))
+        for eps, hops, conflicts in modes:
+            group = [r for r in recs if _mode(r) == (eps, hops, conflicts)]
             wall = float(np.mean([r["wall"] for r in group]))
             per_eq = float(np.mean([r["events"] / max(r["steps"], 1) for r in group]))
             for stat in stats:
                 m, se = _mean_se([r[stat] for r in group])
                 mx, sex = _mean_se([r[stat] for r in exact])
                 diff, comb = m - mx, math.hypot(se, sex)
-                rows.append(dict(scene=scene, eps="exact" if eps is None else eps, hops=hops, stat=stat,
+                rows.append(dict(scene=scene, eps="exact" if eps is None else eps, hops=hops, conflicts=conflicts,
+                                 stat=stat,
                                  runs=len(group),
                                  mean=m, se=se, exact=mx, diff=diff, diff_se=comb,
                                  agree=bool(abs(diff) <= 2 * comb) if math.isfinite(comb) else None,
@@ -218,7 +235,7 @@ def figure(rows: list[dict]):
 
 
 def plan(quick: bool, n: int | None, seeds: int | None, until8: float | None, until5: float | None,
-         eps: tuple | None, scenes: tuple, hops: int = 2) -> list[dict]:
+         eps: tuple | None, scenes: tuple, hops: int = 2, conflicts: str = "end") -> list[dict]:
     """The cases: every scene x (exact, eps...) x seed."""
     n = n or (100 if quick else 1100)
     seeds = seeds or (2 if quick else 3)
@@ -229,13 +246,14 @@ def plan(quick: bool, n: int | None, seeds: int | None, until8: float | None, un
         until = (until8 or (10.0 if quick else 60.0)) if scene == "fig8" else (until5 or (2.0 if quick else 40.0))
         for e in (None, *eps):
             for s in range(1, seeds + 1):
-                cases.append(dict(scene=scene, n=n, seed=s, eps=e, until=until, lag=lag, hops=hops))
+                cases.append(dict(scene=scene, n=n, seed=s, eps=e, until=until, lag=lag, hops=hops,
+                                  conflicts=conflicts))
     return cases
 
 
 def run(quick: bool = False, out: Path | None = None, *, n: int | None = None, seeds: int | None = None,
         until8: float | None = None, until5: float | None = None, eps: tuple | None = None,
-        scenes: tuple = ("fig8", "fig5"), hops: int = 2, quiet: bool = False) -> dict:
+        scenes: tuple = ("fig8", "fig5"), hops: int = 2, conflicts: str = "end", quiet: bool = False) -> dict:
     """Run (or reuse) the cases and analyse them (:mod:`common` outputs).
 
     Parameters
@@ -254,6 +272,8 @@ def run(quick: bool = False, out: Path | None = None, *, n: int | None = None, s
         ``"fig8"`` and/or ``"fig5"``.
     hops : int
         Leap exclusion radius (``leap_hops``) of the leap runs.
+    conflicts : str
+        ``leap_conflicts`` of the leap runs (``"end"`` or ``"defer"``).
     quiet : bool
         No per-run lines.
 
@@ -263,7 +283,8 @@ def run(quick: bool = False, out: Path | None = None, *, n: int | None = None, s
         ``rows`` (summary), ``records`` and ``out``, ``png``, ``files``, ``wall_time``.
     """
     study = common.Study(NAME, quick, out)
-    records = simulate(study, plan(quick, n, seeds, until8, until5, eps, tuple(scenes), hops), quiet)
+    records = simulate(study, plan(quick, n, seeds, until8, until5, eps, tuple(scenes), hops, conflicts),
+                       quiet)
     rows = analyse(records)
     study.table([{k: v for k, v in r.items()} for r in records], "runs")
     study.table(rows, "summary")
@@ -281,16 +302,20 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--eps", type=float, nargs="+", default=None, help="leap tolerances")
     parser.add_argument("--scenes", nargs="+", default=["fig8", "fig5"], choices=["fig8", "fig5"])
     parser.add_argument("--hops", type=int, default=2, help="leap exclusion radius, link hops (default 2)")
+    parser.add_argument("--defer", action="store_true",
+                        help="leap runs with leap_conflicts='defer' (a conflict does not end the window)")
     parser.add_argument("--big", type=int, default=None,
                         help="instead: the Fig. 8 scene at this many cells in leap mode (--until8, one --eps)")
     args = parser.parse_args(argv)
     if args.big is not None:
         eps = args.eps[0] if args.eps else DEFAULT_EPS
-        row = big_run(common.output_dir(NAME, args.quick, args.out), args.big, args.until8 or 600.0, eps, args.hops)
+        row = big_run(common.output_dir(NAME, args.quick, args.out), args.big, args.until8 or 600.0, eps, args.hops,
+                      conflicts="defer" if args.defer else "end")
         common.print_rows([row], 4)
         return row
     res = run(**common.sweep_options(args), n=args.n, seeds=args.seeds, until8=args.until8, until5=args.until5,
-              eps=None if args.eps is None else tuple(args.eps), scenes=tuple(args.scenes), hops=args.hops)
+              eps=None if args.eps is None else tuple(args.eps), scenes=tuple(args.scenes), hops=args.hops,
+              conflicts="defer" if args.defer else "end")
     common.print_rows(res["rows"], 4)
     common.print_done(res)
     return res

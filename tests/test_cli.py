@@ -100,6 +100,17 @@ def test_leap_mode_from_the_command_line_resumes_and_is_refused_for_elastic_scen
     assert "must be" in run("run", "clamp-and-relax", "--leap", -1, check_rc=2).stderr
 
 
+def test_leap_defer_from_the_command_line(tmp_path):
+    out = tmp_path / "defer"
+    summary = json.loads(run("run", "clamp-and-relax", "--n", 150, "--until", 3, "--leap", 0.4, "--leap-hops", 1,
+                             "--leap-defer", "--checkpoint-every", 2, "--json", "--out", out, check_rc=0).stdout)
+    assert summary["reason"] == "until" and summary["events"] > summary["steps"]
+    resumed = json.loads(run("resume", out / "checkpoint.npz", "--json", check_rc=0).stdout)
+    assert resumed["events"] == summary["events"] and resumed["steps"] == summary["steps"]
+    proc = run("run", "clamp-and-relax", "--n", 30, "--leap-defer", "--out", tmp_path / "x", check_rc=2)
+    assert "--leap-defer" in proc.stderr and "--leap EPS" in proc.stderr and not (tmp_path / "x").exists()
+
+
 def test_resume_corrupt_checkpoint(tmp_path):
     bad = tmp_path / "bad.npz"
     bad.write_bytes(b"not a checkpoint")

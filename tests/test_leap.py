@@ -9,8 +9,8 @@ import pytest
 
 import equitissue as et
 from equitissue.plasticity import EventKind, Plasticity, PlasticityParams, builtin_events
-from equitissue.plasticity.leap import Exclusion, relaxation_window
-from equitissue.plasticity.state import read_targets
+from equitissue.plasticity.leap import Exclusion, catch_up, relaxation_window
+from equitissue.plasticity.state import read_checkpoint, read_targets
 
 FIELDS = et.Tissue.FIELDS
 
@@ -21,7 +21,8 @@ def sheet():
 
 
 def leap_run(sheet, **kw):
-    return Plasticity(PlasticityParams()).run(sheet, seed=3, progress=False, leap=1.0, leap_hops=1, **kw)
+    kw = {"leap": 1.0, "leap_hops": 1, **kw}
+    return Plasticity(PlasticityParams()).run(sheet, seed=3, progress=False, **kw)
 
 
 def test_windows_hold_several_events_and_the_log_adds_up(sheet):
@@ -38,12 +39,15 @@ def test_windows_hold_several_events_and_the_log_adds_up(sheet):
     assert np.sum(ev["iterations"] > 0) <= run.n_steps
 
 
-def test_resume_in_leap_mode_is_bit_identical(sheet, tmp_path):
-    full = leap_run(sheet, events=120)
+@pytest.mark.parametrize("conflicts", ["end", "defer"])
+def test_resume_in_leap_mode_is_bit_identical(sheet, tmp_path, conflicts):
+    full = leap_run(sheet, events=120, leap_conflicts=conflicts)
     ck = tmp_path / "ck.npz"
-    leap_run(sheet, events=60, checkpoint=ck)
+    leap_run(sheet, events=60, checkpoint=ck, leap_conflicts=conflicts)
     stored = read_targets(ck)
-    assert stored.leap == 1.0 and stored.leap_hops == 1  # the mode is kept for the resume
+    assert stored.leap == 1.0 and stored.leap_hops == 1 and stored.leap_conflicts == conflicts  # kept for the resume
+    lag = read_checkpoint(ck).state.lag
+    assert (lag is not None and lag.shape == (sheet.n_particles,) and lag.max() > 0) == (conflicts == "defer")
     resumed = Plasticity.resume(ck, events=120, progress=False)
     assert full.n_events >= 120 and full.n_events == resumed.n_events and full.n_steps == resumed.n_steps
     for k in full.samples:
@@ -94,10 +98,59 @@ def test_bad_leap_is_refused(sheet, bad):
         Plasticity().run(sheet, until=1.0, leap=bad, progress=False)
 
 
-def test_divisions_are_applied_singly_in_leap_mode(sheet):
+def test_unknown_conflict_rule_is_refused(sheet):
+    with pytest.raises(ValueError, match="leap_conflicts must be 'end' or 'defer', got 'skip'"):
+        Plasticity().run(sheet, until=1.0, leap=0.2, leap_conflicts="skip", progress=False)
+
+
+def test_deferred_conflicts_make_larger_windows_and_catch_up(sheet):
+    big = et.random_sheet(600, seed=4)
+    end = leap_run(big, until=1.0, leap=0.3, leap_hops=2)
+    defer = leap_run(big, until=1.0, leap=0.3, leap_hops=2, leap_conflicts="defer")
+    assert defer.n_events / defer.n_steps > 1.3 * end.n_events / end.n_steps  # not ended at the first conflict
+    t = defer.events["time"]
+    assert np.all(np.diff(t) >= 0) and t[-1] <= defer.time == 1.0
+    # the catch-up events of a window are logged at its start, the previous window's last event time
+    last_of_window = defer.events["iterations"] > 0
+    starts = set(t[last_of_window].tolist())
+    caught = np.flatnonzero(~last_of_window & np.isin(t, list(starts)))
+    assert len(caught) > 0
+    assert np.all(np.diff(end.events["time"]) > 0)  # no catch-up without deferral: every event has its own time
+
+
+def test_catch_up_fires_a_candidate_with_the_probability_of_its_lost_time():
+    rng = np.random.default_rng(5)
+    n = 40000
+    lag = np.where(np.arange(n) % 2 == 0, 0.5, 0.0)  # even particles lost 0.5 s
+    ends = np.stack([np.arange(n), np.roll(np.arange(n), -1)], axis=1)[::2]  # (even, odd): lag 0.5 each
+    rates = np.full(len(ends), 2.0)
+    rates[:10] = 0.0  # a zero rate never fires (and draws nothing)
+    index, early = catch_up(lag, ends, rates, rng)
+    p = -math.expm1(-2.0 * 0.5)
+    k = len(ends) - 10
+    assert abs(len(index) - p * k) < 5 * math.sqrt(k * p * (1 - p))
+    assert index.min() >= 10 and np.all((early > 0) & (early < 0.5))
+    # the firing times within the lost time are those of a first arrival, truncated: mean below uniform's
+    assert float(np.mean(0.5 - early)) == pytest.approx((1 / 2.0 - 0.5 * math.exp(-1.0) / p), rel=0.05)
+    none, _ = catch_up(np.zeros(n), ends, rates, rng)
+    assert len(none) == 0
+
+
+def test_exclusion_lags_are_the_time_since_each_particle_was_blocked(sheet):
+    ex = Exclusion(sheet, 1, 1.0)
+    a, b = (int(x) for x in sheet.links[0])
+    far = int(np.argmax(np.linalg.norm(sheet.positions - sheet.positions[a], axis=1)))
+    assert ex.admit(a, b, first=True, time=1.0) and ex.admit(far, far, first=False, time=1.5)
+    lag = ex.lags(2.0)
+    assert lag[a] == lag[b] == pytest.approx(1.0) and lag[far] == pytest.approx(0.5)
+    assert np.all(lag[~ex.blocked] == 0) and ex.conflicts(a, far) and not ex.conflicts(*np.flatnonzero(~ex.blocked)[:2])
+
+
+@pytest.mark.parametrize("conflicts", ["end", "defer"])
+def test_divisions_are_applied_singly_in_leap_mode(sheet, conflicts):
     events = [*builtin_events(), et.Division(0.02)]
     run = Plasticity(PlasticityParams(), events=events).run(sheet, until=2.0, seed=3, progress=False, leap=1.0,
-                                                            leap_hops=1)
+                                                            leap_hops=1, leap_conflicts=conflicts)
     code = next(c for c, name in run.event_names.items() if name == et.Division.name)
     kinds = run.events["kind"]
     divisions = int(np.sum(kinds == code))
@@ -124,3 +177,22 @@ def test_a_windows_edits_in_one_go_equal_the_events_one_by_one(sheet):
         for name in FIELDS:
             assert np.array_equal(getattr(one, name), getattr(many, name)), name
         assert [(c.a, c.b, c.value) for c in singly] == [(c.a, c.b, c.value) for c in together]
+
+
+def test_divisions_keep_their_rate_in_leap_mode():
+    # a window is cut at a due division (it used to end before it and redraw: divisions were rarer by
+    # about the number of events per window, 17 against 60 here)
+    sheet = et.random_sheet(150, seed=2)
+    counts = {}
+    for mode, kw in (("exact", {}), ("leap", {"leap": 1.0, "leap_hops": 1})):
+        n = 0
+        for seed in range(12):
+            events = [*builtin_events(), et.Division(0.02)]
+            run = Plasticity(PlasticityParams(), events=events).run(sheet, until=1.5, seed=seed, progress=False, **kw)
+            code = next(c for c, name in run.event_names.items() if name == et.Division.name)
+            n += int(np.sum(run.events["kind"] == code))
+            if mode == "leap":
+                assert run.n_events > 2 * run.n_steps - n  # the link events still leap
+        counts[mode] = n
+    assert counts["exact"] > 40  # enough for the comparison (Poisson sd ~ sqrt(n))
+    assert abs(counts["leap"] - counts["exact"]) < 4 * math.sqrt(counts["exact"]), counts

@@ -47,7 +47,7 @@ from ..solvers import Equilibrium
 from ..solvers.gauge import remove_rigid_motion
 from ..tissue import Tissue
 from .events import EventKind, choose_index, event_codes, waiting_time
-from .leap import Exclusion, relaxation_window
+from .leap import DEFER_GUARD, Exclusion, catch_up, relaxation_window
 from .link_events import LinkInsertion, LinkRemoval, _Cached
 from .observers import Observers, Recorder
 from .params import PlasticityError
@@ -260,21 +260,36 @@ class Engine:
         return self._gillespie(targets, path, ctx, parts, (t_start, measured))
 
     def _gillespie(self, targets: Targets, path: str | Path | None, ctx: Context, parts: list[np.ndarray],
-                   clock: tuple[float, float]) -> bool:
-        """The exact step of :meth:`step` from the rates ``parts`` of ``ctx`` (``clock``: its start, phases)."""
+                   clock: tuple[float, float], forced: tuple[float, EventKind | None] | None = None,
+                   due: bool = False) -> bool:
+        """The exact step of :meth:`step` from the rates ``parts`` of ``ctx`` (``clock``: its start, phases).
+
+        ``forced``: the step's time and kind were drawn by a leap window (:meth:`_window`), which
+        was cut there: ``(t, kind)`` with kind ``FINAL_ADVANCE``, ``LOAD_CHANGE``, or None for an
+        event, which ``due`` restricts to the types other than the link events (chosen by their
+        rates in ``ctx``).
+        """
         p, rng, now = self.setup.params, self.rng, self.state
         t_start, measured = clock
         saved = rng.bit_generator.state
+        if due:
+            parts = [np.zeros_like(r) if _is_link_event(ev) else r for ev, r in zip(self.events, parts, strict=True)]
         every = parts[0] if len(parts) == 1 else np.concatenate([np.zeros(0), *parts])
         total = float(every.sum())
         schedule = self.setup.schedule
-        change_at = None if schedule is None else schedule.next_change(now.time)
-        if total == 0.0 and targets.until is None and (change_at is None or not schedule.stored):
-            return False  # no event can happen and no time target: capped waits would go on for ever
-        wait, kind = waiting_time(total, rng, now.time, targets.until, p.max_wait)
-        if change_at is not None and now.time + wait >= change_at and (
-                targets.until is None or change_at < targets.until):
-            wait, kind = change_at - now.time, EventKind.LOAD_CHANGE  # a deterministic step, like a capped wait
+        if forced is not None:
+            change_at, (t_forced, kind) = forced[0], forced
+            wait = t_forced - now.time
+            if kind is None and total == 0.0:  # the window's re-equilibration left no rate to the due types
+                return True
+        else:
+            change_at = None if schedule is None else schedule.next_change(now.time)
+            if total == 0.0 and targets.until is None and (change_at is None or not schedule.stored):
+                return False  # no event can happen and no time target: capped waits would go on for ever
+            wait, kind = waiting_time(total, rng, now.time, targets.until, p.max_wait)
+            if change_at is not None and now.time + wait >= change_at and (
+                    targets.until is None or change_at < targets.until):
+                wait, kind = change_at - now.time, EventKind.LOAD_CHANGE  # a deterministic step, like a capped wait
         if not math.isfinite(wait):
             return False
         work = now.tissue.copy()
@@ -306,20 +321,23 @@ class Engine:
                    clock: tuple[float, float]) -> bool:
         """A leap step (:mod:`.leap`): a window of link events, one re-equilibration.
 
-        Falls back to the exact step (same draws, the generator rewound) when
-        the window is empty (its first draw is a wait cut by ``max_wait``,
-        ``until`` or a load change, or an event of another type) or when the
-        window's re-equilibration fails.
+        When the window is cut before its first event, the step at the cut (an event of
+        another type, a capped wait, the final advance, a load change) is taken as an
+        exact step with the window's draws; when it was cut after its events at such a
+        step, that step follows. Falls back to the exact step (the generator rewound)
+        when there is no link rate or the window's re-equilibration fails.
         """
         p, rng, now = self.setup.params, self.rng, self.state
         saved = rng.bit_generator.state
         every = parts[0] if len(parts) == 1 else np.concatenate([np.zeros(0), *parts])
         total = float(every.sum())
-        chosen = self._window(ctx, parts, every, total, targets) if total > 0 else []
+        chosen, exclusion, cut = self._window(ctx, parts, targets) if total > 0 else ([], None, None)
         if not chosen:
+            if cut is not None:  # the window's first draw is the step: an event of another type, a cut wait
+                return self._gillespie(targets, path, ctx, parts, clock, forced=cut[:2], due=cut[1] is None)
             rng.bit_generator.state = saved
             return self._gillespie(targets, path, ctx, parts, clock)
-        t_new = chosen[-1][0]
+        t_new = chosen[-1][0] if cut is None else cut[0]
         work = now.tissue.copy()
         work.rest_length = advance_rest_lengths(work.rest_length, t_new - now.time, p.d0, p.relaxation_rate,
                                                 p.sigma, rng)
@@ -331,6 +349,8 @@ class Engine:
             return self._gillespie(targets, path, ctx, parts, clock)
         self.recorder.sample_before(t_new, now.tissue, now.reactions, now.potential)
         self._commit(eq, now.tissue)
+        if targets.leap_conflicts == "defer":
+            now.lag = exclusion.lags(t_new)
         now.time = t_new
         now.n_steps += 1
         now.n_events += len(chosen)
@@ -343,33 +363,80 @@ class Engine:
                               residual=eq.residual, wall=cost.wall if last else 0.0)
         t_start, measured = clock
         self.solver.counters.add_phase("bookkeeping", time.perf_counter() - t_start - (self._measured() - measured))
+        if cut is not None and cut[2]:  # the window was cut at a step that follows it now
+            ctx = self.context()
+            return self._gillespie(targets, path, ctx, self._rates(ctx), (time.perf_counter(), self._measured()),
+                                   forced=cut[:2], due=cut[1] is None)
         return True
 
-    def _window(self, ctx: Context, parts: list[np.ndarray], every: np.ndarray, total: float,
-                targets: Targets) -> list[tuple[float, int, int]]:
-        """The events of a leap window, ``(time, event type, candidate)`` in time order (:mod:`.leap`)."""
-        p, now = self.setup.params, self.state
+    def _window(self, ctx: Context, parts: list[np.ndarray], targets: Targets
+                ) -> tuple[list[tuple[float, int, int]], Exclusion, tuple | None]:
+        """A leap window (:mod:`.leap`): its events ``(time, event type, candidate)`` in time order, its
+        exclusion, and where it was cut (None: at its last event).
+
+        The link events are drawn from their own total, the first event of the other types
+        (divisions, extrusions...) once from theirs: at frozen rates the two processes are
+        independent. A window is cut at a time fixed before its next draw is used: that
+        event of another type, the end of the run, a load change, a capped wait or its
+        length ``tau``; ``cut = (t, kind, follows)``, ``kind`` None for the event (it happens
+        at ``t``, after the window), ``follows`` whether a step comes at ``t`` after the
+        window. Otherwise a window ends at its last event, before a draw it cannot take
+        (the budget; a conflict with ``"end"``). Empty with a cut when the cut comes first (that
+        step is then all there is), and without one when there is no link rate.
+        """
+        p, now, rng = self.setup.params, self.state, self.rng
         schedule = self.setup.schedule
         change_at = None if schedule is None else schedule.next_change(now.time)
         tau = relaxation_window(ctx.tissue, p, float(targets.leap))
         exclusion = Exclusion(ctx.tissue, targets.leap_hops, float(targets.leap))
+        defer = targets.leap_conflicts == "defer"
+        link = [r if _is_link_event(ev) else np.zeros_like(r) for ev, r in zip(self.events, parts, strict=True)]
+        every = link[0] if len(link) == 1 else np.concatenate([np.zeros(0), *link])
+        total = float(every.sum())
+        others = sum(float(r.sum()) for ev, r in zip(self.events, parts, strict=True) if not _is_link_event(ev))
+        due = now.time + rng.standard_exponential() / others if others > 0 else math.inf
+        chosen = self._caught_up(ctx, parts, exclusion) if defer and now.lag is not None else []
         cumulative = np.cumsum(every)
-        t, chosen = now.time, []
-        while True:
-            wait = self.rng.standard_exponential() / total
-            t_next, first = t + wait, not chosen
-            if ((p.max_wait is not None and wait > p.max_wait) or (not first and t_next - now.time > tau)
-                    or (targets.until is not None and t_next >= targets.until)
-                    or (change_at is not None and t_next >= change_at)):
-                return chosen
-            index = min(int(np.searchsorted(cumulative, self.rng.random() * total, side="right")), len(every) - 1)
+        t, discarded = now.time, 0
+        while total > 0:
+            wait = rng.standard_exponential() / total
+            t_next = t + wait
+            cut = _cut(t_next, t, due, now.time + tau if chosen else math.inf, targets.until, change_at, p.max_wait)
+            if cut is not None:
+                return chosen, exclusion, cut
+            index = min(int(np.searchsorted(cumulative, rng.random() * total, side="right")), len(every) - 1)
             i, index = _locate(index, parts)
-            ev = self.events[i]
-            if not isinstance(ev, (LinkRemoval, LinkInsertion)) or not exclusion.admit(*ev.particles(ctx, index),
-                                                                                        first):
-                return chosen
+            a, b = self.events[i].particles(ctx, index)
+            if defer and chosen and exclusion.conflicts(a, b):
+                discarded += 1  # a paused candidate's firing: it catches up in the next window
+                if discarded >= DEFER_GUARD:
+                    break
+                t = t_next
+                continue
+            if not exclusion.admit(a, b, not chosen, t_next):
+                break
             chosen.append((t_next, i, index))
-            t = t_next
+            t, discarded = t_next, 0
+        return chosen, exclusion, None
+
+    def _caught_up(self, ctx: Context, parts: list[np.ndarray], exclusion: Exclusion) -> list[tuple[float, int, int]]:
+        """The firings of the last window's paused candidates, logged now (:mod:`.leap`).
+
+        Admitted in the order of their times, past the budget (the time they make up for is owed);
+        one in the neighbourhood of an earlier one pauses again.
+        """
+        fired = []
+        for i, ev in enumerate(self.events):
+            if _is_link_event(ev):
+                ends = ev.ends(ctx)
+                index, early = catch_up(self.state.lag, ends, parts[i], self.rng)
+                fired += [(-e, i, int(k), ends[k]) for e, k in zip(early.tolist(), index.tolist(), strict=True)]
+        chosen, now = [], self.state.time
+        for back, i, index, (a, b) in sorted(fired, key=lambda f: f[:3]):
+            if not exclusion.conflicts(a, b):
+                exclusion.admit(int(a), int(b), True, now + back)
+                chosen.append((now, i, index))
+        return chosen
 
     def _apply_window(self, ctx: Context, chosen: list[tuple[float, int, int]], work: Tissue) -> list[Change]:
         """Apply the window's events to ``work``: removals by decreasing link index, then insertions (appended)."""
@@ -491,6 +558,8 @@ class Engine:
         reference = change.tissue.copy()
         reference.positions = np.where(has[:, None], old.positions[at], change.tissue.positions)
         reference.orientations = np.where(has[:, None, None], old.orientations[at], change.tissue.orientations)
+        if self.state.lag is not None:  # a daughter carries on its parent's lag, a new particle has none
+            self.state.lag = np.where(has, self.state.lag[at], 0.0)
         return reference
 
     def _commit(self, eq: Equilibrium, reference: Tissue) -> None:
@@ -621,6 +690,34 @@ def _apply_all(ev, ctx: Context, indices: list[int], work: Tissue, rng: np.rando
     if type(ev).apply is _Cached.apply:
         return ev.apply_many(ctx, indices, work, rng)
     return [ev.apply(ctx, j, work, rng) for j in indices]
+
+
+def _cut(t_next: float, t: float, due: float, end: float, until: float | None, change_at: float | None,
+         max_wait: float | None) -> tuple | None:
+    """Where a leap window is cut before its draw at ``t_next`` (after its event at ``t``), if anywhere.
+
+    The earliest of: the run's end ``until`` (first on a tie), a load change, the event of another type
+    ``due``, the end of the window's length ``end``, and a capped wait ``t + max_wait``; none of them
+    before ``t_next``: None.
+
+    Returns
+    -------
+    tuple or None
+        ``(time, kind, follows)`` (:meth:`Engine._window`).
+    """
+    cuts = [(until, 0, EventKind.FINAL_ADVANCE, True), (change_at, 1, EventKind.LOAD_CHANGE, True),
+            (due, 2, None, True), (end, 3, None, False),
+            (None if max_wait is None else t + max_wait, 4, EventKind.CAPPED_WAIT, False)]
+    hit = [c for c in cuts if c[0] is not None and (c[0] <= t_next if c[1] < 2 else c[0] < t_next)]
+    if not hit:
+        return None
+    when, _, kind, follows = min(hit, key=lambda c: (c[0], c[1]))
+    return when, kind, follows
+
+
+def _is_link_event(ev) -> bool:
+    """A built-in link event (removal, insertion): the kind a leap window holds."""
+    return isinstance(ev, (LinkRemoval, LinkInsertion))
 
 
 def _locate(index: int, parts: list[np.ndarray]) -> tuple[int, int]:

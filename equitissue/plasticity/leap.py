@@ -3,32 +3,68 @@
 The exact engine (:mod:`.engine`) re-equilibrates after every event and
 computes all rates afresh. In leap mode (``Plasticity.run(..., leap=eps)``)
 one step draws a window of events with the rates of its start frozen, applies
-them together and re-equilibrates once. The window is built event by event
-with the same draws as Gillespie (a wait from the total rate ``R``, then the
-event), and it ends BEFORE the first event that
+them together and re-equilibrates once. The window's link events are drawn
+as in Gillespie (a wait from their total rate, then the event), and the
+first event of any other type (e.g. a division or extrusion, which changes
+the particle set) once from those types' total: at frozen rates the two
+processes are independent. The window is *cut* (its time advanced to the
+cut, its events applied) at the earliest of
 
-1. comes later than ``tau(eps)`` after the window's start
-   (:func:`relaxation_window`: the predicted change of every removal rate
-   through the rest-length relaxation, eq ``linklength``, stays below
-   ``eps`` relative),
-2. touches a particle within ``hops`` link hops of an event already in the
+1. ``tau(eps)`` after its start (:func:`relaxation_window`: the predicted
+   change of every removal rate through the rest-length relaxation, eq
+   ``linklength``, stays below ``eps`` relative),
+2. the event of another type, which then happens at the cut, as an exact
+   step on the re-equilibrated window,
+3. ``until``, a change of the loads, or a wait longer than ``max_wait``;
+   the first two are then taken as exact steps at the cut.
+
+These times are fixed before the draw that passes them is looked at, so a
+cut discards nothing. Before that, the window ENDS at its last event, before
+a drawn link event that
+
+4. touches a particle within ``hops`` link hops of an event already in the
    window (so no event uses a rate that an earlier event of the window has
    changed by O(1): the force of a removed link is redistributed over its
-   neighbourhood, an inserted link stiffens it),
-3. would make the particles within ``hops`` of the window's events more than
+   neighbourhood, an inserted link stiffens it), with ``conflicts="end"``,
+5. would make the particles within ``hops`` of the window's events more than
    a fraction ``eps`` of the tissue (:class:`Exclusion`; this caps the
    number of events per window at about ``eps N / n_k``, ``n_k`` the size
    of a ``hops`` neighbourhood, so the far-field force change they cause is
-   bounded with ``eps``),
-4. is not a built-in link event (a user event type, e.g. a division or
-   extrusion that changes the particle set, is applied singly by the exact
-   step), or would cross ``max_wait``, ``until`` or a change of the loads.
+   bounded with ``eps``).
 
 The first event of a window is always taken (it is what the exact step would
-do), so ``eps -> 0`` gives back one event per equilibrium. A window ends at
-the time of its last event; the discarded draw that ended it is not used
-again (by the memorylessness of the exponential waits the process restarts
-there from fresh rates, as the exact algorithm does after every event).
+do), so ``eps -> 0`` gives back one event per equilibrium. A window that
+ends at its last event discards the draw that ended it (by the
+memorylessness of the exponential waits the process restarts there from
+fresh rates, as the exact algorithm does after every event; what this
+discards is a look at the next draw, the reason criterion 2 is a cut: ending
+before a due division and redrawing made divisions rarer by about the number
+of events per window).
+
+Conflicts (``conflicts``). With ``"end"`` (the default) criterion 2 ends the
+window, so a window holds about ``sqrt(N / n_k)`` events (a birthday problem:
+``studies/BENCHMARKS.md``, "Leap mode"), and the number of re-equilibrations
+per simulated second grows as ``N^(1/2)``. With ``"defer"`` a conflicting
+draw is discarded and the window goes on; only criteria 1-3 and 5 end it,
+so it holds up to about ``eps N / n_k`` events. The blocked neighbourhood
+of an event is then *paused* from the event's time ``t_e`` to the window's
+end ``t_w``: the candidates touching it had rates the event changed by O(1),
+which are not known before the re-equilibration. Each particle carries the
+time it lost, its *lag* ``t_w - t_e`` (``State.lag``, checkpointed). The
+next window first *catches up*: every candidate with lag ``L`` (the larger
+of its two particles') draws its first firing from its fresh rate ``r``,
+``u ~ Exp(r)``, and fires if ``u < L``; those firings are admitted in the
+order of their times ``t - L + u`` (each through the exclusion, a
+conflicting one pauses again; the budget does not stop them, the time they
+make up for is owed) and logged at the window's start. By the
+memorylessness of each candidate's clock, a candidate that does not fire
+just takes part in the window. Nothing is lost (every candidate runs for
+all of simulated time); an event in a paused neighbourhood comes later
+than in the exact algorithm, by at most one window (``t_w - t_e <=
+tau(eps)``, the window over which the rest-length drift changes no rate by
+more than ``eps``). A run of :data:`DEFER_GUARD` discarded draws in a row
+ends a window (all candidates blocked: it would not end otherwise when
+``eps N`` covers the tissue).
 
 What is NOT controlled by ``eps``: the far-field change of the rates more
 than ``hops`` away from an event (it decays with distance in an elastic
@@ -49,10 +85,16 @@ import numpy as np
 from ..tissue import Tissue
 from .params import PlasticityParams
 
-__all__ = ["DEFAULT_HOPS", "Exclusion", "relaxation_window"]
+__all__ = ["CONFLICTS", "DEFAULT_HOPS", "DEFER_GUARD", "Exclusion", "catch_up", "relaxation_window"]
 
 #: Link hops around an event of a window within which no other event of the window may fall.
 DEFAULT_HOPS = 2
+
+#: What a window does at a conflict (criterion 2): ``"end"`` it, or ``"defer"`` the neighbourhood (module docstring).
+CONFLICTS = ("end", "defer")
+
+#: Discarded (conflicting) draws in a row that end a ``"defer"`` window.
+DEFER_GUARD = 100
 
 #: Longest window the rest-length criterion allows, s (rates then are limited by the other criteria).
 _TAU_CAP = 1.0e6
@@ -126,6 +168,7 @@ class Exclusion:
         self._indptr, self._indices = adj.indptr, adj.indices
         self.hops, self.limit = int(hops), budget * n
         self.blocked = np.zeros(n, dtype=bool)
+        self.since = np.zeros(n)
         self.count = 0
 
     def region(self, a: int, b: int) -> np.ndarray:
@@ -150,7 +193,21 @@ class Exclusion:
             seen = np.union1d(seen, frontier)
         return seen
 
-    def admit(self, a: int, b: int, first: bool) -> bool:
+    def conflicts(self, a: int, b: int) -> bool:
+        """Whether ``a`` or ``b`` lies in the neighbourhood of an event already in the window (criterion 2).
+
+        Parameters
+        ----------
+        a, b : int
+            The event's particles.
+
+        Returns
+        -------
+        bool
+        """
+        return bool(self.blocked[a] or self.blocked[b])
+
+    def admit(self, a: int, b: int, first: bool, time: float = 0.0) -> bool:
         """Take the event at ``(a, b)`` into the window if it conflicts with none there and fits the budget.
 
         Parameters
@@ -159,18 +216,65 @@ class Exclusion:
             The event's particles.
         first : bool
             The window's first event (always taken).
+        time : float
+            The event's time, s: newly blocked particles are paused from it (:meth:`lags`).
 
         Returns
         -------
         bool
             True if taken (its neighbourhood is then blocked).
         """
-        if not first and (self.blocked[a] or self.blocked[b]):
+        if not first and self.conflicts(a, b):
             return False
         region = self.region(a, b)
-        new = int(np.count_nonzero(~self.blocked[region]))
-        if not first and self.count + new > self.limit:
+        region = region[~self.blocked[region]]
+        if not first and self.count + len(region) > self.limit:
             return False
         self.blocked[region] = True
-        self.count += new
+        self.since[region] = time
+        self.count += len(region)
         return True
+
+    def lags(self, end: float) -> np.ndarray:
+        """The time each particle was paused for in a window ending at ``end`` (``"defer"``).
+
+        Parameters
+        ----------
+        end : float
+            The window's end (its last event's time), s.
+
+        Returns
+        -------
+        ndarray (N,) of float
+            ``end - t_e`` for a particle blocked by an event at ``t_e``, else 0; s.
+        """
+        return np.where(self.blocked, np.maximum(end - self.since, 0.0), 0.0)
+
+
+def catch_up(lag: np.ndarray, ends: np.ndarray, rates: np.ndarray, rng: np.random.Generator
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """The candidates that fire within the time their particles lost (``"defer"``, module docstring).
+
+    Parameters
+    ----------
+    lag : ndarray (N,) of float
+        Each particle's lag, s (:meth:`Exclusion.lags` of the last window).
+    ends : ndarray (C, 2) of int
+        The particles of each candidate of one event type.
+    rates : ndarray (C,) of float
+        Their fresh rates, 1/s.
+    rng : numpy.random.Generator
+        One exponential is drawn per candidate with a lag and a positive rate, in index order.
+
+    Returns
+    -------
+    index : ndarray of int
+        The candidates that fire.
+    early : ndarray of float
+        How long before the window's start each fires, s (``L - u`` > 0).
+    """
+    lag_c = np.maximum(lag[ends[:, 0]], lag[ends[:, 1]]) if len(ends) else np.zeros(0)
+    owed = np.flatnonzero((lag_c > 0) & (rates > 0))
+    u = rng.standard_exponential(len(owed)) / rates[owed]
+    fired = u < lag_c[owed]
+    return owed[fired], (lag_c[owed] - u)[fired]

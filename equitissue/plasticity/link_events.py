@@ -135,6 +135,20 @@ class LinkRemoval(_Cached):
         a, b = ctx.tissue.links[index]
         return int(a), int(b)
 
+    def ends(self, ctx: Context) -> np.ndarray:
+        """The particles of every candidate (the links), as :meth:`particles` gives one.
+
+        Parameters
+        ----------
+        ctx : Context
+            The state the rates were computed in.
+
+        Returns
+        -------
+        ndarray (L, 2) of int
+        """
+        return ctx.tissue.links
+
     def apply_many(self, ctx: Context, indices, tissue: Tissue, rng: np.random.Generator) -> list[Change]:
         """Remove several candidate links in one edit (a leap window's removals, :mod:`.leap`).
 
@@ -239,6 +253,21 @@ class LinkInsertion(_Cached):
         """
         pairs, _ = self._cached(ctx)
         return int(pairs[index, 0]), int(pairs[index, 1])
+
+    def ends(self, ctx: Context) -> np.ndarray:
+        """The particles of every candidate pair, as :meth:`particles` gives one.
+
+        Parameters
+        ----------
+        ctx : Context
+            The state the rates were computed in.
+
+        Returns
+        -------
+        ndarray (C, 2) of int
+        """
+        pairs, _ = self._cached(ctx)
+        return pairs
 
     def apply_many(self, ctx: Context, indices, tissue: Tissue, rng: np.random.Generator) -> list[Change]:
         """Link several candidate pairs in one edit (a leap window's insertions, :mod:`.leap`).

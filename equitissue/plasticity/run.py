@@ -78,7 +78,8 @@ class Plasticity:
             observe: Observers | None = None, checkpoint: str | Path | None = None, checkpoint_every: int = 1000,
             checkpoint_seconds: float = 300.0, out: str | Path | None = None,
             blas_threads: int | None = 1, progress: bool | None = None,
-            load_interval: float | None = None, leap: float | None = None, leap_hops: int = 2) -> PlasticRun:
+            load_interval: float | None = None, leap: float | None = None, leap_hops: int = 2,
+            leap_conflicts: str = "end") -> PlasticRun:
         """Run Gillespie plasticity from ``tissue`` under ``loads``.
 
         Parameters
@@ -146,6 +147,13 @@ class Plasticity:
             the mode.
         leap_hops : int, default 2
             Exclusion radius of leap mode, link hops (>= 0).
+        leap_conflicts : {"end", "defer"}
+            What a leap window does at an event within ``leap_hops`` of one
+            of its events: ``"end"`` (the default) ends the window there;
+            ``"defer"`` discards the draw and goes on, pausing that
+            neighbourhood until the re-equilibration, after which it catches
+            up the time it lost with its fresh rates (:mod:`.leap`). Windows
+            then grow as ``N`` instead of ``sqrt(N)``.
 
         Returns
         -------
@@ -164,7 +172,8 @@ class Plasticity:
         ValueError
             Neither ``events`` nor ``until`` given, a negative ``events``,
             ``until`` or ``seed``, a non-positive checkpoint schedule, a
-            ``leap`` outside (0, 1] or a negative ``leap_hops``, or
+            ``leap`` outside (0, 1], a negative ``leap_hops``, an unknown
+            ``leap_conflicts``, or
             an event type that inserts links while the link rule finds no
             parameter for them (the default rule names the tissue's missing
             default: pass a ``link_rule``).
@@ -173,7 +182,7 @@ class Plasticity:
         """
         if events is None and until is None:
             raise ValueError("give events= and/or until=")
-        targets = Targets(events, until, checkpoint_every, checkpoint_seconds, out, leap, leap_hops)
+        targets = Targets(events, until, checkpoint_every, checkpoint_seconds, out, leap, leap_hops, leap_conflicts)
         schedule = LoadSchedule.of(loads, load_interval)
         with limited(blas_threads):
             setup, start = Setup.prepare(self.params, tissue, None if schedule else loads, hardened, seed=seed,
@@ -192,7 +201,7 @@ class Plasticity:
         """Continue a run from its checkpoint, bit-identically.
 
         The stop targets, checkpoint schedule and ``out`` default to those of
-        the original run, whose leap mode (``leap``, ``leap_hops`` of
+        the original run, whose leap mode (``leap``, ``leap_hops``, ``leap_conflicts`` of
         :meth:`run`) is kept; the checkpoint keeps being written to the same file.
         ``progress`` as in :meth:`run`.
 

@@ -29,7 +29,8 @@ cannot be stored: :meth:`Plasticity.resume` then needs it passed again and
 refuses without it), ``schedule`` (None, the change times of a list of
 loads, stored as ``schedule<k>/<field>`` arrays, or a function's name and
 interval: the function must be passed again) and, once events changed the
-particle set, ``origin`` (N,) (the initial particle of each). Per-particle arrays have the current particle count
+particle set, ``origin`` (N,) (the initial particle of each), and after a leap window with
+``leap_conflicts="defer"``, ``leap_lag`` (N,) (``State.lag``). Per-particle arrays have the current particle count
 (events may add or remove particles). Format 2 is format 3 without them: it
 is read with the built-in removal and insertion.
 
@@ -272,6 +273,9 @@ class State:
         Simulated time, s.
     n_events, n_steps : int
         Link events, and steps including capped waits and the final advance.
+    lag : ndarray (N,) or None
+        Leap mode with ``conflicts="defer"``: the time each particle's neighbourhood was paused for in
+        the last window and catches up in the next (:mod:`.leap`), s; None before such a window.
     """
 
     tissue: Tissue
@@ -280,6 +284,7 @@ class State:
     time: float = 0.0
     n_events: int = 0
     n_steps: int = 0
+    lag: np.ndarray | None = None
 
 
 @dataclass
@@ -302,13 +307,15 @@ class Targets:
         Leap mode's ``eps`` (:mod:`.leap`); None: exact Gillespie.
     leap_hops : int
         Leap mode's exclusion radius in link hops (:data:`.leap.DEFAULT_HOPS`).
+    leap_conflicts : str
+        What a leap window does at a conflict: ``"end"`` or ``"defer"`` (:data:`.leap.CONFLICTS`).
 
     Raises
     ------
     ValueError
         Negative or non-integer ``events``, a negative or non-finite
         ``until``, a non-positive checkpoint schedule, a ``leap`` not in
-        (0, 1] or a negative ``leap_hops``.
+        (0, 1], a negative ``leap_hops`` or an unknown ``leap_conflicts``.
     """
 
     events: int | None
@@ -318,6 +325,7 @@ class Targets:
     out: str | None = None
     leap: float | None = None
     leap_hops: int = 2
+    leap_conflicts: str = "end"
 
     def __post_init__(self) -> None:
         if self.events is not None and not (isinstance(self.events, (int, np.integer)) and self.events >= 0):
@@ -334,6 +342,8 @@ class Targets:
         if isinstance(self.leap_hops, bool) or not (isinstance(self.leap_hops, (int, np.integer))
                                                     and self.leap_hops >= 0):
             raise ValueError(f"leap_hops must be an integer >= 0, got {self.leap_hops!r}")
+        if self.leap_conflicts not in ("end", "defer"):
+            raise ValueError(f"leap_conflicts must be 'end' or 'defer', got {self.leap_conflicts!r}")
         if self.out is not None:  # absolute: a resume from another directory writes where the run did
             self.out = str(Path(self.out).absolute())
 
@@ -494,6 +504,8 @@ def write_checkpoint(path: str | Path, snap: Snapshot) -> Path:
         arrays.update(setup.schedule.to_arrays())
     if setup.origin is not None:
         arrays["origin"] = setup.origin
+    if state.lag is not None:
+        arrays["leap_lag"] = state.lag
     from .. import __version__
 
     meta = dict(format=FORMAT, equitissue=__version__, params=setup.params.to_json(),
@@ -656,7 +668,8 @@ def _snapshot(arrays: dict[str, np.ndarray], meta: dict, events: tuple, link_rul
     setup = Setup(PlasticityParams.from_json(meta["params"]), loads, np.asarray(arrays["hardened"], dtype=bool),
                   meta["base_f_star"], meta["seed"], meta["blas_threads"], events, link_rule, schedule,
                   arrays.get("origin"))
-    state = State(tissue, arrays["reactions"], meta["potential"], meta["time"], meta["n_events"], meta["n_steps"])
+    state = State(tissue, arrays["reactions"], meta["potential"], meta["time"], meta["n_events"], meta["n_steps"],
+                  arrays.get("leap_lag"))
     rng = np.random.Generator(np.random.PCG64())
     rng.bit_generator.state = meta["rng"]
     memory = {k[3:]: v for k, v in arrays.items() if k.startswith("ws_")}
@@ -677,6 +690,9 @@ def _check_state(path: str | Path, snap: Snapshot) -> None:
     if pattern.ndim != 2 or pattern.shape[1:] != (2,) or (pattern.size and not (0 <= pattern.min()
                                                                                  and pattern.max() < n)):
         problems.append(f"pattern must be (P, 2) particle indices in [0, {n})")
+    if state.lag is not None and (np.shape(state.lag) != (n,) or not (np.isfinite(state.lag).all()
+                                                                     and (state.lag >= 0).all())):
+        problems.append(f"leap_lag must be finite, >= 0, of shape ({n},)")
     if not all(math.isfinite(x) and x >= 0 for x in (state.time, state.n_events, state.n_steps)):
         problems.append("time, n_events and n_steps must be finite and >= 0")
     if problems:
