@@ -196,3 +196,35 @@ def test_divisions_keep_their_rate_in_leap_mode():
         counts[mode] = n
     assert counts["exact"] > 40  # enough for the comparison (Poisson sd ~ sqrt(n))
     assert abs(counts["leap"] - counts["exact"]) < 4 * math.sqrt(counts["exact"]), counts
+
+
+def test_a_window_is_cut_at_the_earliest_fixed_time_before_its_next_draw():
+    from equitissue.plasticity.engine import _cut
+    inf = math.inf
+    # nothing before the draw at 1.0: no cut
+    assert _cut(1.0, 0.5, due=2.0, end=3.0, until=None, change_at=None, max_wait=None) is None
+    # the due event of another type comes first: the window is cut there and it follows
+    assert _cut(1.0, 0.5, due=0.8, end=0.9, until=None, change_at=None, max_wait=None) == (0.8, None, True)
+    # the window's length comes first: cut there, nothing follows
+    assert _cut(1.0, 0.5, due=inf, end=0.9, until=None, change_at=None, max_wait=None) == (0.9, None, False)
+    # the run's end wins a tie with a load change, and both are steps that follow
+    assert _cut(1.0, 0.5, due=inf, end=inf, until=0.7, change_at=0.7, max_wait=None) == (
+        0.7, EventKind.FINAL_ADVANCE, True)
+    assert _cut(1.0, 0.5, due=inf, end=inf, until=None, change_at=0.6, max_wait=None) == (
+        0.6, EventKind.LOAD_CHANGE, True)
+    # a wait longer than max_wait: cut at t + max_wait, as a capped wait
+    assert _cut(1.0, 0.5, due=inf, end=inf, until=None, change_at=None, max_wait=0.2) == (
+        0.7, EventKind.CAPPED_WAIT, False)
+
+
+@pytest.mark.parametrize("conflicts", ["end", "defer"])
+def test_leap_windows_stop_at_a_load_change_and_the_run_end(sheet, conflicts):
+    pull = et.scenes.uniaxial(sheet, force=0.2 * et.force_unit(sheet))
+    run = Plasticity(PlasticityParams()).run(sheet, [(0.0, et.Loads(sheet)), (1.0, pull)], until=2.0, seed=3,
+                                             progress=False, leap=1.0, leap_hops=1, leap_conflicts=conflicts)
+    ev = run.events
+    changes = np.flatnonzero(ev["kind"] == EventKind.LOAD_CHANGE)
+    assert len(changes) == 1 and ev["time"][changes[0]] == 1.0
+    assert np.all(ev["time"][: changes[0]] <= 1.0) and np.all(ev["time"][changes[0]:] >= 1.0)
+    assert run.time == 2.0 and ev["kind"][-1] == EventKind.FINAL_ADVANCE and ev["time"][-1] == 2.0
+    assert run.n_events > 2 * run.n_steps - 2  # still leaping
