@@ -41,7 +41,7 @@ discards is a look at the next draw, the reason criterion 2 is a cut: ending
 before a due division and redrawing made divisions rarer by about the number
 of events per window).
 
-Conflicts (``conflicts``). With ``"end"`` (the default) criterion 2 ends the
+Conflicts (``conflicts``). With ``"end"`` (the default) criterion 4 ends the
 window, so a window holds about ``sqrt(N / n_k)`` events (a birthday problem:
 ``studies/BENCHMARKS.md``, "Leap mode"), and the number of re-equilibrations
 per simulated second grows as ``N^(1/2)``. With ``"defer"`` a conflicting
@@ -90,7 +90,7 @@ __all__ = ["CONFLICTS", "DEFAULT_HOPS", "DEFER_GUARD", "Exclusion", "catch_up", 
 #: Link hops around an event of a window within which no other event of the window may fall.
 DEFAULT_HOPS = 2
 
-#: What a window does at a conflict (criterion 2): ``"end"`` it, or ``"defer"`` the neighbourhood (module docstring).
+#: What a window does at a conflict (criterion 4): ``"end"`` it, or ``"defer"`` the neighbourhood (module docstring).
 CONFLICTS = ("end", "defer")
 
 #: Discarded (conflicting) draws in a row that end a ``"defer"`` window.
@@ -150,7 +150,7 @@ def relaxation_window(tissue: Tissue, params: PlasticityParams, eps: float) -> f
 
 
 class Exclusion:
-    """The particles within ``hops`` link hops of the events of a window (criteria 2 and 3).
+    """The particles within ``hops`` link hops of the events of a window (criteria 4 and 5).
 
     Parameters
     ----------
@@ -194,7 +194,7 @@ class Exclusion:
         return seen
 
     def conflicts(self, a: int, b: int) -> bool:
-        """Whether ``a`` or ``b`` lies in the neighbourhood of an event already in the window (criterion 2).
+        """Whether ``a`` or ``b`` lies in the neighbourhood of an event already in the window (criterion 4).
 
         Parameters
         ----------

@@ -67,6 +67,23 @@ class _Cached:
         """
         return self.apply_many(ctx, [index], tissue, rng)[0]
 
+    def particles(self, ctx: Context, index: int) -> tuple[int, int]:
+        """The particles of candidate ``index`` (a row of ``ends``), without applying it.
+
+        Parameters
+        ----------
+        ctx : Context
+            The state the rates were computed in.
+        index : int
+            The candidate.
+
+        Returns
+        -------
+        tuple of int
+        """
+        a, b = self.ends(ctx)[index]
+        return int(a), int(b)
+
     def to_json(self) -> dict:
         """No parameters of its own (they are the run's ``PlasticityParams``).
 
@@ -118,25 +135,8 @@ class LinkRemoval(_Cached):
         self.last_timings = {"removal_rates": time.perf_counter() - t0}
         return rates
 
-    def particles(self, ctx: Context, index: int) -> tuple[int, int]:
-        """The particles of candidate ``index`` (the link's ends), without applying it.
-
-        Parameters
-        ----------
-        ctx : Context
-            The state the rates were computed in.
-        index : int
-            The candidate.
-
-        Returns
-        -------
-        tuple of int
-        """
-        a, b = ctx.tissue.links[index]
-        return int(a), int(b)
-
     def ends(self, ctx: Context) -> np.ndarray:
-        """The particles of every candidate (the links), as :meth:`particles` gives one.
+        """The particles of every candidate: the links' ends.
 
         Parameters
         ----------
@@ -237,25 +237,8 @@ class LinkInsertion(_Cached):
         self.last_timings = {"candidates": t1 - t0, "insertion_rates": time.perf_counter() - t1}
         return rates
 
-    def particles(self, ctx: Context, index: int) -> tuple[int, int]:
-        """The particles of candidate pair ``index``, without applying it.
-
-        Parameters
-        ----------
-        ctx : Context
-            The state the rates were computed in.
-        index : int
-            The candidate.
-
-        Returns
-        -------
-        tuple of int
-        """
-        pairs, _ = self._cached(ctx)
-        return int(pairs[index, 0]), int(pairs[index, 1])
-
     def ends(self, ctx: Context) -> np.ndarray:
-        """The particles of every candidate pair, as :meth:`particles` gives one.
+        """The particles of every candidate: the pairs.
 
         Parameters
         ----------
