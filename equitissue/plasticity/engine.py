@@ -265,9 +265,9 @@ class Engine:
         """The exact step of :meth:`step` from the rates ``parts`` of ``ctx`` (``clock``: its start, phases).
 
         ``forced``: the step's time and kind were drawn by a leap window (:meth:`_window`), which
-        was cut there: ``(t, kind)`` with kind ``FINAL_ADVANCE``, ``LOAD_CHANGE``, or None for an
-        event, which ``due`` restricts to the types other than the link events (chosen by their
-        rates in ``ctx``).
+        was cut there: ``(t, kind)`` with kind ``FINAL_ADVANCE``, ``LOAD_CHANGE``, ``CAPPED_WAIT``, or
+        None for an event, which ``due`` restricts to the types other than the link events (chosen
+        by their rates in ``ctx``).
         """
         p, rng, now = self.setup.params, self.rng, self.state
         t_start, measured = clock

@@ -131,20 +131,22 @@ class Plasticity:
             Leap mode's ``eps`` in (0, 1] (:mod:`.leap`; None, the default:
             exact Gillespie, one re-equilibration per event). A step then
             draws a window of link events with the rates of its start frozen,
-            applies them together and re-equilibrates once. The window ends
-            before the first event that comes later than the time over which
-            the rest-length relaxation (eq ``linklength``, mean drift plus one
-            standard deviation of its noise) is predicted to change some
-            removal rate by more than ``eps`` relative, that falls within
-            ``leap_hops`` link hops of an event of the window, or that would
-            make those neighbourhoods cover more than a fraction ``eps`` of
-            the particles. Other event types (e.g. division, extrusion),
-            capped waits, load changes and the end of the run are exact
-            steps, and so is a window whose re-equilibration fails.
+            applies them together and re-equilibrates once. The window is cut
+            where the rest-length relaxation (eq ``linklength``, mean drift
+            plus one standard deviation of its noise) is predicted to change
+            some removal rate by more than ``eps`` relative, and at the first
+            event of another type (e.g. division, extrusion), a capped wait,
+            a load change or the end of the run, which then happen as exact
+            steps. It ends earlier before an event within ``leap_hops`` link
+            hops of an event of the window (unless ``leap_conflicts`` is
+            ``"defer"``) or one that would make those neighbourhoods cover
+            more than a fraction ``eps`` of the particles. A window whose
+            re-equilibration fails is replaced by an exact step.
             ``PlasticityParams.local_hops`` is not used by leap windows.
             Accuracy against the exact algorithm: ``studies/leap.py``,
-            ``studies/RESULTS.md``. Stored in the checkpoint: a resume keeps
-            the mode.
+            ``studies/RESULTS.md`` (0.2 agrees within the error bars at 1100
+            cells, with either conflict rule). Stored in the checkpoint: a
+            resume keeps the mode.
         leap_hops : int, default 2
             Exclusion radius of leap mode, link hops (>= 0).
         leap_conflicts : {"end", "defer"}
