@@ -192,12 +192,14 @@ def test_fig8_quick(results):
         assert r["Cr_v_at_r1"] > 0.2 and abs(r["Cr_v_at_r10"]) < 0.5 * r["Cr_v_at_r1"]
 
 
-def test_leap_quick(results):
-    res = leap.main(["--quick"])
+@pytest.mark.parametrize("conflicts", ["end", "defer"])
+def test_leap_quick(results, conflicts):
+    res = leap.main(["--quick"] + (["--defer"] if conflicts == "defer" else []))
     check_outputs(res, results, "leap", ("runs.csv", "summary.csv"))
     rows = res["rows"]
     for scene in ("fig8", "fig5"):
-        exact, leaped = by(rows, scene=scene, eps="exact")[0], by(rows, scene=scene, eps=0.5)[0]
+        exact = by(rows, scene=scene, eps="exact")[0]
+        leaped = by(rows, scene=scene, eps=0.5, conflicts=conflicts)[0]
         assert exact["events_per_equilibrium"] <= 1.0 < 1.3 < leaped["events_per_equilibrium"]
         # same event rate (measured 67 exact, 72 leap per 10 s run on Fig. 8): no events lost or doubled
         assert abs(leaped["events_per_run"] - exact["events_per_run"]) < 0.5 * exact["events_per_run"]
