@@ -60,6 +60,7 @@ from ..errors import InvalidLoadsError, InvalidTissueError
 from ..io.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from ..loads import Loads
 from ..tissue import Tissue
+from .leap import CONFLICTS
 from .link_events import builtin_events
 from .observers import Observers, Recorder
 from .params import PlasticityParams
@@ -342,8 +343,8 @@ class Targets:
         if isinstance(self.leap_hops, bool) or not (isinstance(self.leap_hops, (int, np.integer))
                                                     and self.leap_hops >= 0):
             raise ValueError(f"leap_hops must be an integer >= 0, got {self.leap_hops!r}")
-        if self.leap_conflicts not in ("end", "defer"):
-            raise ValueError(f"leap_conflicts must be 'end' or 'defer', got {self.leap_conflicts!r}")
+        if self.leap_conflicts not in CONFLICTS:
+            raise ValueError(f"leap_conflicts must be {' or '.join(map(repr, CONFLICTS))}, got {self.leap_conflicts!r}")
         if self.out is not None:  # absolute: a resume from another directory writes where the run did
             self.out = str(Path(self.out).absolute())
 
