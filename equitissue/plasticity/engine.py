@@ -273,7 +273,7 @@ class Engine:
         t_start, measured = clock
         saved = rng.bit_generator.state
         if due:
-            parts = [np.zeros_like(r) if _is_link_event(ev) else r for ev, r in zip(self.events, parts, strict=True)]
+            parts = _only(self.events, parts, links=False)
         every = parts[0] if len(parts) == 1 else np.concatenate([np.zeros(0), *parts])
         total = float(every.sum())
         schedule = self.setup.schedule
@@ -390,10 +390,10 @@ class Engine:
         tau = relaxation_window(ctx.tissue, p, float(targets.leap))
         exclusion = Exclusion(ctx.tissue, targets.leap_hops, float(targets.leap))
         defer = targets.leap_conflicts == "defer"
-        link = [r if _is_link_event(ev) else np.zeros_like(r) for ev, r in zip(self.events, parts, strict=True)]
+        link = _only(self.events, parts, links=True)
         every = link[0] if len(link) == 1 else np.concatenate([np.zeros(0), *link])
         total = float(every.sum())
-        others = sum(float(r.sum()) for ev, r in zip(self.events, parts, strict=True) if not _is_link_event(ev))
+        others = sum(float(r.sum()) for r in _only(self.events, parts, links=False))
         due = now.time + rng.standard_exponential() / others if others > 0 else math.inf
         chosen = self._caught_up(ctx, parts, exclusion) if defer and now.lag is not None else []
         cumulative = np.cumsum(every)
@@ -718,6 +718,11 @@ def _cut(t_next: float, t: float, due: float, end: float, until: float | None, c
 def _is_link_event(ev) -> bool:
     """A built-in link event (removal, insertion): the kind a leap window holds."""
     return isinstance(ev, (LinkRemoval, LinkInsertion))
+
+
+def _only(events, parts: list[np.ndarray], links: bool) -> list[np.ndarray]:
+    """The rates ``parts`` of the link events (``links``) or of the other types; the rest zeroed."""
+    return [r if _is_link_event(ev) == links else np.zeros_like(r) for ev, r in zip(events, parts, strict=True)]
 
 
 def _locate(index: int, parts: list[np.ndarray]) -> tuple[int, int]:
