@@ -213,3 +213,39 @@ def test_kept_triangulation_reuses_its_edge_list_only_while_unchanged():
     moved = points.copy()
     moved[:, :2] += np.random.default_rng(2).normal(scale=3e-2, size=(300, 2))
     assert np.array_equal(tri.edges(moved), delaunay_links(moved, math.inf, dims=2))
+
+
+def test_regauged_stale_factor_solves_with_the_kept_matrix_in_the_new_pins():
+    """Across a change of pins the stale kept factor is ``K_f[F, F]^-1`` (F: the unknowns not pinned
+    now): symmetric positive definite, so it can precondition CG. (Exactly so where the rigid modes are
+    null vectors of ``K_f``, as at the stress-free start here; at an equilibrium to its tolerance.)"""
+    from equitissue.mechanics.terms import link_terms
+    from equitissue.solvers.assembly import DofLayout
+    from equitissue.solvers.linsolve import make_solver
+
+    t = et.random_sheet(40, seed=2)
+    n, b = t.n_particles, 3
+    solver = make_solver("superlu", n * b)
+    layout = DofLayout(n, t.links, True, np.ones((n, b), bool), solver.triangle, pattern_links=t.links)
+    H = link_terms(t, planar=True, twist=True, order=2).H
+    old, new = np.array([0, 1, 3]), np.array([6, 7, 10])  # (x0, y0, x1) and (x2, y2, y3): both fix the rigid modes
+    K_old = layout.matrix(H, None, old)
+    solver.factor(K_old, 0.0, pattern=layout)
+    memory = FreeSheetMemory()
+    memory.record(layout, old, t, K_old, 0.0)
+    changed = t.copy()
+    changed.remove_links([0])
+    layout.bind(changed.links)
+    assert memory.stale(layout, new, changed, solver) is None  # one changed link: the chord's business
+    memory.max_links = 0
+    stale = memory.stale(layout, new, changed, solver)
+    full = DofLayout(n, t.links, True, np.ones((n, b), bool), "full").matrix(H).toarray()
+    keep = np.setdiff1d(np.arange(n * b), new)
+    rng = np.random.default_rng(4)
+    x, y = rng.normal(size=(2, n * b))
+    x[new] = y[new] = 0.0
+    expected = np.zeros(n * b)
+    expected[keep] = np.linalg.solve(full[np.ix_(keep, keep)], x[keep])
+    Mx, My = stale.solve(x), stale.solve(y)
+    np.testing.assert_allclose(Mx, expected, rtol=1e-8, atol=1e-10 * np.abs(expected).max())
+    assert abs(y @ Mx - x @ My) <= 1e-10 * abs(x @ Mx) and x @ Mx > 0

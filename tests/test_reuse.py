@@ -111,3 +111,38 @@ def test_chord_steps_within_one_solve_keep_the_answer():
     assert kept.stats["chord_steps"] > 0
     assert kept.stats["factorizations"] < plain.stats["factorizations"]
     assert np.abs(plain.tissue.positions - kept.tissue.positions).max() < 1e-8
+
+
+def _uniaxial_factor_kept(n, seed, stale):
+    """A stretched sheet solved on a Workspace that keeps its last factor; (sheet, loads, result, workspace)."""
+    sheet = et.random_sheet(n, seed=seed)
+    loads = et.scenes.uniaxial(sheet, force=2.0 * et.force_unit(sheet))
+    ws = Workspace(pattern_links=sheet.links, stale_steps=stale)
+    first = et.equilibrate(sheet, loads, tol=1e-10, workspace=ws, raise_on_failure=True)
+    return sheet, loads, first, ws
+
+
+def test_stale_factor_preconditions_the_first_step_beyond_the_woodbury_limit():
+    """25 removed links (more than ``max_links``): with ``stale_steps`` the kept factor preconditions CG
+    for the first Newton step, one factorisation fewer, and the equilibrium is the same."""
+    results = {}
+    for stale in (False, True):
+        _, loads, first, ws = _uniaxial_factor_kept(400, 4, stale)
+        changed = first.tissue.copy()
+        changed.remove_links(np.arange(0, 400, 16))
+        assert ws.memory.valid and 25 > ws.memory.max_links
+        results[stale] = et.equilibrate(changed, loads, tol=1e-10, workspace=ws)
+    plain, stale = results[False], results[True]
+    assert plain.converged and stale.converged and stale.residual <= 1e-10
+    assert plain.stats["stale_steps"] == 0
+    assert stale.stats["stale_steps"] == 1 and stale.stats["stale_cg_iterations"] > 0
+    assert stale.stats["factorizations"] < plain.stats["factorizations"]
+    np.testing.assert_allclose(stale.tissue.positions, plain.tissue.positions, atol=1e-8)
+
+
+def test_stale_factor_is_not_used_within_the_woodbury_limit():
+    _, loads, first, ws = _uniaxial_factor_kept(300, 5, True)
+    changed = first.tissue.copy()
+    changed.remove_links([3, 50])
+    eq = et.equilibrate(changed, loads, tol=1e-10, workspace=ws)
+    assert eq.converged and eq.stats["stale_steps"] == 0 and eq.stats["chord_steps"] > 0

@@ -47,6 +47,9 @@ __all__ = ["ESCAPES", "Reequilibrator", "StepCost", "blend", "neighbourhood", "s
 #: Negative-curvature steps tried before continuation.
 ESCAPES = 6
 
+#: The Workspace's ``stale_steps``: a leap window's first Newton step by CG on the kept factor.
+STALE_STEPS = True
+
 
 @dataclass
 class StepCost:
@@ -190,7 +193,8 @@ class Reequilibrator:
     def _use(self, pattern: np.ndarray) -> None:
         self.pattern = pattern
         self._keys = pair_keys(pattern, self.loads.n_particles)
-        self.workspace = Workspace(pattern_links=pattern, reuse_factor=self.params.reuse_factor)
+        self.workspace = Workspace(pattern_links=pattern, reuse_factor=self.params.reuse_factor,
+                                   stale_steps=STALE_STEPS)
         if _unloaded(self.loads):  # free sheet: the kept factor also across a change of zero-mode pins
             self.workspace.memory = FreeSheetMemory()
 

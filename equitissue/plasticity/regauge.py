@@ -110,14 +110,43 @@ class FreeSheetMemory(FactorMemory):
             None when the kept factorisation does not apply.
         """
         clamp = np.asarray(clamp, dtype=np.int64)
-        if (self.layout is not layout or self.clamp is None or len(clamp) != len(self.clamp)
-                or np.array_equal(clamp, self.clamp) or layout.n_free != tissue.n_particles * layout.b):
+        if not self._regauges(layout, clamp, tissue):
             return super().chord(layout, clamp, tissue, solver, planar, twist)
         groups = self._groups(tissue, layout.b, planar, clamp)
         if groups is None:
             return None
         base = super().chord(layout, self.clamp, tissue, solver, planar, twist)
         return None if base is None else RegaugedChord(base, self.clamp, clamp, groups)
+
+    def stale(self, layout, clamp: np.ndarray, tissue, solver):
+        """The kept factor alone (:meth:`FactorMemory.stale`), across a change of the zero-mode pins when needed.
+
+        In the current pins it solves with the kept matrix's block of the unknowns that are not
+        pinned now, so it stays symmetric positive definite: a preconditioner. (Exactly so where
+        the rigid modes are null vectors of the kept matrix; at the equilibrium it was factorised
+        at, to that solve's tolerance.)
+
+        Parameters
+        ----------
+        layout, clamp, tissue, solver :
+            As :meth:`FactorMemory.stale`.
+
+        Returns
+        -------
+        Chord or RegaugedChord or None
+            None when the kept factorisation does not apply.
+        """
+        clamp = np.asarray(clamp, dtype=np.int64)
+        if not self._regauges(layout, clamp, tissue):
+            return super().stale(layout, clamp, tissue, solver)
+        groups = self._groups(tissue, layout.b, layout.planar, clamp)
+        base = None if groups is None else super().stale(layout, self.clamp, tissue, solver)
+        return None if base is None else RegaugedChord(base, self.clamp, clamp, groups)
+
+    def _regauges(self, layout, clamp: np.ndarray, tissue) -> bool:
+        """True if the kept factor applies on ``layout`` with other pins than its own, of as many unknowns."""
+        return not (self.layout is not layout or self.clamp is None or len(clamp) != len(self.clamp)
+                    or np.array_equal(clamp, self.clamp) or layout.n_free != tissue.n_particles * layout.b)
 
     def _groups(self, tissue, b: int, planar: bool, clamp: np.ndarray) -> list | None:
         """Per component holding pins: its unknowns, rigid modes and pin positions (None: pins moved between

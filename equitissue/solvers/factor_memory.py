@@ -217,6 +217,36 @@ class FactorMemory:
         self.shift = float(shift)
         self._columns = {}
 
+    def stale(self, layout: DofLayout, clamp: np.ndarray, tissue, solver) -> Chord | None:
+        """The kept factorisation as it is, where :meth:`chord` refuses it for too many changed links.
+
+        Not a Newton direction then, but still a symmetric positive definite
+        approximation of the current Hessian: a preconditioner for
+        conjugate gradients on the exact one (:meth:`Newton.stale_iteration
+        <equitissue.solvers.newton.Newton.stale_iteration>`).
+
+        Parameters
+        ----------
+        layout : DofLayout
+            The current layout (must be the recorded one).
+        clamp : ndarray of int
+            The current clamped unknowns (must equal the recorded ones).
+        tissue : Tissue
+            The current state.
+        solver
+            The direct linear solver holding the kept factorisation.
+
+        Returns
+        -------
+        Chord or None
+            Solves with the kept factor alone; None unless the layout and clamps are the recorded
+            ones and more than ``max_links`` links changed.
+        """
+        if layout is not self.layout or not np.array_equal(np.asarray(clamp, np.int64), self.clamp):
+            return None
+        gone, came = self._changed_links(layout, tissue)
+        return Chord(solver) if len(gone) + len(came) > self.max_links else None
+
     def chord(self, layout: DofLayout, clamp: np.ndarray, tissue, solver, planar: bool, twist: bool) -> Chord | None:
         """A :class:`Chord` for ``tissue`` (current state), or None if the kept factorisation does not apply.
 

@@ -46,6 +46,8 @@ __all__ = ["Newton", "Workspace", "newton"]
 _EPS = np.finfo(float).eps
 _MAX_SECANT = 30  # most Broyden updates on one factorisation
 _CG_REFRESH = 25  # most CG iterations of a trust-region step; more (or the cap reached) refactorises next
+#: Relative model residual of the CG on a stale preconditioner (:meth:`Newton.stale_iteration`).
+STALE_RTOL = 1e-2
 
 
 def newton(
@@ -195,6 +197,7 @@ class Newton:
         self.terms = None
         self.saddles = options.follow_saddles
         self.trust, self.trust_active = TrustRadius(), False
+        self.stale_tried = False
 
     # ------------------------------------------------------------------ loop
     def solve(self) -> Equilibrium:
@@ -348,6 +351,10 @@ class Newton:
         if hessian == "exact":
             with self.record.phase("assembly"):
                 K = prob.layout.matrix(self.terms.H, prob.anchor_diag, clamp)
+        if K is not None and not self.stale_tried and not soft:
+            self.stale_tried = True
+            if self.stale_iteration(K, g, g_true, clamp, start):
+                return None
         if self.trust_active and not soft:  # the kept factorisation still preconditions: no new one
             if self.trust_iteration(K, g, None, start, res) is None:
                 return None
@@ -377,6 +384,54 @@ class Newton:
                 self.terms = trial
                 return None
         return self.failure(res)
+
+    def stale_iteration(self, K, g, g_true, clamp, start) -> bool:
+        """A Newton step without a factorisation, where too many links changed for a chord step; True if taken.
+
+        Conjugate gradients on the exact Hessian, preconditioned by the kept
+        factorisation as it is (:meth:`~.factor_memory.FactorMemory.stale`),
+        to a relative model residual of :data:`STALE_RTOL`, then the line
+        search of a Newton step. Used once per solve, at its first Newton
+        iteration, when the workspace's ``stale_steps`` is on (e.g. a leap
+        window of a plasticity run: tens of links changed since the last
+        factorisation, the rest of the Hessian barely). Declined (the
+        factorisation follows) if CG meets negative curvature or its cap, or
+        the line search finds no decrease.
+
+        Parameters
+        ----------
+        K : scipy.sparse matrix
+            The exact Hessian on the free unknowns, clamped ones held.
+        g, g_true : ndarray (n,)
+            Reduced and true gradient (:meth:`reduced_gradient`).
+        clamp : ndarray of int
+            Clamped free unknowns.
+        start : Point
+            The state the step starts from.
+
+        Returns
+        -------
+        bool
+        """
+        prob, record = self.prob, self.record
+        if not (prob.reuse and prob.workspace.stale_steps):
+            return False
+        pre = prob.workspace.memory.stale(prob.layout, clamp, self.work, prob.solver)
+        if pre is None:
+            return False
+        matvec = symmetric_operator(K, prob.layout.triangle)
+        with record.phase("solve"), one_thread(len(g)):
+            cg = steihaug(matvec, pre.solve, g, np.inf, rtol=STALE_RTOL, max_iter=_CG_REFRESH)
+        record.stats["stale_cg_iterations"] += cg.iterations
+        if cg.reason != "converged":
+            return False
+        blocks, _ = self.limited(prob.layout.expand(cg.step))
+        _, trial = line_search(prob, start, blocks, float(g_true @ prob.layout.restrict(blocks)))
+        if trial is None:
+            return False
+        record.stats["stale_steps"] += 1
+        self.terms = trial
+        return True
 
     def trust_iteration(self, K, g, fallback, start, res: float) -> tuple[Reason, str] | None:
         """A trust-region step on the exact Hessian (:mod:`.trust`); the stop reason if none was found.

@@ -30,7 +30,7 @@ __all__ = ["NewtonOptions", "Point", "Problem", "Record"]
 _COUNTERS = ("factorizations", "failed_factorizations", "projected_steps", "damped_steps", "line_search_trials",
              "soft_rotation_clamps", "limited_steps", "chord_steps", "chord_rejections", "indefinite_steps",
              "indefinite_factorizations", "trust_steps", "trust_rejections", "trust_cg_iterations", "balancing_turns",
-             "corotational_moves")
+             "corotational_moves", "stale_steps", "stale_cg_iterations")
 
 
 @dataclass

@@ -168,7 +168,7 @@ def steihaug(matvec: Callable, precondition: Callable, g: np.ndarray, radius: fl
     g : ndarray (n,)
         The gradient.
     radius : float
-        Trust-region radius in the M-norm.
+        Trust-region radius in the M-norm (``inf``: none; negative curvature then stops CG at the iterate so far).
     rtol : float, default 1e-8
         Stop when the model residual ``|g + K s|`` is below ``rtol |g|``.
     max_iter : int, default 200
@@ -192,7 +192,7 @@ def steihaug(matvec: Callable, precondition: Callable, g: np.ndarray, radius: fl
         kappa = float(d @ Kd)
         if kappa <= 0 or not np.isfinite(kappa):
             path.add(d, np.nan, zMz, zMd, dMd, kappa, np.inf)
-            tau = _to_boundary(z, d, zMz, zMd, dMd, radius)
+            tau = _to_boundary(z, d, zMz, zMd, dMd, radius) if np.isfinite(radius) else 0.0  # unbounded: no boundary
             return SteihaugResult(z + tau * d, "negative_curvature", it, radius, path)
         alpha = ry / kappa
         zMz_next = zMz + 2 * alpha * zMd + alpha * alpha * dMd

@@ -48,6 +48,11 @@ class Workspace:
         Keep and reuse factorisations (direct solvers only; default True).
     chord_contraction : float
         A chord step is accepted if it multiplies the residual by at most this.
+    stale_steps : bool
+        Where more links changed since the kept factorisation than its
+        Woodbury correction takes, precondition conjugate gradients on the
+        exact Hessian with it for the solve's first Newton step instead of
+        refactorising (default False; plasticity's leap windows turn it on).
 
     Attributes
     ----------
@@ -58,10 +63,11 @@ class Workspace:
     """
 
     def __init__(self, pattern_links: np.ndarray | None = None, reuse_factor: bool = True,
-                 chord_contraction: float = 0.1) -> None:
+                 chord_contraction: float = 0.1, stale_steps: bool = False) -> None:
         self.pattern_links = None if pattern_links is None else np.asarray(pattern_links, dtype=np.int64)
         self.reuse_factor = bool(reuse_factor)
         self.chord_contraction = float(chord_contraction)
+        self.stale_steps = bool(stale_steps)
         self.memory = FactorMemory()
         self.layout: DofLayout | None = None
         self.solver = None
