@@ -150,9 +150,10 @@ def _add_run(sub, common: argparse.ArgumentParser) -> None:
                           "N = 1100, studies/RESULTS.md); default: exact, one event per equilibrium")
     run.add_argument("--leap-hops", type=_non_negative_int, default=2, metavar="K",
                      help="plastic scenes with --leap: no two events of a window within K link hops (2)")
-    run.add_argument("--leap-defer", action="store_true",
-                     help="plastic scenes with --leap: a conflicting event does not end the window; its "
-                          "neighbourhood waits for the next one and catches up the time it lost")
+    run.add_argument("--leap-conflicts", choices=("defer", "end"), default=None,
+                     help="plastic scenes with --leap: at an event within K hops of one of the window, "
+                          "'defer' (default) goes on, the event's neighbourhood waiting for the next window "
+                          "and catching up the time it lost; 'end' ends the window there")
     run.add_argument("--out", type=Path, default=None, help="output folder (default results/<scene>)")
     run.add_argument("--json", action="store_true", help="print a machine-readable summary (also on failure)")
 
@@ -207,8 +208,8 @@ def _cmd_run(args) -> int:
     if args.leap is not None and scene not in PLASTIC_SCENES:
         raise BadInput(f"--leap {args.leap}: leap mode is for the plastic scenes ({', '.join(PLASTIC_SCENES)}), "
                        f"not {scene}")
-    if args.leap_defer and args.leap is None:
-        raise BadInput("--leap-defer changes leap mode: give --leap EPS too")
+    if args.leap_conflicts is not None and args.leap is None:
+        raise BadInput(f"--leap-conflicts {args.leap_conflicts} changes leap mode: give --leap EPS too")
     args.out = _prepare_out(args.out if args.out is not None else Path("results") / scene)
     if scene in PLASTIC_SCENES:
         return _run_plastic(args)
@@ -294,7 +295,8 @@ def _run_plastic(args) -> int:
     return _plastic_outcome(args, lambda: Plasticity(params).run(
         sheet, loads, events=events, until=args.until, seed=args.seed, hardened=hardened,
         checkpoint=_checkpoint_of(args), checkpoint_every=args.checkpoint_every, out=args.out,
-        leap=args.leap, leap_hops=args.leap_hops, leap_conflicts="defer" if args.leap_defer else "end"))
+        leap=args.leap, leap_hops=args.leap_hops,
+        **({} if args.leap_conflicts is None else {"leap_conflicts": args.leap_conflicts})))
 
 
 def _clamped(args, sheet):

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from equitissue import io
+from equitissue.plasticity.state import read_targets
 
 CLI = [sys.executable, "-m", "equitissue"]
 
@@ -100,15 +101,20 @@ def test_leap_mode_from_the_command_line_resumes_and_is_refused_for_elastic_scen
     assert "must be" in run("run", "clamp-and-relax", "--leap", -1, check_rc=2).stderr
 
 
-def test_leap_defer_from_the_command_line(tmp_path):
-    out = tmp_path / "defer"
+@pytest.mark.parametrize("rule", ["end", "defer"])
+def test_leap_conflicts_from_the_command_line(tmp_path, rule):
+    out = tmp_path / rule
     summary = json.loads(run("run", "clamp-and-relax", "--n", 150, "--until", 3, "--leap", 0.4, "--leap-hops", 1,
-                             "--leap-defer", "--checkpoint-every", 2, "--json", "--out", out, check_rc=0).stdout)
+                             "--leap-conflicts", rule, "--checkpoint-every", 2, "--json", "--out", out,
+                             check_rc=0).stdout)
     assert summary["reason"] == "until" and summary["events"] > summary["steps"]
+    assert read_targets(out / "checkpoint.npz").leap_conflicts == rule
     resumed = json.loads(run("resume", out / "checkpoint.npz", "--json", check_rc=0).stdout)
     assert resumed["events"] == summary["events"] and resumed["steps"] == summary["steps"]
-    proc = run("run", "clamp-and-relax", "--n", 30, "--leap-defer", "--out", tmp_path / "x", check_rc=2)
-    assert "--leap-defer" in proc.stderr and "--leap EPS" in proc.stderr and not (tmp_path / "x").exists()
+    proc = run("run", "clamp-and-relax", "--n", 30, "--leap-conflicts", rule, "--out", tmp_path / "x", check_rc=2)
+    assert "--leap-conflicts" in proc.stderr and "--leap EPS" in proc.stderr and not (tmp_path / "x").exists()
+    assert "invalid choice" in run("run", "clamp-and-relax", "--leap", 0.2, "--leap-conflicts", "skip",
+                                   check_rc=2).stderr
 
 
 def test_resume_corrupt_checkpoint(tmp_path):

@@ -25,6 +25,22 @@ def leap_run(sheet, **kw):
     return Plasticity(PlasticityParams()).run(sheet, seed=3, progress=False, **kw)
 
 
+def test_defer_is_the_default_and_older_checkpoints_resume_with_end(sheet, tmp_path):
+    from equitissue.io.checkpoint import load_checkpoint, save_checkpoint
+
+    ck = tmp_path / "ck.npz"
+    leap_run(sheet, events=30, checkpoint=ck)
+    assert read_targets(ck).leap_conflicts == "defer"
+    full = leap_run(sheet, events=60, leap_conflicts="end")
+    leap_run(sheet, events=30, checkpoint=ck, leap_conflicts="end")
+    arrays, meta = load_checkpoint(ck)
+    del meta["targets"]["leap_conflicts"]  # as written before the option existed
+    save_checkpoint(ck, arrays, meta)
+    assert read_targets(ck).leap_conflicts == "end"
+    resumed = Plasticity.resume(ck, events=60, progress=False)
+    assert np.array_equal(full.events["time"], resumed.events["time"]) and full.n_steps == resumed.n_steps
+
+
 def test_windows_hold_several_events_and_the_log_adds_up(sheet):
     run = leap_run(sheet, until=2.0)
     ev = run.events
@@ -105,7 +121,7 @@ def test_unknown_conflict_rule_is_refused(sheet):
 
 def test_deferred_conflicts_make_larger_windows_and_catch_up(sheet):
     big = et.random_sheet(600, seed=4)
-    end = leap_run(big, until=1.0, leap=0.3, leap_hops=2)
+    end = leap_run(big, until=1.0, leap=0.3, leap_hops=2, leap_conflicts="end")
     defer = leap_run(big, until=1.0, leap=0.3, leap_hops=2, leap_conflicts="defer")
     assert defer.n_events / defer.n_steps > 1.3 * end.n_events / end.n_steps  # not ended at the first conflict
     t = defer.events["time"]

@@ -41,12 +41,13 @@ discards is a look at the next draw, the reason criterion 2 is a cut: ending
 before a due division and redrawing made divisions rarer by about the number
 of events per window).
 
-Conflicts (``conflicts``). With ``"end"`` (the default) criterion 4 ends the
+Conflicts (``conflicts``). With ``"end"`` criterion 4 ends the
 window, so a window holds about ``sqrt(N / n_k)`` events (a birthday problem:
 ``studies/BENCHMARKS.md``, "Leap mode"), and the number of re-equilibrations
-per simulated second grows as ``N^(1/2)``. With ``"defer"`` a conflicting
-draw is discarded and the window goes on; only criteria 1-3 and 5 end it,
-so it holds up to about ``eps N / n_k`` events. The blocked neighbourhood
+per simulated second grows as ``N^(1/2)``. With ``"defer"`` (the default;
+both rules agree with exact Gillespie at eps 0.2, 1100 cells,
+``studies/RESULTS.md``) a conflicting draw is discarded and the window goes
+on; only criteria 1-3 and 5 end it, so it holds up to about ``eps N / n_k`` events. The blocked neighbourhood
 of an event is then *paused* from the event's time ``t_e`` to the window's
 end ``t_w``: the candidates touching it had rates the event changed by O(1),
 which are not known before the re-equilibration. Each particle carries the

@@ -79,7 +79,7 @@ class Plasticity:
             checkpoint_seconds: float = 300.0, out: str | Path | None = None,
             blas_threads: int | None = 1, progress: bool | None = None,
             load_interval: float | None = None, leap: float | None = None, leap_hops: int = 2,
-            leap_conflicts: str = "end") -> PlasticRun:
+            leap_conflicts: str = "defer") -> PlasticRun:
         """Run Gillespie plasticity from ``tissue`` under ``loads``.
 
         Parameters
@@ -138,8 +138,8 @@ class Plasticity:
             event of another type (e.g. division, extrusion), a capped wait,
             a load change or the end of the run, which then happen as exact
             steps. It ends earlier before an event within ``leap_hops`` link
-            hops of an event of the window (unless ``leap_conflicts`` is
-            ``"defer"``) or one that would make those neighbourhoods cover
+            hops of an event of the window (with ``leap_conflicts="end"``)
+            or one that would make those neighbourhoods cover
             more than a fraction ``eps`` of the particles. A window whose
             re-equilibration fails is replaced by an exact step.
             ``PlasticityParams.local_hops`` is not used by leap windows.
@@ -149,13 +149,16 @@ class Plasticity:
             resume keeps the mode.
         leap_hops : int, default 2
             Exclusion radius of leap mode, link hops (>= 0).
-        leap_conflicts : {"end", "defer"}
+        leap_conflicts : {"defer", "end"}, default "defer"
             What a leap window does at an event within ``leap_hops`` of one
-            of its events: ``"end"`` (the default) ends the window there;
-            ``"defer"`` discards the draw and goes on, pausing that
-            neighbourhood until the re-equilibration, after which it catches
-            up the time it lost with its fresh rates (:mod:`.leap`). Windows
-            then grow as ``N`` instead of ``sqrt(N)``.
+            of its events: ``"defer"`` discards the draw and goes on, pausing
+            that neighbourhood until the re-equilibration, after which it
+            catches up the time it lost with its fresh rates (:mod:`.leap`);
+            ``"end"`` (the default in earlier versions) ends the window there.
+            Deferred windows grow as ``N``, ended ones as ``sqrt(N)``: at
+            1e4 cells 87 against 22 events per window, about 3 times fewer
+            re-equilibrations. Both agree with exact Gillespie at eps 0.2
+            (1100 cells, ``studies/RESULTS.md``).
 
         Returns
         -------

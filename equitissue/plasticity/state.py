@@ -309,7 +309,7 @@ class Targets:
     leap_hops : int
         Leap mode's exclusion radius in link hops (:data:`.leap.DEFAULT_HOPS`).
     leap_conflicts : str
-        What a leap window does at a conflict: ``"end"`` or ``"defer"`` (:data:`.leap.CONFLICTS`).
+        What a leap window does at a conflict: ``"defer"`` (default) or ``"end"`` (:data:`.leap.CONFLICTS`).
 
     Raises
     ------
@@ -326,7 +326,7 @@ class Targets:
     out: str | None = None
     leap: float | None = None
     leap_hops: int = 2
-    leap_conflicts: str = "end"
+    leap_conflicts: str = "defer"
 
     def __post_init__(self) -> None:
         if self.events is not None and not (isinstance(self.events, (int, np.integer)) and self.events >= 0):
@@ -631,7 +631,7 @@ def read_targets(path: str | Path) -> Targets:
     """
     _, meta = load_checkpoint(path)
     try:
-        return Targets(**meta["targets"])
+        return _targets(meta)
     except (KeyError, TypeError) as exc:
         raise CheckpointError(Path(path), f"missing or malformed field 'targets' ({exc})") from None
 
@@ -676,7 +676,12 @@ def _snapshot(arrays: dict[str, np.ndarray], meta: dict, events: tuple, link_rul
     memory = {k[3:]: v for k, v in arrays.items() if k.startswith("ws_")}
     recorder = Recorder.from_state(observers, arrays)
     return Snapshot(setup, state, rng, Counters(**meta["counters"]), arrays["pattern"], memory, recorder,
-                    Targets(**meta["targets"]))
+                    _targets(meta))
+
+
+def _targets(meta: dict) -> Targets:
+    """A checkpoint's targets; one written before ``leap_conflicts`` existed ran with ``"end"``."""
+    return Targets(**{"leap_conflicts": "end", **meta["targets"]})
 
 
 def _check_state(path: str | Path, snap: Snapshot) -> None:
