@@ -284,6 +284,7 @@ class Reequilibrator:
         factorizations = eq.stats.get("factorizations", 0)
         self.counters.newton_iterations += eq.iterations
         self.counters.factorizations += factorizations
+        self.counters.stale_steps += eq.stats.get("stale_steps", 0)
         self.cost.iterations += eq.iterations
         self.cost.factorizations += factorizations
         return eq

@@ -367,6 +367,10 @@ class Counters:
     ----------
     newton_iterations, factorizations : int
         Newton iterations and numeric factorisations of all re-equilibrations.
+    stale_steps : int
+        Newton steps by CG preconditioned with the kept factor where too many links had changed
+        for a chord step (:meth:`Newton.stale_iteration <equitissue.solvers.newton.Newton.stale_iteration>`:
+        the first step of a leap window, instead of a factorisation).
     pattern_rebuilds, symbolic_analyses : int
         Workspace pattern rebuilds and CHOLMOD symbolic analyses.
     equilibrate_wall, rates_wall : float
@@ -379,6 +383,7 @@ class Counters:
 
     newton_iterations: int = 0
     factorizations: int = 0
+    stale_steps: int = 0
     pattern_rebuilds: int = 0
     symbolic_analyses: int = 0
     equilibrate_wall: float = 0.0
@@ -430,7 +435,7 @@ class Counters:
         -------
         dict
             Wall time (s), events per second, Newton iterations,
-            factorisations and wall times per step, pattern rebuilds,
+            factorisations, stale-preconditioned steps and wall times per step, pattern rebuilds,
             symbolic analyses, pattern size.
         """
         steps = max(n_steps, 1)
@@ -438,6 +443,7 @@ class Counters:
         return dict(wall_time=wall, events_per_second=n_events / wall if wall else float("nan"),
                     newton_iterations_per_step=self.newton_iterations / steps,
                     factorizations_per_step=self.factorizations / steps,
+                    stale_steps_per_step=self.stale_steps / steps,
                     equilibrate_wall_per_step=self.equilibrate_wall / steps,
                     rates_wall_per_step=self.rates_wall / steps,
                     pattern_rebuilds=self.pattern_rebuilds, symbolic_analyses=self.symbolic_analyses,
