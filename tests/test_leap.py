@@ -103,9 +103,12 @@ def test_exclusion_blocks_neighbourhoods_and_caps_the_budget(sheet):
     far = int(np.argmax(np.linalg.norm(sheet.positions - sheet.positions[a], axis=1)))
     assert not ex.admit(c, far, first=False)  # touches the first event's neighbourhood
     assert ex.admit(far, far, first=False)
-    tight = Exclusion(sheet, 1, 1.0 / sheet.n_particles)
-    assert tight.admit(a, b, first=True)  # the first event is always taken
-    assert not tight.admit(far, far, first=False)  # over the budget
+    assert not ex.full
+    tight = Exclusion(sheet, 1, 3.0 / sheet.n_particles)
+    assert tight.admit(a, b, first=True) and tight.full  # the first event is always taken; it fills the budget
+    half = Exclusion(sheet, 1, (len(one) + 1.0) / sheet.n_particles)
+    assert half.admit(a, b, first=True) and not half.full
+    assert half.admit(far, far, first=False) and half.full  # the event that fills the budget is taken
 
 
 @pytest.mark.parametrize("bad", [0.0, -0.1, 1.5, True, float("nan")])

@@ -380,8 +380,8 @@ class Engine:
         event of another type, the end of the run, a load change, a capped wait or its
         length ``tau``; ``cut = (t, kind, follows)``, ``kind`` None for the event (it happens
         at ``t``, after the window), ``follows`` whether a step comes at ``t`` after the
-        window. Otherwise a window ends at its last event, before a draw it cannot take
-        (the budget; a conflict with ``"end"``). Empty with a cut when the cut comes first (that
+        window. Otherwise a window ends at its last event: the one that filled the budget,
+        or (with ``"end"``) the one before a conflicting draw. Empty with a cut when the cut comes first (that
         step is then all there is), and without one when there is no link rate.
         """
         p, now, rng = self.setup.params, self.state, self.rng
@@ -398,7 +398,7 @@ class Engine:
         chosen = self._caught_up(ctx, parts, exclusion) if defer and now.lag is not None else []
         cumulative = np.cumsum(every)
         t, discarded = now.time, 0
-        while total > 0:
+        while total > 0 and not exclusion.full:  # the catch-up may have filled the budget
             wait = rng.standard_exponential() / total
             t_next = t + wait
             cut = _cut(t_next, t, due, now.time + tau if chosen else math.inf, targets.until, change_at, p.max_wait)
@@ -414,7 +414,7 @@ class Engine:
                 t = t_next
                 continue
             if not exclusion.admit(a, b, not chosen, t_next):
-                break
+                break  # a conflict, with "end"
             chosen.append((t_next, i, index))
             t, discarded = t_next, 0
         return chosen, exclusion, None

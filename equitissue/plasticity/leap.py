@@ -19,27 +19,28 @@ cut, its events applied) at the earliest of
    the first two are then taken as exact steps at the cut.
 
 These times are fixed before the draw that passes them is looked at, so a
-cut discards nothing. Before that, the window ENDS at its last event, before
-a drawn link event that
+cut discards nothing. Before that, the window ENDS at its last event
 
-4. touches a particle within ``hops`` link hops of an event already in the
-   window (so no event uses a rate that an earlier event of the window has
-   changed by O(1): the force of a removed link is redistributed over its
-   neighbourhood, an inserted link stiffens it), with ``conflicts="end"``,
-5. would make the particles within ``hops`` of the window's events more than
-   a fraction ``eps`` of the tissue (:class:`Exclusion`; this caps the
-   number of events per window at about ``eps N / n_k``, ``n_k`` the size
-   of a ``hops`` neighbourhood, so the far-field force change they cause is
-   bounded with ``eps``).
+4. before a drawn link event that touches a particle within ``hops`` link
+   hops of an event already in the window (so no event uses a rate that an
+   earlier event of the window has changed by O(1): the force of a removed
+   link is redistributed over its neighbourhood, an inserted link stiffens
+   it), with ``conflicts="end"``,
+5. once the particles within ``hops`` of the window's events cover a
+   fraction ``eps`` of the tissue (:class:`Exclusion`; this caps the number
+   of events per window at about ``eps N / n_k``, ``n_k`` the size of a
+   ``hops`` neighbourhood, so the far-field force change they cause is
+   bounded with ``eps``). The event that fills the budget is taken, so this
+   end depends on the events already in the window only.
 
 The first event of a window is always taken (it is what the exact step would
 do), so ``eps -> 0`` gives back one event per equilibrium. A window that
-ends at its last event discards the draw that ended it (by the
-memorylessness of the exponential waits the process restarts there from
-fresh rates, as the exact algorithm does after every event; what this
-discards is a look at the next draw, the reason criterion 2 is a cut: ending
-before a due division and redrawing made divisions rarer by about the number
-of events per window).
+ends before a draw (4) discards it (by the memorylessness of the exponential
+waits the process restarts there from fresh rates, as the exact algorithm
+does after every event; what this discards is a look at the next draw, which
+disfavours events next to earlier ones of the window; the reason criterion 2
+is a cut: ending before a due division and redrawing made divisions rarer by
+about the number of events per window).
 
 Conflicts (``conflicts``). With ``"end"`` criterion 4 ends the
 window, so a window holds about ``sqrt(N / n_k)`` events (a birthday problem:
@@ -208,8 +209,17 @@ class Exclusion:
         """
         return bool(self.blocked[a] or self.blocked[b])
 
+    @property
+    def full(self) -> bool:
+        """True once the neighbourhoods cover the budget (criterion 5: the window ends after its last event)."""
+        return self.count >= self.limit
+
     def admit(self, a: int, b: int, first: bool, time: float = 0.0) -> bool:
-        """Take the event at ``(a, b)`` into the window if it conflicts with none there and fits the budget.
+        """Take the event at ``(a, b)`` into the window unless it conflicts with one there.
+
+        The budget is not asked here: the event that fills it is taken, and the window ends
+        after it (:attr:`full`), so that ending depends only on events already taken, not on
+        the draw that would come next.
 
         Parameters
         ----------
@@ -229,8 +239,6 @@ class Exclusion:
             return False
         region = self.region(a, b)
         region = region[~self.blocked[region]]
-        if not first and self.count + len(region) > self.limit:
-            return False
         self.blocked[region] = True
         self.since[region] = time
         self.count += len(region)
