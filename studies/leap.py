@@ -18,13 +18,16 @@ difference (``agree``: the difference is within two of them), the mean wall
 time per run and the events per equilibrium.
 
 Run: ``python studies/leap.py [--quick] [--out DIR] [--n N] [--seeds S] [--until8 T] [--until5 T]
-[--eps E ...] [--scenes fig8 fig5] [--hops K] [--defer] [--big N]``
+[--eps E ...] [--scenes fig8 fig5] [--hops K] [--defer] [--big N] [--stale-bench N [--repeat R]]``
 Writes ``results/leap/`` (``--quick``: ``results/quick/leap/``): ``runs.jsonl``
 (one record per run, reused by a rerun), ``runs.csv``, ``summary.csv`` and
 ``leap.png`` (wall time per run against the error of each statistic).
 ``--big N``: the Fig. 8 scene at N cells in leap mode (``--eps``, default
 :data:`DEFAULT_EPS`) for ``--until8`` s (default 600), checkpointed in
 ``big_n<N>_eps<eps>/`` and resumed if interrupted; prints its wall time.
+``--stale-bench N [--repeat R]``: from that run's final sheet (``--defer``), leap windows with and
+without the kept factor's first step (``PlasticityParams.stale_steps``), alternately, R runs each
+of ``--until8`` s (default 3): ms and factorisations per window; quick: a 300-cell stand-in.
 Quick: N = 100, 2 seeds, eps 0.5, 10 s (Fig. 8) and 2 s (Fig. 5).
 """
 
@@ -40,7 +43,7 @@ from pathlib import Path
 import numpy as np
 
 import equitissue as et
-from equitissue.plasticity import Plasticity, PlasticityParams
+from equitissue.plasticity import Plasticity, PlasticityParams, PlasticRun
 from equitissue.plasticity.observers import Observers
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -130,6 +133,72 @@ def big_run(out: Path, n: int, until: float, eps: float, hops: int = 2, quiet: b
                 steps=run.n_steps,
                 wall=time.perf_counter() - t0, wall_total=run.stats.get("wall_time", float("nan")),
                 load=os.getloadavg()[0])
+
+
+def stale_bench(out: Path, n: int, until: float, repeat: int, quick: bool = False) -> list[dict]:
+    """Leap windows with and without the kept factor's first step (``stale_steps``), alternately.
+
+    Both settings run the Fig. 8 scene in leap mode (eps :data:`DEFAULT_EPS`, deferred conflicts)
+    for ``until`` s from the same remodelled sheet: the final state of ``--big n`` in ``out``
+    (run that first), or, quick, a fresh 300-cell sheet with 30 times the paper's link rates (so
+    that windows hold more link changes than the Woodbury correction takes).
+
+    Parameters
+    ----------
+    out : Path
+        Study folder (holds ``big_n<n>_eps<eps>_defer/run/``).
+    n : int
+        Particles of that big run.
+    until : float
+        Simulated time per run, s.
+    repeat : int
+        Runs per setting (alternating).
+    quick : bool
+        The small stand-in instead of the big run's sheet.
+
+    Returns
+    -------
+    list of dict
+        Per setting: runs, windows, events per window, ms per window (min, median, max),
+        factorisations, stale steps and factorisation ms per window (medians), events per wall s.
+
+    Raises
+    ------
+    FileNotFoundError
+        Not quick, and the big run's final state is not there.
+    """
+    rates = dict(removal_rate=0.5, insertion_rate=15.0) if quick else {}
+    if quick:
+        sheet = et.random_sheet(300, seed=1)
+    else:
+        final = out / f"big_n{n}_eps{DEFAULT_EPS:g}_defer" / "run"
+        if not (final / "run.json").exists():
+            raise FileNotFoundError(f"{final}: no final state; run `studies/leap.py --big {n} --defer` first")
+        sheet = PlasticRun.load(final).tissue
+    runs: dict[bool, list[dict]] = {False: [], True: []}
+    for _ in range(repeat):
+        for stale in (False, True):
+            t0 = time.perf_counter()
+            r = Plasticity(PlasticityParams(stale_steps=stale, **rates)).run(
+                sheet, until=until, seed=1, leap=DEFAULT_EPS, leap_conflicts="defer", progress=False)
+            wall = time.perf_counter() - t0
+            st = r.stats
+            runs[stale].append(dict(wall=wall, windows=r.n_steps, events=r.n_events,
+                                    factorizations=st["factorizations_per_step"], stale=st["stale_steps_per_step"],
+                                    factor_ms=1e3 * st["phase_wall_per_step"].get("newton_factorization", 0.0)))
+    rows = []
+    for stale, rs in runs.items():
+        ms = np.array([1e3 * x["wall"] / x["windows"] for x in rs])
+        rows.append(dict(stale_steps=stale, runs=len(rs), windows=rs[0]["windows"],
+                         events_per_window=rs[0]["events"] / rs[0]["windows"],
+                         ms_per_window_min=float(ms.min()), ms_per_window_median=float(np.median(ms)),
+                         ms_per_window_max=float(ms.max()),
+                         factorizations_per_window=float(np.median([x["factorizations"] for x in rs])),
+                         stale_steps_per_window=float(np.median([x["stale"] for x in rs])),
+                         factorization_ms_per_window=float(np.median([x["factor_ms"] for x in rs])),
+                         events_per_s=float(np.median([x["events"] / x["wall"] for x in rs])),
+                         load=os.getloadavg()[0]))
+    return rows
 
 
 def _key(rec: dict) -> str:
@@ -306,7 +375,16 @@ def main(argv: list[str] | None = None) -> dict:
                         help="leap runs with leap_conflicts='defer' (a conflict does not end the window)")
     parser.add_argument("--big", type=int, default=None,
                         help="instead: the Fig. 8 scene at this many cells in leap mode (--until8, one --eps)")
+    parser.add_argument("--stale-bench", type=int, default=None, metavar="N",
+                        help="instead: leap windows with and without the kept factor's first step, alternately, "
+                             "from the final sheet of --big N --defer (--until8, default 3 s; --repeat)")
+    parser.add_argument("--repeat", type=int, default=3, help="runs per setting of --stale-bench (default 3)")
     args = parser.parse_args(argv)
+    if args.stale_bench is not None:
+        rows = stale_bench(common.output_dir(NAME, args.quick, args.out), args.stale_bench, args.until8 or 3.0,
+                           args.repeat, args.quick)
+        common.print_rows(rows, 4)
+        return rows
     if args.big is not None:
         eps = args.eps[0] if args.eps else DEFAULT_EPS
         row = big_run(common.output_dir(NAME, args.quick, args.out), args.big, args.until8 or 600.0, eps, args.hops,

@@ -249,16 +249,13 @@ def test_leap_windows_stop_at_a_load_change_and_the_run_end(sheet, conflicts):
     assert run.n_events > 2 * run.n_steps - 2  # still leaping
 
 
-def test_large_windows_start_from_the_kept_factor(monkeypatch):
+def test_large_windows_start_from_the_kept_factor():
     """Windows of more link changes than the Woodbury correction takes: their first Newton step is by CG
     on the kept factor (one factorisation fewer per window), and the run reaches the same states."""
-    from equitissue.plasticity import reequilibrate
-
     big = et.random_sheet(600, seed=4)
     runs = {}
     for stale in (False, True):
-        monkeypatch.setattr(reequilibrate, "STALE_STEPS", stale)
-        fast = PlasticityParams(removal_rate=0.5, insertion_rate=15.0)  # 30 times the paper's: large windows
+        fast = PlasticityParams(removal_rate=0.5, insertion_rate=15.0, stale_steps=stale)  # 30x the paper's rates
         runs[stale] = Plasticity(fast).run(big, seed=3, progress=False, leap=1.0, leap_hops=1, until=1.0)
     plain, stale = runs[False], runs[True]
     assert plain.n_events / plain.n_steps > 16  # windows beyond max_links

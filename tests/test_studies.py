@@ -207,6 +207,18 @@ def test_leap_quick(results, conflicts):
         assert math.isfinite(r["mean"]) and math.isfinite(r["se"])
 
 
+def test_leap_stale_bench_quick(results):
+    rows = leap.main(["--quick", "--stale-bench", "300", "--repeat", "1", "--until8", "1"])
+    plain, stale = by(rows, stale_steps=False)[0], by(rows, stale_steps=True)[0]
+    assert plain["stale_steps_per_window"] == 0 < stale["stale_steps_per_window"]
+    assert plain["windows"] == stale["windows"] > 10 and plain["runs"] == stale["runs"] == 1
+    assert stale["factorizations_per_window"] <= plain["factorizations_per_window"]
+    assert 0 < stale["ms_per_window_min"] <= stale["ms_per_window_median"] <= stale["ms_per_window_max"]
+    assert not (results / "leap").exists()  # reads nothing of, and writes nothing to, the full run's folder
+    with pytest.raises(FileNotFoundError, match="--big 300 --defer"):
+        leap.main(["--stale-bench", "300", "--repeat", "1"])
+
+
 def test_demo(tmp_path):
     out = tmp_path / "demo.png"
     demo.main(["--n", "100", "--out", str(out)])

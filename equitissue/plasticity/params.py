@@ -148,6 +148,12 @@ class PlasticityParams:
         Re-equilibrate with chord steps from the last factorisation, corrected
         for the changed link (:mod:`equitissue.solvers.chord`), refactorising only when
         they stop contracting; kept in checkpoints.
+    stale_steps : bool
+        Where more links changed since the kept factorisation than its
+        Woodbury correction takes (a leap window), take the first Newton
+        step by CG on the exact Hessian preconditioned by that factorisation
+        instead of factorising anew (``Workspace(stale_steps=...)``; needs
+        ``reuse_factor``). Same equilibria to ``tol``.
     local_hops : int or None
         None (default): after every event the whole tissue is re-equilibrated.
         ``k``: only the particles within ``k`` link hops of the event's two
@@ -187,6 +193,7 @@ class PlasticityParams:
     linear_solver: str = "auto"
     remove_rigid_motion: bool = True
     reuse_factor: bool = True
+    stale_steps: bool = True
     local_hops: int | None = None
 
     def __post_init__(self) -> None:

@@ -47,9 +47,6 @@ __all__ = ["ESCAPES", "Reequilibrator", "StepCost", "blend", "neighbourhood", "s
 #: Negative-curvature steps tried before continuation.
 ESCAPES = 6
 
-#: The Workspace's ``stale_steps``: a leap window's first Newton step by CG on the kept factor.
-STALE_STEPS = True
-
 
 @dataclass
 class StepCost:
@@ -194,7 +191,7 @@ class Reequilibrator:
         self.pattern = pattern
         self._keys = pair_keys(pattern, self.loads.n_particles)
         self.workspace = Workspace(pattern_links=pattern, reuse_factor=self.params.reuse_factor,
-                                   stale_steps=STALE_STEPS)
+                                   stale_steps=self.params.stale_steps)
         if _unloaded(self.loads):  # free sheet: the kept factor also across a change of zero-mode pins
             self.workspace.memory = FreeSheetMemory()
 
