@@ -104,11 +104,14 @@ def test_exclusion_blocks_neighbourhoods_and_caps_the_budget(sheet):
     assert not ex.admit(c, far, first=False)  # touches the first event's neighbourhood
     assert ex.admit(far, far, first=False)
     assert not ex.full
-    tight = Exclusion(sheet, 1, 3.0 / sheet.n_particles)
-    assert tight.admit(a, b, first=True) and tight.full  # the first event is always taken; it fills the budget
-    half = Exclusion(sheet, 1, (len(one) + 1.0) / sheet.n_particles)
-    assert half.admit(a, b, first=True) and not half.full
-    assert half.admit(far, far, first=False) and half.full  # the event that fills the budget is taken
+    tight = Exclusion(sheet, 1, 1.5 * len(one) / sheet.n_particles)
+    assert tight.admit(a, b, first=True) and tight.full  # the first event is always taken; a second would overfill
+    other = len(Exclusion(sheet, 1, 1.0).region(far, far))
+    # room for one more of the mean size after the first event, not after the second
+    limit = 2 * len(one) + 0.5 * (1.5 * (len(one) + other) - 2 * len(one))
+    roomy = Exclusion(sheet, 1, limit / sheet.n_particles)
+    assert roomy.admit(a, b, first=True) and not roomy.full
+    assert roomy.admit(far, far, first=False) and roomy.full
 
 
 @pytest.mark.parametrize("bad", [0.0, -0.1, 1.5, True, float("nan")])

@@ -380,9 +380,10 @@ class Engine:
         event of another type, the end of the run, a load change, a capped wait or its
         length ``tau``; ``cut = (t, kind, follows)``, ``kind`` None for the event (it happens
         at ``t``, after the window), ``follows`` whether a step comes at ``t`` after the
-        window. Otherwise a window ends at its last event: the one that filled the budget,
-        or (with ``"end"``) the one before a conflicting draw. Empty with a cut when the cut comes first (that
-        step is then all there is), and without one when there is no link rate.
+        window. Otherwise a window ends at its last event: once the budget is full
+        (:attr:`Exclusion.full`), or (with ``"end"``) before a conflicting draw. Empty with a
+        cut when the cut comes first (that step is then all there is), and without one when
+        there is no link rate.
         """
         p, now, rng = self.setup.params, self.state, self.rng
         schedule = self.setup.schedule

@@ -30,8 +30,9 @@ cut discards nothing. Before that, the window ENDS at its last event
    fraction ``eps`` of the tissue (:class:`Exclusion`; this caps the number
    of events per window at about ``eps N / n_k``, ``n_k`` the size of a
    ``hops`` neighbourhood, so the far-field force change they cause is
-   bounded with ``eps``). The event that fills the budget is taken, so this
-   end depends on the events already in the window only.
+   bounded with ``eps``): once one more neighbourhood of the window's mean
+   size would overfill it, so this end depends on the events already in the
+   window only.
 
 The first event of a window is always taken (it is what the exact step would
 do), so ``eps -> 0`` gives back one event per equilibrium. A window that
@@ -172,6 +173,7 @@ class Exclusion:
         self.blocked = np.zeros(n, dtype=bool)
         self.since = np.zeros(n)
         self.count = 0
+        self.taken = 0
 
     def region(self, a: int, b: int) -> np.ndarray:
         """Particles within ``hops`` of ``a`` or ``b`` (indices, unique).
@@ -211,15 +213,18 @@ class Exclusion:
 
     @property
     def full(self) -> bool:
-        """True once the neighbourhoods cover the budget (criterion 5: the window ends after its last event)."""
-        return self.count >= self.limit
+        """True once another neighbourhood of the window's mean size would overfill the budget (criterion 5).
+
+        Decided from the events already taken, not from the next draw; on average the window
+        holds as many events as when it ended before the draw that would overfill it.
+        """
+        return self.taken > 0 and self.count + self.count / self.taken > self.limit
 
     def admit(self, a: int, b: int, first: bool, time: float = 0.0) -> bool:
         """Take the event at ``(a, b)`` into the window unless it conflicts with one there.
 
-        The budget is not asked here: the event that fills it is taken, and the window ends
-        after it (:attr:`full`), so that ending depends only on events already taken, not on
-        the draw that would come next.
+        The budget is not asked here: the window ends once it is :attr:`full`, which depends
+        only on the events already taken, not on the draw that would come next.
 
         Parameters
         ----------
@@ -242,6 +247,7 @@ class Exclusion:
         self.blocked[region] = True
         self.since[region] = time
         self.count += len(region)
+        self.taken += 1
         return True
 
     def lags(self, end: float) -> np.ndarray:
