@@ -109,14 +109,8 @@ class FreeSheetMemory(FactorMemory):
         Chord or RegaugedChord or None
             None when the kept factorisation does not apply.
         """
-        clamp = np.asarray(clamp, dtype=np.int64)
-        if not self._regauges(layout, clamp, tissue):
-            return super().chord(layout, clamp, tissue, solver, planar, twist)
-        groups = self._groups(tissue, layout.b, planar, clamp)
-        if groups is None:
-            return None
-        base = super().chord(layout, self.clamp, tissue, solver, planar, twist)
-        return None if base is None else RegaugedChord(base, self.clamp, clamp, groups)
+        return self._in_pins(layout, clamp, tissue, planar,
+                             lambda pins: FactorMemory.chord(self, layout, pins, tissue, solver, planar, twist))
 
     def stale(self, layout, clamp: np.ndarray, tissue, solver):
         """The kept factor alone (:meth:`FactorMemory.stale`), across a change of the zero-mode pins when needed.
@@ -136,11 +130,17 @@ class FreeSheetMemory(FactorMemory):
         Chord or RegaugedChord or None
             None when the kept factorisation does not apply.
         """
+        return self._in_pins(layout, clamp, tissue, layout.planar,
+                             lambda pins: FactorMemory.stale(self, layout, pins, tissue, solver))
+
+    def _in_pins(self, layout, clamp: np.ndarray, tissue, planar: bool, kept):
+        """``kept(pins)`` (the base class's solve on the kept factor) for the current pins ``clamp``: as it is
+        when they are the kept ones, else moved to them (None when it does not apply)."""
         clamp = np.asarray(clamp, dtype=np.int64)
         if not self._regauges(layout, clamp, tissue):
-            return super().stale(layout, clamp, tissue, solver)
-        groups = self._groups(tissue, layout.b, layout.planar, clamp)
-        base = None if groups is None else super().stale(layout, self.clamp, tissue, solver)
+            return kept(clamp)
+        groups = self._groups(tissue, layout.b, planar, clamp)
+        base = None if groups is None else kept(self.clamp)
         return None if base is None else RegaugedChord(base, self.clamp, clamp, groups)
 
     def _regauges(self, layout, clamp: np.ndarray, tissue) -> bool:

@@ -227,14 +227,8 @@ class FactorMemory:
 
         Parameters
         ----------
-        layout : DofLayout
-            The current layout (must be the recorded one).
-        clamp : ndarray of int
-            The current clamped unknowns (must equal the recorded ones).
-        tissue : Tissue
-            The current state.
-        solver
-            The direct linear solver holding the kept factorisation.
+        layout, clamp, tissue, solver :
+            As :meth:`chord`.
 
         Returns
         -------
