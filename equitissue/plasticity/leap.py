@@ -26,13 +26,12 @@ cut discards nothing. Before that, the window ENDS at its last event
    earlier event of the window has changed by O(1): the force of a removed
    link is redistributed over its neighbourhood, an inserted link stiffens
    it), with ``conflicts="end"``,
-5. once the particles within ``hops`` of the window's events cover a
-   fraction ``eps`` of the tissue (:class:`Exclusion`; this caps the number
-   of events per window at about ``eps N / n_k``, ``n_k`` the size of a
-   ``hops`` neighbourhood, so the far-field force change they cause is
-   bounded with ``eps``): once one more neighbourhood of the window's mean
-   size would overfill it, so this end depends on the events already in the
-   window only.
+5. once one more neighbourhood of the window's mean size would make the
+   particles within ``hops`` of its events more than a fraction ``eps`` of
+   the tissue (:class:`Exclusion`; this caps the number of events per window
+   at about ``eps N / n_k``, ``n_k`` the size of a ``hops`` neighbourhood, so
+   the far-field force change they cause is bounded with ``eps``). This end
+   depends on the events already in the window only.
 
 The first event of a window is always taken (it is what the exact step would
 do), so ``eps -> 0`` gives back one event per equilibrium. A window that
@@ -49,8 +48,8 @@ window, so a window holds about ``sqrt(N / n_k)`` events (a birthday problem:
 per simulated second grows as ``N^(1/2)``. With ``"defer"`` (the default;
 both rules agree with exact Gillespie at eps 0.2, 1100 cells,
 ``studies/RESULTS.md``) a conflicting draw is discarded and the window goes
-on; only criteria 1-3 and 5 end it, so it holds up to about ``eps N / n_k`` events. The blocked neighbourhood
-of an event is then *paused* from the event's time ``t_e`` to the window's
+on; only criteria 1-3 and 5 end it, so it holds up to about ``eps N / n_k``
+events. The blocked neighbourhood of an event is then *paused* from the event's time ``t_e`` to the window's
 end ``t_w``: the candidates touching it had rates the event changed by O(1),
 which are not known before the re-equilibration. Each particle carries the
 time it lost, its *lag* ``t_w - t_e`` (``State.lag``, checkpointed). The

@@ -52,7 +52,8 @@ class Workspace:
         Where more links changed since the kept factorisation than its
         Woodbury correction takes, precondition conjugate gradients on the
         exact Hessian with it for the solve's first Newton step instead of
-        refactorising (default False; plasticity's leap windows turn it on).
+        refactorising (default False; plasticity runs turn it on through
+        ``PlasticityParams.stale_steps``).
 
     Attributes
     ----------
