@@ -49,9 +49,10 @@ per simulated second grows as ``N^(1/2)``. With ``"defer"`` (the default;
 both rules agree with exact Gillespie at eps 0.2, 1100 cells,
 ``studies/RESULTS.md``) a conflicting draw is discarded and the window goes
 on; only criteria 1-3 and 5 end it, so it holds up to about ``eps N / n_k``
-events. The blocked neighbourhood of an event is then *paused* from the event's time ``t_e`` to the window's
-end ``t_w``: the candidates touching it had rates the event changed by O(1),
-which are not known before the re-equilibration. Each particle carries the
+events. The blocked neighbourhood of an event is then *paused* from the
+event's time ``t_e`` to the window's end ``t_w``: the candidates touching it
+had rates the event changed by O(1), which are not known before the
+re-equilibration. Each particle carries the
 time it lost, its *lag* ``t_w - t_e`` (``State.lag``, checkpointed). The
 next window first *catches up*: every candidate with lag ``L`` (the larger
 of its two particles') draws its first firing from its fresh rate ``r``,
