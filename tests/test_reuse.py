@@ -146,3 +146,18 @@ def test_stale_factor_is_not_used_within_the_woodbury_limit():
     changed.remove_links([3, 50])
     eq = et.equilibrate(changed, loads, tol=1e-10, workspace=ws)
     assert eq.converged and eq.stats["stale_steps"] == 0 and eq.stats["chord_steps"] > 0
+
+
+def test_stale_step_declines_a_singular_preconditioner(monkeypatch):
+    """A preconditioner that cannot solve (e.g. a singular pin block) leaves the step to a factorisation."""
+    from equitissue.solvers.factor_memory import Chord
+
+    def singular(self, rhs):
+        raise np.linalg.LinAlgError("singular pin block")
+
+    _, loads, first, ws = _uniaxial_factor_kept(300, 6, True)
+    changed = first.tissue.copy()
+    changed.remove_links(np.arange(0, 300, 12))
+    monkeypatch.setattr(Chord, "solve", singular)
+    eq = et.equilibrate(changed, loads, tol=1e-10, workspace=ws)
+    assert eq.converged and eq.stats["stale_steps"] == 0 and eq.stats["factorizations"] > 0

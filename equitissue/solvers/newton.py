@@ -395,8 +395,8 @@ class Newton:
         iteration, when the workspace's ``stale_steps`` is on (e.g. a leap
         window of a plasticity run: tens of links changed since the last
         factorisation, the rest of the Hessian barely). Declined (the
-        factorisation follows) if CG meets negative curvature or its cap, or
-        the line search finds no decrease.
+        factorisation follows) if CG meets negative curvature or its cap, the
+        preconditioner is singular, or the line search finds no decrease.
 
         Parameters
         ----------
@@ -420,8 +420,11 @@ class Newton:
         if pre is None:
             return False
         matvec = symmetric_operator(K, prob.layout.triangle)
-        with record.phase("solve"), one_thread(len(g)):
-            cg = steihaug(matvec, pre.solve, g, np.inf, rtol=STALE_RTOL, max_iter=_CG_REFRESH)
+        try:
+            with record.phase("solve"), one_thread(len(g)):
+                cg = steihaug(matvec, pre.solve, g, np.inf, rtol=STALE_RTOL, max_iter=_CG_REFRESH)
+        except np.linalg.LinAlgError:  # a singular pin block of the regauged factor
+            return False
         record.stats["stale_cg_iterations"] += cg.iterations
         if cg.reason != "converged":
             return False
