@@ -217,6 +217,10 @@ class FactorMemory:
         self.shift = float(shift)
         self._columns = {}
 
+    def _kept_for(self, layout: DofLayout, clamp: np.ndarray) -> bool:
+        """True if the kept factorisation was made on ``layout`` with the clamps ``clamp``."""
+        return layout is self.layout and np.array_equal(np.asarray(clamp, np.int64), self.clamp)
+
     def stale(self, layout: DofLayout, clamp: np.ndarray, tissue, solver) -> Chord | None:
         """The kept factorisation as it is, where :meth:`chord` refuses it for too many changed links.
 
@@ -236,7 +240,7 @@ class FactorMemory:
             Solves with the kept factor alone; None unless the layout and clamps are the recorded
             ones and more than ``max_links`` links changed.
         """
-        if layout is not self.layout or not np.array_equal(np.asarray(clamp, np.int64), self.clamp):
+        if not self._kept_for(layout, clamp):
             return None
         gone, came = self._changed_links(layout, tissue)
         return Chord(solver) if len(gone) + len(came) > self.max_links else None
@@ -267,7 +271,7 @@ class FactorMemory:
         -------
         Chord or None
         """
-        if layout is not self.layout or not np.array_equal(np.asarray(clamp, np.int64), self.clamp):
+        if not self._kept_for(layout, clamp):
             return None
         gone, came = self._changed_links(layout, tissue)
         if len(gone) + len(came) > self.max_links:
