@@ -15,6 +15,10 @@ The rooms (``docs/design.md`` draws the map): the domain model at the top
 
 from __future__ import annotations
 
+# First: loads CHOLMOD with one-thread OpenMP teams (equitissue/_openmp.py).
+from . import _openmp  # noqa: F401
+
+# isort: split
 from . import analysis, io, mechanics, plasticity, scenes, solvers, sweep
 from .analysis import Calibration, CalibrationError, CalibrationWarning, calibrate
 from .build import random_ball, random_sheet, random_slab, triangular_sheet

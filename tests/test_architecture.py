@@ -3,6 +3,10 @@ thread control, one serialisation path, one pair key, the link-law declaration."
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 from threadpoolctl import threadpool_info
@@ -112,6 +116,34 @@ def test_thread_policy_by_size():
     for bad in (0, -1, 1.5, "two", True):
         with pytest.raises(ValueError, match="threads"):
             threads.for_unknowns(10, bad)
+
+
+def _openmp_in_fresh_process(code: str, **env: str) -> subprocess.CompletedProcess:
+    clean = {k: v for k, v in os.environ.items() if k != "OMP_THREAD_LIMIT"}
+    return subprocess.run([sys.executable, "-W", "always", "-c", code], env={**clean, **env},
+                          capture_output=True, text=True, check=True, timeout=120)
+
+
+_REPORT = ("import os, equitissue\n"
+           "from equitissue._openmp import openmp_thread_limit\n"
+           "print(openmp_thread_limit(), os.environ.get('OMP_THREAD_LIMIT'))")
+
+
+def test_cholmod_loads_with_one_thread_openmp_teams_and_the_environment_is_restored():
+    run = _openmp_in_fresh_process(_REPORT)
+    assert run.stdout.split() == ["1", "None"], run.stdout
+    assert "RuntimeWarning" not in run.stderr
+
+
+def test_a_users_openmp_thread_limit_is_respected():
+    run = _openmp_in_fresh_process(_REPORT, OMP_THREAD_LIMIT="2")
+    assert run.stdout.split() == ["2", "2"], run.stdout
+
+
+def test_libgomp_loaded_before_equitissue_is_reported():
+    run = _openmp_in_fresh_process("import sksparse.cholmod\n" + _REPORT)
+    assert run.stdout.split()[1] == "None" and int(run.stdout.split()[0]) > 1
+    assert "RuntimeWarning" in run.stderr and "OMP_THREAD_LIMIT=1" in run.stderr
 
 
 # -------------------------------------------------------------- serialisation

@@ -239,6 +239,19 @@ def test_bench_globalization_quick(results):
     assert shear["trust-region"]["factorizations"] < shear["line-search"]["factorizations"]
 
 
+def test_bench_openmp_quick(results):
+    import bench_openmp
+
+    (row,) = bench_openmp.main(["--quick"])
+    assert (results / "quick" / "bench_openmp" / "openmp.csv").exists()
+    assert not (results / "bench_openmp").exists()
+    assert row["limited_thread_limit"] == 1 and row["unlimited_thread_limit"] == 64
+    assert row["same_bits"]  # the teams do not change a factorisation's rounding
+    # without the limit every OpenMP region wakes a second thread; with it none does
+    assert row["limited_switches"] < 1 < row["unlimited_switches"]
+    assert 0 < row["limited_min_ms"] <= row["limited_median_ms"] <= row["limited_max_ms"]
+
+
 def test_buckling_quick(results):
     res = buckling.run(quick=True, workers=2, quiet=True)
     check_outputs(res, results, "buckling", ("runs.jsonl", "runs.csv", "summary.csv"))
