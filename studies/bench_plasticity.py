@@ -45,7 +45,6 @@ from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sp
-from sksparse import cholmod
 
 import equitissue as et
 from equitissue.build import delaunay_links
@@ -126,6 +125,8 @@ def refactor_seconds(tissue: et.Tissue, loads: et.Loads | None, params: Plastici
     K, _ = et.stiffness_matrix(padded, loads)
     K = sp.tril(K).tocsc()
     shift = 1e-8 * float(np.abs(K.diagonal()).mean())
+    from sksparse import cholmod  # after equitissue, which loads it with one-thread OpenMP teams
+
     factor = cholmod.analyze(K, mode="supernodal")
     times = []
     for _ in range(repeats):
