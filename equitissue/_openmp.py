@@ -4,9 +4,9 @@ Debian's CHOLMOD (SuiteSparse 5.12) wraps small copy and assembly loops of
 its supernodal factorisation in OpenMP parallel regions with a fixed team
 size (a ``num_threads`` clause, which neither ``omp_set_num_threads`` nor
 threadpoolctl can lower). Every such region wakes and joins a second thread:
-about 14,000 futex wake-ups per refactorisation of a 1e4-cell planar sheet,
-which cost 1.5x the work when the other core is busy and 3x when it is idle
-(each wake-up then crosses to a sleeping virtual CPU; measured in
+7,000-14,000 wake-ups per refactorisation of a 1e4-cell planar sheet, which
+made it 1.5-1.9x slower when the other core was busy and 3.3-3.4x when it was
+idle (each wake-up then goes to a sleeping virtual CPU; measured in
 ``studies/BENCHMARKS.md``, "CHOLMOD's OpenMP teams"). That was the
 factorisation's "slow state" of earlier benchmarks.
 
@@ -53,7 +53,7 @@ def limit_cholmod_teams() -> None:
         warnings.warn(
             "libgomp was loaded before equitissue, so CHOLMOD's OpenMP teams are not "
             f"limited to one thread (thread limit {limit}), which makes factorisations "
-            "1.5-3x slower; set OMP_THREAD_LIMIT=1 in the environment or import "
+            "1.5-3.4x slower; set OMP_THREAD_LIMIT=1 in the environment or import "
             "equitissue first",
             RuntimeWarning,
             stacklevel=3,
