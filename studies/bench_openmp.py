@@ -44,7 +44,7 @@ import json, resource, sys, time
 import numpy as np
 import scipy.sparse as sp
 import equitissue as et
-from equitissue._openmp import openmp_thread_limit
+from equitissue.solvers.threads import openmp_thread_limit
 from sksparse.cholmod import analyze
 n, planar = int(sys.argv[1]), sys.argv[2] == "3N"
 sheet = et.random_sheet(n, seed=0, k1=0.01, k2=0.01)

@@ -125,7 +125,7 @@ def _openmp_in_fresh_process(code: str, **env: str) -> subprocess.CompletedProce
 
 
 _REPORT = ("import os, equitissue\n"
-           "from equitissue._openmp import openmp_thread_limit\n"
+           "from equitissue.solvers.threads import openmp_thread_limit\n"
            "print(openmp_thread_limit(), os.environ.get('OMP_THREAD_LIMIT'))")
 
 

@@ -11,7 +11,9 @@ threads they get (measured: ``studies/BENCHMARKS.md``):
   saves; from a few 1e4 unknowns up two threads pay.
 
 Everything goes through ``threadpoolctl`` (the maintained library for this);
-no pool is touched outside :func:`limited`.
+no pool is touched outside :func:`limited`. CHOLMOD's own OpenMP teams are
+capped at one thread once, when equitissue loads it (``equitissue/_openmp.py``);
+:func:`openmp_thread_limit` reports the cap in force.
 """
 
 from __future__ import annotations
@@ -22,7 +24,9 @@ from contextlib import contextmanager
 import numpy as np
 from threadpoolctl import ThreadpoolController, threadpool_info
 
-__all__ = ["SINGLE_THREAD_BELOW", "for_unknowns", "limited", "platform"]
+from .._openmp import openmp_thread_limit
+
+__all__ = ["SINGLE_THREAD_BELOW", "for_unknowns", "limited", "openmp_thread_limit", "platform"]
 
 #: Below this many unknowns a second thread costs more than it saves
 #: (measured by ``studies/bench_threads.py``; ``studies/BENCHMARKS.md``).
