@@ -48,8 +48,10 @@ def limit_cholmod_teams() -> None:
     finally:
         if not user_set:
             del os.environ[_VARIABLE]
+    if user_set or not already_loaded:
+        return
     limit = openmp_thread_limit()
-    if already_loaded and not user_set and limit is not None and limit > 1:
+    if limit is not None and limit > 1:
         warnings.warn(
             "libgomp was loaded before equitissue, so CHOLMOD's OpenMP teams are not "
             f"limited to one thread (thread limit {limit}), which makes factorisations "
