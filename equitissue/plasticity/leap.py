@@ -168,7 +168,7 @@ class Exclusion:
     def __init__(self, tissue: Tissue, hops: int, budget: float) -> None:
         n = tissue.n_particles
         adj = tissue.adjacency()
-        self._indptr, self._indices = adj.indptr, adj.indices
+        self._indptr, self._indices = adj.indptr.tolist(), adj.indices.tolist()  # Python lists: region() is per event
         self.hops, self.limit = int(hops), budget * n
         self.blocked = np.zeros(n, dtype=bool)
         self.since = np.zeros(n)
@@ -187,15 +187,18 @@ class Exclusion:
         -------
         ndarray of int
         """
-        seen = np.unique(np.array([a, b], dtype=np.int64))
+        indptr, indices = self._indptr, self._indices
+        seen = {int(a), int(b)}
         frontier = seen
         for _ in range(self.hops):
-            nb = np.concatenate([self._indices[self._indptr[i]:self._indptr[i + 1]] for i in frontier])
-            frontier = np.setdiff1d(nb, seen)
-            if len(frontier) == 0:
+            reached = set()
+            for i in frontier:
+                reached.update(indices[indptr[i]:indptr[i + 1]])
+            frontier = reached - seen
+            if not frontier:
                 break
-            seen = np.union1d(seen, frontier)
-        return seen
+            seen |= frontier
+        return np.array(sorted(seen), dtype=np.int64)
 
     def conflicts(self, a: int, b: int) -> bool:
         """Whether ``a`` or ``b`` lies in the neighbourhood of an event already in the window (criterion 4).
