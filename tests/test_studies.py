@@ -252,6 +252,19 @@ def test_bench_openmp_quick(results):
     assert 0 < row["limited_min_ms"] <= row["limited_median_ms"] <= row["limited_max_ms"]
 
 
+def test_bench_ordering_quick(results):
+    import bench_ordering
+
+    rows = {r["ordering"]: r for r in bench_ordering.main(["--quick"])}
+    assert (results / "quick" / "bench_ordering" / "ordering.csv").exists()
+    assert not (results / "bench_ordering").exists()
+    assert set(rows) == {"cholmod", "block-amd", "block-metis"}
+    for r in rows.values():  # every ordering solves the same system
+        assert r["residual"] < 1e-12 and r["nnz_L"] > 0  # backward error
+        assert 0 < r["refactor_ms_min"] <= r["refactor_ms_median"] <= r["refactor_ms_max"]
+    assert rows["cholmod"]["refactor_ms_ratio"] == 1.0
+
+
 def test_buckling_quick(results):
     res = buckling.run(quick=True, workers=2, quiet=True)
     check_outputs(res, results, "buckling", ("runs.jsonl", "runs.csv", "summary.csv"))

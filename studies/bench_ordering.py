@@ -1,0 +1,162 @@
+"""Fill-reducing orderings of the plasticity pattern: CHOLMOD's own against the block ordering.
+
+A plastic run assembles its stiffness matrix on a superset pattern (the links
+plus every candidate pair within ``d_max (1 + pattern_margin)``), so that the
+symbolic analysis survives link events. For such patterns the solver orders
+the particles and keeps each particle's unknowns together
+(``equitissue/solvers/ordering.py``). This study builds that matrix as
+``bench_plasticity.refactor_seconds`` does (``random_sheet(n, seed=0)``, the
+candidate pairs added as zero-stiffness links, planar 3N, the Hessian at the
+start, lower triangle, a 1e-8 relative shift) and compares three orderings:
+``cholmod`` (CHOLMOD's own choice on the unknowns: AMD, METIS where AMD
+fills badly), ``block-amd`` and ``block-metis`` (that method on the
+particle graph, expanded particle by particle, then CHOLMOD in the natural
+order). Per ordering: ``nnz(L)``, the analysis (ordering included), a
+numeric refactorisation, one solve (ms), BLAS pools on one thread; the three
+orderings alternate within each of ``--repeat`` rounds, and the table gives
+min / median / max over the rounds with the ratios of the medians to
+``cholmod``, the backward error of the solve and the load average before and after.
+
+Run: ``.venv/bin/python studies/bench_ordering.py [--repeat 3] [--sizes 1100,10000,100000]``
+(``--quick``: 300 cells, one round). Writes ``ordering.csv`` to
+``results/bench_ordering/`` (``results/quick/bench_ordering/``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+import equitissue as et
+from equitissue.build import delaunay_links
+from equitissue.plasticity import PlasticityParams
+from equitissue.solvers import ordering
+from equitissue.solvers.ordering import BlockOrdering
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import output_dir  # noqa: E402
+
+NAME = "bench_ordering"
+ORDERINGS = {"cholmod": None, "block-amd": ("amd",), "block-metis": ("metis", "amd")}
+
+
+def plastic_matrix(n: int):
+    """The lower-triangle Hessian of a fresh ``n``-cell sheet on its plasticity pattern, and each unknown's particle."""
+    sheet = et.random_sheet(n, seed=0)
+    params = PlasticityParams()
+    near = delaunay_links(sheet.positions, 2.0 * (1 + params.pattern_margin), dims=2)
+    own = np.sort(sheet.links, axis=1)
+    extra = near[~np.isin(near[:, 0] * n + near[:, 1], own[:, 0] * n + own[:, 1])]
+    sheet.add_links(extra, k1=0.0, k2=0.0, k3=0.0, f_star=1.0)
+    K, free = et.stiffness_matrix(sheet, None, triangle="lower")
+    return K, np.flatnonzero(free.ravel()) // free.shape[1]
+
+
+def _timed(f) -> tuple[float, object]:
+    t0 = time.perf_counter()
+    out = f()
+    return time.perf_counter() - t0, out
+
+
+def measure_once(K, owners: np.ndarray, name: str, rhs: np.ndarray) -> dict:
+    """Analysis, refactorisation and solve of ``K`` under one ordering (ms), and ``nnz(L)``."""
+    from sksparse import cholmod  # after equitissue, which loads it with one-thread OpenMP teams
+
+    shift = 1e-8 * float(np.abs(K.diagonal()).mean())
+    methods = ORDERINGS[name]
+
+    def analyse():
+        if methods is None:
+            return None, K, cholmod.analyze(K, mode="supernodal")
+        kept, ordering.PARTICLE_ORDERING = ordering.PARTICLE_ORDERING, methods
+        try:
+            order = BlockOrdering(K, owners, cholmod.analyze)
+        finally:
+            ordering.PARTICLE_ORDERING = kept
+        A = order.matrix(K)
+        return order, A, cholmod.analyze(A, mode="supernodal", ordering_method="natural")
+
+    with et.solvers.threads.limited(1):
+        t_analysis, (order, A, factor) = _timed(analyse)
+        factor.cholesky_inplace(A, beta=shift)
+        times = [_timed(lambda: factor.cholesky_inplace(A, beta=shift))[0] for _ in range(3)]
+        solve = factor if order is None else order.solver(factor)
+        solves = [_timed(lambda: solve(rhs))[0] for _ in range(5)]
+        x = solve(rhs)
+        full = K + K.T - _diag(K)
+        # backward error: the residual over |A| |x| (A = K + shift I); rounding level for a stable solve
+        residual = float(np.abs(full @ x + shift * x - rhs).max() / (abs(full).max() * np.abs(x).max()))
+    return dict(nnz_L=int(factor.L().nnz), analysis_ms=1e3 * t_analysis, refactor_ms=1e3 * float(np.median(times)),
+                solve_ms=1e3 * float(np.median(solves)), residual=residual)
+
+
+def _diag(K):
+    import scipy.sparse as sp
+
+    return sp.diags(K.diagonal())
+
+
+def measure(n: int, repeat: int) -> list[dict]:
+    """Every ordering, alternating, ``repeat`` rounds; one row per ordering."""
+    K, owners = plastic_matrix(n)
+    rhs = np.random.default_rng(0).standard_normal(K.shape[0])
+    runs: dict[str, list[dict]] = {name: [] for name in ORDERINGS}
+    load_before = " ".join(f"{x:.2f}" for x in os.getloadavg())
+    for _ in range(repeat):
+        for name in ORDERINGS:
+            runs[name].append(measure_once(K, owners, name, rhs))
+    load_after = " ".join(f"{x:.2f}" for x in os.getloadavg())
+    base = {k: float(np.median([r[k] for r in runs["cholmod"]])) for k in ("analysis_ms", "refactor_ms", "solve_ms")}
+    rows = []
+    for name, rs in runs.items():
+        row = dict(n=n, unknowns=K.shape[0], ordering=name, nnz_L=rs[-1]["nnz_L"],
+                   residual=max(r["residual"] for r in rs), load_before=load_before, load_after=load_after)
+        for k in ("analysis_ms", "refactor_ms", "solve_ms"):
+            v = np.array([r[k] for r in rs])
+            row.update({f"{k}_min": v.min(), f"{k}_median": float(np.median(v)), f"{k}_max": v.max(),
+                        f"{k}_ratio": float(np.median(v)) / base[k]})
+        rows.append(row)
+    return rows
+
+
+def table(rows: list[dict]) -> str:
+    """Markdown table: min-median-max (ms) and the ratio of the medians to CHOLMOD's own ordering."""
+    def cell(r, k):
+        return f"{r[k + '_min']:.3g}-{r[k + '_median']:.3g}-{r[k + '_max']:.3g} ({r[k + '_ratio']:.2f})"
+
+    out = ["| N | ordering | nnz(L) | analysis ms | refactorisation ms | solve ms | load avg |",
+           "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        out.append(f"| {r['n']} | {r['ordering']} | {r['nnz_L']:,} | {cell(r, 'analysis_ms')} | "
+                   f"{cell(r, 'refactor_ms')} | {cell(r, 'solve_ms')} | {r['load_before']} .. {r['load_after']} |")
+    return "\n".join(out)
+
+
+def main(argv: list[str] | None = None) -> list[dict]:
+    """Command line (module docstring); prints the table."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="300 cells, one round")
+    parser.add_argument("--repeat", type=int, default=3, help="rounds (default 3)")
+    parser.add_argument("--sizes", default="1100,10000,100000", help="comma-separated sheet sizes")
+    parser.add_argument("--out", type=Path, default=None, help="output folder")
+    args = parser.parse_args(argv)
+    sizes = [300] if args.quick else [int(s) for s in args.sizes.split(",")]
+    repeat = 1 if args.quick else args.repeat
+    rows = [row for n in sizes for row in measure(n, repeat)]
+    out = output_dir(NAME, args.quick, args.out)
+    with open(out / "ordering.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    print(table(rows))
+    return rows
+
+
+if __name__ == "__main__":
+    main()
