@@ -1,10 +1,12 @@
-"""Fill-reducing orderings of the plasticity pattern: CHOLMOD's own against the block ordering.
+"""Fill-reducing orderings of the plasticity pattern: CHOLMOD's own against block orderings.
 
 A plastic run assembles its stiffness matrix on a superset pattern (the links
 plus every candidate pair within ``d_max (1 + pattern_margin)``), so that the
-symbolic analysis survives link events. For such patterns the solver orders
-the particles and keeps each particle's unknowns together
-(``equitissue/solvers/ordering.py``). This study builds that matrix as
+symbolic analysis survives link events. A block ordering orders the particles
+and keeps each particle's unknowns together (:class:`BlockOrdering`); it was
+tried in the solver in session 10 and not kept: it made leap windows 5%
+faster and exact events 2-9% slower (``studies/BENCHMARKS.md``, "Block
+ordering"). This study builds that matrix as
 ``bench_plasticity.refactor_seconds`` does (``random_sheet(n, seed=0)``, the
 candidate pairs added as zero-stiffness links, planar 3N, the Hessian at the
 start, lower triangle, a 1e-8 relative shift) and compares three orderings:
@@ -32,18 +34,83 @@ import time
 from pathlib import Path
 
 import numpy as np
+import scipy.sparse as sp
 
 import equitissue as et
 from equitissue.build import delaunay_links
 from equitissue.plasticity import PlasticityParams
-from equitissue.solvers import ordering
-from equitissue.solvers.ordering import BlockOrdering
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import output_dir  # noqa: E402
 
 NAME = "bench_ordering"
-ORDERINGS = {"cholmod": None, "block-amd": ("amd",), "block-metis": ("metis", "amd")}
+#: Ordering name -> CHOLMOD's method on the particle graph (None: CHOLMOD's own choice on the unknowns).
+ORDERINGS = {"cholmod": None, "block-amd": "amd", "block-metis": "metis"}
+
+
+class BlockOrdering:
+    """A permutation of the unknowns, particle by particle, and its action on a fixed sparsity pattern.
+
+    The particle graph (one edge per block of ``K``) is ordered by CHOLMOD's
+    ``method``; each particle's unknowns are then numbered consecutively.
+
+    Parameters
+    ----------
+    K : scipy.sparse.csc_matrix
+        Lower triangle of the symmetric matrix (its pattern is read; no duplicate entries).
+    owners : ndarray (n,) of int
+        The particle of each unknown (each particle's unknowns consecutive in ``K``).
+    method : str
+        ``"amd"`` or ``"metis"``.
+
+    Attributes
+    ----------
+    perm : ndarray (n,) of int
+        New position ``k`` holds old unknown ``perm[k]``: the reordered matrix is ``K[perm][:, perm]``.
+    """
+
+    def __init__(self, K: sp.csc_matrix, owners: np.ndarray, method: str) -> None:
+        from sksparse import cholmod
+
+        n = K.shape[0]
+        owners = np.asarray(owners, dtype=np.int64)
+        cols = np.repeat(np.arange(n), np.diff(K.indptr))
+        rows = np.asarray(K.indices, dtype=np.int64)
+        first = np.ones(n, dtype=bool)  # each particle's first unknown: their entries are the particle graph
+        first[1:] = owners[1:] != owners[:-1]
+        edge = first[rows] & first[cols]
+        a, b = owners[rows[edge]], owners[cols[edge]]
+        m = int(owners.max()) + 1
+        diag = np.arange(m)
+        G = sp.csc_matrix((np.ones(len(a) + m), (np.concatenate([np.maximum(a, b), diag]),
+                                                 np.concatenate([np.minimum(a, b), diag]))), shape=(m, m))
+        order = np.asarray(cholmod.analyze(G, mode="simplicial", ordering_method=method).P(), dtype=np.int64)
+        rank = np.empty(m, dtype=np.int64)
+        rank[order] = diag
+        self.perm = np.lexsort((np.arange(n), rank[owners]))
+        position = np.empty(n, dtype=np.int64)
+        position[self.perm] = np.arange(n)
+        r, c = position[rows], position[cols]
+        # the reordered lower triangle; entry k of K lands at CSC slot gather^-1[k] (scipy's C conversion sorts)
+        slots = sp.coo_matrix((np.arange(1, len(r) + 1, dtype=float), (np.maximum(r, c), np.minimum(r, c))),
+                              shape=K.shape).tocsc()
+        slots.sort_indices()
+        self.gather = slots.data.astype(np.int64) - 1
+        self.indices, self.indptr, self.shape = slots.indices, slots.indptr, K.shape
+
+    def matrix(self, K: sp.csc_matrix) -> sp.csc_matrix:
+        """The lower triangle of ``K[perm][:, perm]`` (``K`` on the pattern this ordering was made for)."""
+        return sp.csc_matrix((K.data[self.gather], self.indices, self.indptr), shape=self.shape)
+
+    def solver(self, solve):
+        """``x -> K^-1 x`` from the reordered matrix's ``y -> Kp^-1 y``."""
+
+        def permuted(rhs: np.ndarray) -> np.ndarray:
+            x = np.empty_like(rhs)
+            x[self.perm] = solve(rhs[self.perm])
+            return x
+
+        return permuted
 
 
 def plastic_matrix(n: int):
@@ -69,16 +136,12 @@ def measure_once(K, owners: np.ndarray, name: str, rhs: np.ndarray) -> dict:
     from sksparse import cholmod  # after equitissue, which loads it with one-thread OpenMP teams
 
     shift = 1e-8 * float(np.abs(K.diagonal()).mean())
-    methods = ORDERINGS[name]
+    method = ORDERINGS[name]
 
     def analyse():
-        if methods is None:
+        if method is None:
             return None, K, cholmod.analyze(K, mode="supernodal")
-        kept, ordering.PARTICLE_ORDERING = ordering.PARTICLE_ORDERING, methods
-        try:
-            order = BlockOrdering(K, owners, cholmod.analyze)
-        finally:
-            ordering.PARTICLE_ORDERING = kept
+        order = BlockOrdering(K, owners, method)
         A = order.matrix(K)
         return order, A, cholmod.analyze(A, mode="supernodal", ordering_method="natural")
 
@@ -97,8 +160,6 @@ def measure_once(K, owners: np.ndarray, name: str, rhs: np.ndarray) -> dict:
 
 
 def _diag(K):
-    import scipy.sparse as sp
-
     return sp.diags(K.diagonal())
 
 

@@ -44,13 +44,13 @@ import time
 from pathlib import Path
 
 import numpy as np
+import scipy.sparse as sp
 
 import equitissue as et
 from equitissue.build import delaunay_links
 from equitissue.plasticity import Plasticity, PlasticityParams, pinned_blas_threads
 from equitissue.plasticity.observers import Observers
 from equitissue.plasticity.state import PHASES
-from equitissue.solvers.ordering import BlockOrdering
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import common  # noqa: E402
@@ -99,8 +99,6 @@ def scene(name: str, n: int, seed: int = 0) -> tuple[et.Tissue, et.Loads | None]
 def refactor_seconds(tissue: et.Tissue, loads: et.Loads | None, params: PlasticityParams, repeats: int = 7) -> float:
     """Median time of one CHOLMOD numeric refactorisation of the planar Hessian on the run's pattern.
 
-    The matrix is ordered as the solver orders it (:class:`~equitissue.solvers.ordering.BlockOrdering`).
-
     Parameters
     ----------
     tissue : Tissue
@@ -124,14 +122,12 @@ def refactor_seconds(tissue: et.Tissue, loads: et.Loads | None, params: Plastici
     padded = tissue.copy()
     if len(extra):
         padded.add_links(extra, k1=0.0, k2=0.0, k3=0.0, f_star=1.0)
-    K, free = et.stiffness_matrix(padded, loads, triangle="lower")
+    K, _ = et.stiffness_matrix(padded, loads)
+    K = sp.tril(K).tocsc()
     shift = 1e-8 * float(np.abs(K.diagonal()).mean())
     from sksparse import cholmod  # after equitissue, which loads it with one-thread OpenMP teams
 
-    # ordered as the solver orders a superset pattern: particle by particle (equitissue.solvers.ordering)
-    order = BlockOrdering(K, np.flatnonzero(free.ravel()) // free.shape[1], cholmod.analyze)
-    K = order.matrix(K)
-    factor = cholmod.analyze(K, mode="supernodal", ordering_method="natural")
+    factor = cholmod.analyze(K, mode="supernodal")
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()

@@ -75,9 +75,6 @@ class DofLayout:
         self.n_free = int(flat.sum())
         self.index = np.full(flat.size, -1, dtype=np.int64)
         self.index[flat] = np.arange(self.n_free)
-        # the particle of each unknown, offered to direct solvers for a block ordering (.ordering) on a
-        # superset pattern, where CHOLMOD's own AMD was measured to fill far more (not on a links-only one)
-        self.owners = None if pattern_links is None else np.flatnonzero(flat) // b
         self.iA, self.sA, self.iB, self.sB = _local_maps(b)
         m = 9 if b == 6 else 4
         self.m = m

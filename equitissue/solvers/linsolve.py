@@ -45,7 +45,6 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from ..errors import EquitissueError
-from .ordering import BlockOrdering
 
 __all__ = [
     "AMG",
@@ -129,10 +128,7 @@ class Cholmod:
     """Supernodal Cholesky factorisation (CHOLMOD via scikit-sparse).
 
     Reads only the lower triangle. The symbolic analysis (fill-reducing
-    ordering, supernodes) is computed once per ``pattern`` and reused. A
-    ``pattern`` that names the particle of each unknown (``owners``, as a
-    :class:`~.assembly.DofLayout` does) is ordered particle by particle
-    (:mod:`.ordering`: less fill, larger supernodes); others by CHOLMOD.
+    ordering, supernodes) is computed once per ``pattern`` and reused.
     """
 
     name = "cholmod"
@@ -147,24 +143,7 @@ class Cholmod:
         self._pattern = None
         self._ldl = None
         self._ldl_pattern = None
-        self._solve = None
-        self._ordering, self._ordering_pattern = None, None
         self.analyses = 0
-
-    def _ordered(self, K: sp.csc_matrix, pattern: object) -> tuple[sp.csc_matrix, BlockOrdering | None]:
-        """``K`` as factorised, and the block ordering of ``pattern`` (kept while it is the same object)."""
-        owners = getattr(pattern, "owners", None)
-        if owners is None:
-            return K, None
-        if pattern is not self._ordering_pattern:
-            self._ordering, self._ordering_pattern = BlockOrdering(K, owners, _cholmod.analyze), pattern
-        return self._ordering.matrix(K), self._ordering
-
-    @staticmethod
-    def _analyze(K: sp.csc_matrix, mode: str, ordering: BlockOrdering | None):
-        """CHOLMOD's symbolic analysis: its own ordering, or the natural one of a reordered matrix."""
-        return _cholmod.analyze(K, mode=mode) if ordering is None else _cholmod.analyze(
-            K, mode=mode, ordering_method="natural")
 
     def factor_indefinite(self, K: sp.csc_matrix, pattern: object = None):
         """Simplicial LDL' of ``K`` (indefinite allowed; analysis kept per ``pattern``).
@@ -188,19 +167,18 @@ class Cholmod:
         FactorizationError
             A zero pivot (``K`` singular).
         """
-        A, ordering = self._ordered(K, pattern)
         if self._ldl is None or pattern is None or pattern is not self._ldl_pattern:
-            self._ldl = self._analyze(A, "simplicial", ordering)
+            self._ldl = _cholmod.analyze(K, mode="simplicial")
             self._ldl_pattern = pattern
             self.analyses += 1
         try:
-            self._ldl.cholesky_inplace(A)
+            self._ldl.cholesky_inplace(K)
         except _cholmod.CholmodError as exc:
             raise FactorizationError(f"CHOLMOD LDL': {exc}") from None
         D = self._ldl.D()
         if not np.all(np.isfinite(D)) or np.any(D == 0):
             raise FactorizationError("CHOLMOD LDL': zero pivot (singular matrix)")
-        return (self._ldl if ordering is None else ordering.solver(self._ldl)), int((D < 0).sum())
+        return self._ldl, int((D < 0).sum())
 
     def factor(self, K: sp.csc_matrix, shift: float = 0.0, pattern: object = None) -> None:
         """Numeric Cholesky factorisation of ``K + shift I`` (symbolic analysis kept per ``pattern``).
@@ -219,16 +197,14 @@ class Cholmod:
         FactorizationError
             ``K + shift I`` is not positive definite.
         """
-        A, ordering = self._ordered(K, pattern)
         if self._factor is None or pattern is None or pattern is not self._pattern:
-            self._factor = self._analyze(A, "supernodal", ordering)
+            self._factor = _cholmod.analyze(K, mode="supernodal")
             self._pattern = pattern
             self.analyses += 1
         try:
-            self._factor.cholesky_inplace(A, beta=shift)
+            self._factor.cholesky_inplace(K, beta=shift)
         except _cholmod.CholmodNotPositiveDefiniteError as exc:
             raise FactorizationError(f"CHOLMOD: not positive definite ({exc})") from None
-        self._solve = self._factor if ordering is None else ordering.solver(self._factor)
 
     def solve(self, rhs: np.ndarray, rtol: float = 0.0) -> np.ndarray:
         """Forward and back substitution with the factor.
@@ -245,7 +221,7 @@ class Cholmod:
         ndarray
             The solution.
         """
-        return self._solve(rhs)
+        return self._factor(rhs)
 
 
 class SuperLU:
