@@ -267,3 +267,18 @@ def test_large_windows_start_from_the_kept_factor():
     assert np.all(stale.events["residual"] <= PlasticityParams().tol)
     assert np.array_equal(plain.events["kind"], stale.events["kind"])
     np.testing.assert_allclose(stale.tissue.positions, plain.tissue.positions, atol=1e-6)
+
+
+@pytest.mark.parametrize("hops", [0, 1, 2, 3])
+def test_region_is_the_ball_of_link_hops(hops):
+    """Exclusion.region against breadth-first distances on the link graph (scipy), sorted and unique."""
+    from scipy.sparse.csgraph import shortest_path
+
+    sheet = et.random_sheet(200, seed=3)
+    ex = Exclusion(sheet, hops, 1.0)
+    rng = np.random.default_rng(1)
+    for a, b in [*sheet.links[rng.integers(0, sheet.n_links, 20)], (7, 7)]:
+        dist = shortest_path(sheet.adjacency(), unweighted=True, indices=[a, b]).min(axis=0)
+        region = ex.region(a, b)
+        assert region.dtype == np.int64 and np.all(np.diff(region) > 0)
+        np.testing.assert_array_equal(region, np.flatnonzero(dist <= hops))
