@@ -8,7 +8,7 @@ tried in the solver in session 10 and not kept: it made leap windows 5%
 faster and exact events 2-9% slower (``studies/BENCHMARKS.md``, "Block
 ordering"). This study builds that matrix as
 ``bench_plasticity.refactor_seconds`` does (``random_sheet(n, seed=0)``, the
-candidate pairs added as zero-stiffness links, planar 3N, the Hessian at the
+candidate pairs added as zero-stiffness links (``bench_plasticity.with_pattern_links``), planar 3N, the Hessian at the
 start, lower triangle, a 1e-8 relative shift) and compares three orderings:
 ``cholmod`` (CHOLMOD's own choice on the unknowns: AMD, METIS where AMD
 fills badly), ``block-amd`` and ``block-metis`` (that method on the
@@ -37,10 +37,10 @@ import numpy as np
 import scipy.sparse as sp
 
 import equitissue as et
-from equitissue.build import delaunay_links
 from equitissue.plasticity import PlasticityParams
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_plasticity import with_pattern_links  # noqa: E402
 from common import output_dir  # noqa: E402
 
 NAME = "bench_ordering"
@@ -115,13 +115,8 @@ class BlockOrdering:
 
 def plastic_matrix(n: int):
     """The lower-triangle Hessian of a fresh ``n``-cell sheet on its plasticity pattern, and each unknown's particle."""
-    sheet = et.random_sheet(n, seed=0)
-    params = PlasticityParams()
-    near = delaunay_links(sheet.positions, 2.0 * (1 + params.pattern_margin), dims=2)
-    own = np.sort(sheet.links, axis=1)
-    extra = near[~np.isin(near[:, 0] * n + near[:, 1], own[:, 0] * n + own[:, 1])]
-    sheet.add_links(extra, k1=0.0, k2=0.0, k3=0.0, f_star=1.0)
-    K, free = et.stiffness_matrix(sheet, None, triangle="lower")
+    padded = with_pattern_links(et.random_sheet(n, seed=0), PlasticityParams())
+    K, free = et.stiffness_matrix(padded, None, triangle="lower")
     return K, np.flatnonzero(free.ravel()) // free.shape[1]
 
 

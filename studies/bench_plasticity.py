@@ -96,6 +96,33 @@ def scene(name: str, n: int, seed: int = 0) -> tuple[et.Tissue, et.Loads | None]
     return stretched, et.scenes.clamp(stretched)
 
 
+def with_pattern_links(tissue: et.Tissue, params: PlasticityParams) -> et.Tissue:
+    """A copy of ``tissue`` with the run's candidate pairs added as zero-stiffness links.
+
+    Its stiffness matrix has the sparsity pattern a plastic run factorises (the links plus every
+    pair within ``d_max (1 + pattern_margin)``), with zeros where no link is.
+
+    Parameters
+    ----------
+    tissue : Tissue
+        The state.
+    params : PlasticityParams
+        ``d_max`` and ``pattern_margin`` of the run's pattern.
+
+    Returns
+    -------
+    Tissue
+    """
+    near = delaunay_links(tissue.positions, params.d_max * (1 + params.pattern_margin), dims=2)
+    n = tissue.n_particles
+    own = np.sort(tissue.links, axis=1)
+    extra = near[~np.isin(near[:, 0] * n + near[:, 1], own[:, 0] * n + own[:, 1])]
+    padded = tissue.copy()
+    if len(extra):
+        padded.add_links(extra, k1=0.0, k2=0.0, k3=0.0, f_star=1.0)
+    return padded
+
+
 def refactor_seconds(tissue: et.Tissue, loads: et.Loads | None, params: PlasticityParams, repeats: int = 7) -> float:
     """Median time of one CHOLMOD numeric refactorisation of the planar Hessian on the run's pattern.
 
@@ -115,14 +142,7 @@ def refactor_seconds(tissue: et.Tissue, loads: et.Loads | None, params: Plastici
     float
         Seconds.
     """
-    near = delaunay_links(tissue.positions, params.d_max * (1 + params.pattern_margin), dims=2)
-    n = tissue.n_particles
-    own = np.sort(tissue.links, axis=1)
-    extra = near[~np.isin(near[:, 0] * n + near[:, 1], own[:, 0] * n + own[:, 1])]
-    padded = tissue.copy()
-    if len(extra):
-        padded.add_links(extra, k1=0.0, k2=0.0, k3=0.0, f_star=1.0)
-    K, _ = et.stiffness_matrix(padded, loads)
+    K, _ = et.stiffness_matrix(with_pattern_links(tissue, params), loads)
     K = sp.tril(K).tocsc()
     shift = 1e-8 * float(np.abs(K.diagonal()).mean())
     from sksparse import cholmod  # after equitissue, which loads it with one-thread OpenMP teams
