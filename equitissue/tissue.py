@@ -161,6 +161,15 @@ def pair_keys(pairs: np.ndarray, n_particles: int) -> np.ndarray:
     return lo * np.int64(n_particles) + hi
 
 
+class _LinkGraph:
+    """The link graph of one link set and what is derived from it (:meth:`Tissue.adjacency`)."""
+
+    __slots__ = ("derived", "graph", "links", "n")
+
+    def __init__(self) -> None:
+        self.n, self.links, self.graph, self.derived = 0, None, None, {}
+
+
 class Tissue:
     """Particles joined by elastic beams (the paper's section "Mechanics").
 
@@ -359,16 +368,45 @@ class Tissue:
         scipy.sparse.csr_matrix
             Entry ``(i, j)`` counts the links between ``i`` and ``j`` (both triangles).
         """
+        return self._link_graph()[0]
+
+    def components(self) -> tuple[int, np.ndarray]:
+        """Connected components of the link graph, kept with :meth:`adjacency` (per link set).
+
+        Returns
+        -------
+        n_components : int
+        labels : ndarray (N,) of int
+            The component of each particle (read-only; components numbered as
+            :func:`scipy.sparse.csgraph.connected_components` numbers them).
+        """
+        graph, kept = self._link_graph()
+        if "components" not in kept:
+            from scipy.sparse.csgraph import connected_components
+
+            n_comp, labels = connected_components(graph, directed=False)
+            labels.flags.writeable = False
+            kept["components"] = (int(n_comp), labels)
+        return kept["components"]
+
+    def _link_graph(self) -> tuple:
+        """The adjacency matrix and a dict of what is derived from it, both kept per link set."""
         import scipy.sparse as sp
 
         n = self.n_particles
-        kept = self.__dict__.get("_adjacency")
-        if kept is not None and kept[0] == n and np.array_equal(kept[1], self.links):
-            return kept[2]
+        kept = self.__dict__.get("_link_graph_cache")
+        if kept is not None and kept.graph is not None and kept.n == n and np.array_equal(kept.links, self.links):
+            return kept.graph, kept.derived
+        if kept is None or kept.graph is not None:  # none yet, or another link set's: a new one
+            kept = self.__dict__["_link_graph_cache"] = _LinkGraph()
         a, b = self.links[:, 0], self.links[:, 1]
-        graph = sp.csr_matrix((np.ones(2 * len(a)), (np.r_[a, b], np.r_[b, a])), shape=(n, n))
-        self.__dict__["_adjacency"] = (n, self.links.copy(), graph)  # a tuple: shared, not copied, by copy()
-        return graph
+        kept.n, kept.links = n, self.links.copy()
+        kept.graph = sp.csr_matrix((np.ones(2 * len(a)), (np.r_[a, b], np.r_[b, a])), shape=(n, n))
+        return kept.graph, kept.derived
+
+    def _new_link_set(self) -> None:
+        """Give an edited link set a new, empty graph cache (shared by the copies made from now on)."""
+        self.__dict__["_link_graph_cache"] = _LinkGraph()
 
     # ---------------------------------------------------------- serialisation
     def to_arrays(self, prefix: str = "tissue/") -> dict[str, np.ndarray]:
@@ -449,6 +487,9 @@ class Tissue:
             A new tissue; editing it leaves ``self`` unchanged.
         """
         new = object.__new__(Tissue)
+        # the link graph's cache is shared by copies (it is checked against the links on use), also
+        # when it is filled after the copy
+        self.__dict__.setdefault("_link_graph_cache", _LinkGraph())
         for key, value in self.__dict__.items():
             new.__dict__[key] = value.copy() if isinstance(value, np.ndarray | dict) else value
         return new
@@ -541,6 +582,7 @@ class Tissue:
         self.rest_length = np.concatenate([self.rest_length, ell])
         for name, value in params.items():
             setattr(self, name, np.concatenate([getattr(self, name), value]))
+        self._new_link_set()
         return np.arange(first, self.n_links)
 
     def remove_links(self, indices: Sequence[int] | np.ndarray) -> None:
@@ -574,6 +616,7 @@ class Tissue:
         keep[idx] = False
         for name in (*self.LINK_GEOMETRY, *self.LINK_PARAMETERS):
             setattr(self, name, getattr(self, name)[keep])
+        self._new_link_set()
 
     # -------------------------------------------------------- particle edits
     def add_particles(self, positions, orientations=None, cell_type=None) -> np.ndarray:
@@ -619,6 +662,7 @@ class Tissue:
         self.positions = np.concatenate([self.positions, pos])
         self.orientations = np.concatenate([self.orientations, rot])
         self.cell_type = np.concatenate([self.cell_type, types])
+        self._new_link_set()
         return np.arange(first, self.n_particles)
 
     def remove_particles(self, indices: Sequence[int] | np.ndarray) -> np.ndarray:
@@ -667,6 +711,7 @@ class Tissue:
         self.links = new_index[self.links]
         for name in self.PARTICLE_FIELDS:
             setattr(self, name, getattr(self, name)[keep])
+        self._new_link_set()
         return parents
 
     def validate(self) -> None:

@@ -103,6 +103,23 @@ def test_a_large_planar_turn_is_removed_exactly_and_reads_as_the_general_rotatio
     assert np.abs(back.positions - soft_sheet.positions).max() < 1e-12
 
 
+def test_the_planar_sweeps_agree_with_the_general_ones(soft_sheet):
+    # a turn plus a displacement that is not rigid: several sweeps, each undone by its own turn
+    rng = np.random.default_rng(7)
+    moved = soft_sheet.copy()
+    Q = expmap(np.array([0.0, 0.0, 0.4]))
+    moved.positions = (moved.positions + 0.2 * rng.standard_normal(moved.positions.shape) * [1, 1, 0]) @ Q.T + 2.0
+    moved.positions[:, 2] = 0.0
+    turns = expmap(np.outer(0.4 + 0.1 * rng.standard_normal(soft_sheet.n_particles), [0.0, 0.0, 1.0]))
+    moved.orientations = turns @ moved.orientations
+    planar = et.remove_rigid_motion(soft_sheet, moved, planar=True)
+    general = et.remove_rigid_motion(soft_sheet, moved, planar=False)
+    assert np.abs(planar.positions - general.positions).max() < 1e-12
+    assert np.abs(planar.orientations - general.orientations).max() < 1e-12
+    assert np.abs(planar.positions - moved.positions).max() > 1.0  # the turn and shift were removed
+    np.testing.assert_allclose((planar.positions - soft_sheet.positions).mean(axis=0), 0.0, atol=1e-12)
+
+
 def test_a_free_component_is_gauged_and_an_anchored_one_left_alone():
     a, b = et.random_sheet(40, seed=3), et.random_sheet(40, seed=4)
     both = et.Tissue(np.vstack([a.positions, b.positions + [30.0, 0.0, 0.0]]), np.vstack([a.links, b.links + 40]))

@@ -260,3 +260,18 @@ def test_adjacency_is_built_once_per_link_set_and_follows_every_edit():
     grown = t.copy()
     grown.add_particles(np.array([[50.0, 50.0, 0.0]]))
     assert grown.adjacency().shape == (61, 61)
+
+
+def test_components_are_kept_per_link_set_and_shared_with_copies_made_before_use():
+    from scipy.sparse.csgraph import connected_components
+
+    t = random_sheet(60, seed=1)
+    edited = t.copy()
+    cut = np.flatnonzero((edited.links == 0).any(axis=1))  # isolate particle 0
+    edited.remove_links(cut)
+    work = edited.copy()  # copied before anything was computed: shares what is computed later
+    n, labels = work.components()
+    expected = connected_components(edited.adjacency(), directed=False)
+    assert n == expected[0] == 2 and np.array_equal(labels, expected[1])
+    assert edited.components()[1] is labels and not labels.flags.writeable
+    assert t.components()[0] == 1 and work.copy().components()[1] is labels

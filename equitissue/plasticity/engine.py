@@ -575,7 +575,7 @@ class Engine:
         tissue = eq.tissue
         if self.setup.params.remove_rigid_motion:
             t0 = time.perf_counter()
-            tissue = remove_rigid_motion(reference, tissue, self.setup.loads)
+            tissue = remove_rigid_motion(reference, tissue, self.setup.loads, planar=True if eq.planar else None)
             self.solver.counters.add_phase("gauge", time.perf_counter() - t0)
         self.state.tissue, self.state.reactions, self.state.potential = tissue, eq.reactions, float(eq.energy)
 

@@ -26,7 +26,6 @@ its number of pins (no particle detached since the factorisation).
 from __future__ import annotations
 
 import numpy as np
-from scipy.sparse.csgraph import connected_components
 
 from ..solvers.dofs import rigid_modes
 from ..solvers.factor_memory import Chord, FactorMemory
@@ -151,7 +150,7 @@ class FreeSheetMemory(FactorMemory):
     def _groups(self, tissue, b: int, planar: bool, clamp: np.ndarray) -> list | None:
         """Per component holding pins: its unknowns, rigid modes and pin positions (None: pins moved between
         components, or a component's pin count changed)."""
-        _, label = connected_components(tissue.adjacency(), directed=False)
+        _, label = tissue.components()
         old_comp, new_comp = label[self.clamp // b], label[clamp // b]
         moved = np.unique(label[np.setxor1d(self.clamp, clamp) // b])  # components whose pins changed
         groups = []

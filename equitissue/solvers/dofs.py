@@ -22,7 +22,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse.csgraph import connected_components
 
 from ..errors import NoEquilibriumError
 from ..mechanics.geometry import expmap
@@ -183,30 +182,27 @@ def zero_mode_pins(tissue, loads, planar: bool, free: np.ndarray) -> tuple[np.nd
     b = free.shape[1]
     p = len(POSITION[b])
     pins = _floppy_rotations(tissue, loads, free, p)
-    n_comp, label = connected_components(tissue.adjacency(), directed=False)
     forces = np.zeros((n, 3)) if loads is None else loads.forces
     torques = np.zeros((n, 3)) if loads is None else loads.torques
     anchored = np.zeros(n, bool) if loads is None else loads.anchor_stiffness > 0
     load = np.concatenate([forces[:, POSITION[b]], torques[:, ROTATION[b]]], axis=1)
     scale = max(np.abs(forces).sum(), np.abs(torques).sum(), 1e-300)
-    order = np.argsort(label, kind="stable")
-    bounds = np.searchsorted(label[order], np.arange(n_comp + 1))
     loaded = np.any(forces != 0, axis=1) | np.any(torques != 0, axis=1)
-    comp_loaded = np.bincount(label, loaded, n_comp) > 0
     soft = []
-    for comp in range(n_comp):
-        members = order[bounds[comp]:bounds[comp + 1]]
-        V = rigid_modes(tissue.positions[members], planar)  # (m, b, k)
-        mask = free[members] & ~pins[members]  # (m, b)
-        mask[:, :p] &= ~anchored[members, None]  # anchors hold translations
-        hard = _unloaded_rotations(V, forces[members], p) if comp_loaded[comp] else V
+    for comp, members in enumerate(_components(tissue)):
+        at = slice(None) if len(members) == n else members  # one component: views, not copies
+        comp_loaded = bool(loaded[at].any())
+        V = rigid_modes(tissue.positions[at], planar)  # (m, b, k)
+        mask = free[at] & ~pins[at]  # (m, b)
+        mask[:, :p] &= ~anchored[at, None]  # anchors hold translations
+        hard = _unloaded_rotations(V, forces[at], p) if comp_loaded else V
         chosen, modes = _pin_modes(hard, mask)
         if modes is not None:
             where = f"connected component {comp} (particles {members[:5].tolist()}{'...' if len(members) > 5 else ''})"
-            _check_balanced(modes, load[members].reshape(-1), scale, where)
+            _check_balanced(modes, load[at].reshape(-1), scale, where)
         rows, cols = np.divmod(chosen, b)
         pins[members[rows], cols] = True
-        if comp_loaded[comp]:
+        if comp_loaded:
             mask[rows, cols] = False
             chosen, modes = _pin_modes(V, mask)
             if len(chosen):
@@ -254,16 +250,17 @@ def gauge_motions(tissue, loads, planar: bool) -> list[tuple[np.ndarray, np.ndar
     out = []
     k = 3 if planar else 6
     for members in _components(tissue):
-        mask = free[members] & ~floppy[members]
-        mask[:, :p] &= ~anchored[members, None]
-        C = _zero_work(forces[members], torques[members], p, k)
+        at = slice(None) if len(members) == n else members  # one component: views, not copies
+        mask = free[at] & ~floppy[at]
+        mask[:, :p] &= ~anchored[at, None]
+        C = _zero_work(forces[at], torques[at], p, k)
         if not C.shape[1]:
             continue
         if mask.all():  # nothing holds the component: every zero-work motion is a zero mode
             out.append((members, C))
             continue
-        V = rigid_modes(tissue.positions[members], planar)
-        _, modes = _pin_modes(V @ C, mask)
+        V = rigid_modes(tissue.positions[at], planar)
+        _, modes = _pin_modes(V, mask, C)
         if modes is None:
             continue
         coeff, *_ = np.linalg.lstsq((V * mask[:, :, None]).reshape(-1, V.shape[2]), modes, rcond=None)
@@ -274,7 +271,9 @@ def gauge_motions(tissue, loads, planar: bool) -> list[tuple[np.ndarray, np.ndar
 
 def _components(tissue) -> list[np.ndarray]:
     """Particle indices of each connected component (by links)."""
-    n_comp, label = connected_components(tissue.adjacency(), directed=False)
+    n_comp, label = tissue.components()
+    if n_comp == 1:
+        return [np.arange(tissue.n_particles)]
     order = np.argsort(label, kind="stable")
     bounds = np.searchsorted(label[order], np.arange(n_comp + 1))
     return [order[bounds[c]:bounds[c + 1]] for c in range(n_comp)]
@@ -299,20 +298,28 @@ def _zero_work(forces: np.ndarray, torques: np.ndarray, p: int, k: int) -> np.nd
     return np.concatenate([C, R], axis=1)
 
 
-def _pin_modes(V: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
-    """Rigid modes ``V`` (m, b, k) compatible with ``mask`` (free unknowns), and
-    a well-conditioned set of unknowns (flat indices into (m, b)) whose
+def _pin_modes(V: np.ndarray, mask: np.ndarray, C: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
+    """Rigid modes ``V`` (m, b, k) (combined as ``V C``, if given) compatible with ``mask``
+    (free unknowns), and a well-conditioned set of unknowns (flat indices into (m, b)) whose
     pinning removes them (pivoted QR)."""
     fixed_rows = V[~mask]  # (n_fixed, k)
-    if len(fixed_rows):
+    if C is not None:
+        fixed_rows = fixed_rows @ C
+    if not len(fixed_rows):  # nothing fixed: every rigid mode is compatible
+        basis = None
+    else:
         w, vecs = np.linalg.eigh(fixed_rows.T @ fixed_rows)
         basis = vecs[:, w <= 1e-12 * max(w.max(), 1.0)]
+        if basis.shape[1] == 0:
+            return np.zeros(0, dtype=np.int64), None
+    if C is not None:
+        basis = C if basis is None else C @ basis
+    masked = V * mask[:, :, None]
+    if basis is None:
+        modes = masked.reshape(-1, V.shape[2])
     else:
-        basis = np.eye(V.shape[2])
-    if basis.shape[1] == 0:
-        return np.zeros(0, dtype=np.int64), None
-    modes = np.einsum("mbk,kj->mbj", V * mask[:, :, None], basis).reshape(-1, basis.shape[1])
-    return _pivots(modes, basis.shape[1]), modes
+        modes = np.einsum("mbk,kj->mbj", masked, basis).reshape(-1, basis.shape[1])
+    return _pivots(modes, modes.shape[1]), modes
 
 
 def _pivots(modes: np.ndarray, k: int) -> np.ndarray:
@@ -320,20 +327,23 @@ def _pivots(modes: np.ndarray, k: int) -> np.ndarray:
 
     Greedy Gram-Schmidt: each pivot is the unknown (row of ``modes``) whose
     part orthogonal to the rows already chosen is the largest (ties: the
-    first), as in LAPACK's ``geqp3``, with the norms recomputed rather than
-    downdated; ``O(M k^2)`` numpy instead of a QR of the whole matrix.
+    first), as in LAPACK's ``geqp3``; the squared norms of those parts are
+    downdated by the new direction, ``O(M k)`` per pivot.
     """
-    rest = np.array(modes, dtype=float)
+    norms = np.einsum("mk,mk->m", modes, modes)
+    floor = 1e-12 * float(norms.max(initial=0.0))
+    basis = np.zeros((modes.shape[1], k))  # orthonormal directions of the rows chosen so far
     chosen = np.zeros(k, dtype=np.int64)
     for j in range(k):
-        norms = np.einsum("mk,mk->m", rest, rest)
         i = int(np.argmax(norms))
-        if norms[i] == 0.0:  # rank-deficient modes: the next unused rows, as geqp3 leaves them
-            chosen[j:] = np.setdiff1d(np.arange(len(rest)), chosen[:j])[: k - j]
+        if not norms[i] > floor:  # rank-deficient modes: the next unused rows, as geqp3 leaves them
+            chosen[j:] = np.setdiff1d(np.arange(len(modes)), chosen[:j])[: k - j]
             break
         chosen[j] = i
-        q = rest[i] / np.sqrt(norms[i])
-        rest -= np.outer(rest @ q, q)
+        r = modes[i] - basis[:, :j] @ (basis[:, :j].T @ modes[i])
+        basis[:, j] = r / np.linalg.norm(r)
+        norms -= (modes @ basis[:, j]) ** 2
+        norms[chosen[: j + 1]] = 0.0
     return chosen
 
 

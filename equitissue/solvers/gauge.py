@@ -95,26 +95,72 @@ def remove_rigid_motion(start, state, loads=None, *, planar: bool | None = None,
     """
     if planar is None:
         planar = dofs.is_planar(start, loads) and dofs.is_planar(state, loads)
-    b = 3 if planar else 6
-    p = len(POSITION[b])
     out = state.copy()
     for members, T in dofs.gauge_motions(start, loads, planar):
         if len(members) == start.n_particles:  # the whole tissue: views instead of copies
             members = slice(None)
-        centre = start.positions[members].mean(axis=0)
-        A = dofs.rigid_modes(start.positions[members], planar, centre).reshape(-1, T.shape[0]) @ T
-        normal = A.T @ A  # least squares by its normal equations: A has a few well-scaled columns
-        extent = 1.0 + float(np.abs(start.positions[members] - centre).max())
-        for _ in range(sweeps):
-            coef = np.linalg.solve(normal, A.T @ _displacement(start, out, members, planar))
-            beta = T @ coef
-            t, omega = np.zeros(3), np.zeros(3)
-            t[POSITION[b]] = beta[:p]
-            omega[ROTATION[b]] = beta[p:]
-            if np.abs(t).max() + np.abs(omega).max() * extent <= 1e-15 * extent:
-                break
-            Q = expmap(omega)
-            # the motion X -> c + t + Q (X - c) is undone by x -> c + Q^T (x - c - t)
-            out.positions[members] = centre + (out.positions[members] - centre - t) @ Q
-            out.orientations[members] = Q.T @ out.orientations[members]
+        (_planar_sweeps if planar else _sweeps)(start, out, members, T, sweeps)
     return out
+
+
+class _Fit:
+    """Least squares of a displacement on a component's zero-mode rigid motions ``A T``."""
+
+    def __init__(self, start, members, T: np.ndarray, planar: bool) -> None:
+        b = 3 if planar else 6
+        self.T, self.pos, self.rot, self.p = T, POSITION[b], ROTATION[b], len(POSITION[b])
+        self.centre = start.positions[members].mean(axis=0)
+        self.A = dofs.rigid_modes(start.positions[members], planar, self.centre).reshape(-1, T.shape[0]) @ T
+        self.normal = self.A.T @ self.A  # normal equations: A has a few well-scaled columns
+        self.extent = 1.0 + float(np.abs(start.positions[members] - self.centre).max())
+
+    def correction(self, d: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """The rigid motion ``(t, omega)`` that fits ``d`` (flattened blocks); None at rounding level."""
+        beta = self.T @ np.linalg.solve(self.normal, self.A.T @ d)
+        t, omega = np.zeros(3), np.zeros(3)
+        t[self.pos] = beta[: self.p]
+        omega[self.rot] = beta[self.p :]
+        if np.abs(t).max() + np.abs(omega).max() * self.extent <= 1e-15 * self.extent:
+            return None
+        return t, omega
+
+
+def _sweeps(start, out, members, T: np.ndarray, sweeps: int) -> None:
+    """Undo the zero-mode rigid motion of ``out`` on ``members``, in place (six unknowns per particle)."""
+    fit = _Fit(start, members, T, planar=False)
+    c = fit.centre
+    for _ in range(sweeps):
+        motion = fit.correction(_displacement(start, out, members, False))
+        if motion is None:
+            return
+        t, Q = motion[0], expmap(motion[1])
+        # the motion X -> c + t + Q (X - c) is undone by x -> c + Q^T (x - c - t)
+        out.positions[members] = c + (out.positions[members] - c - t) @ Q
+        out.orientations[members] = Q.T @ out.orientations[members]
+
+
+def _planar_sweeps(start, out, members, T: np.ndarray, sweeps: int) -> None:
+    """As :func:`_sweeps` for planar states, turning the orientations once.
+
+    The particles' turns from the start are read from the orientations once;
+    each sweep's turn about z is then subtracted from them, and the
+    orientations are turned at the end by the product of the sweeps' rotations.
+    """
+    fit = _Fit(start, members, T, planar=True)
+    c = fit.centre
+    d = _displacement(start, out, members, True).reshape(-1, 3)
+    x, turned = out.positions[members], None
+    for _ in range(sweeps):
+        motion = fit.correction(d.ravel())
+        if motion is None:
+            break
+        t, Q = motion[0], expmap(motion[1])
+        x = c + (x - c - t) @ Q
+        turned = Q.T if turned is None else Q.T @ turned
+        d = np.concatenate([x[:, :2] - start.positions[members, :2], d[:, 2:] - motion[1][2]], axis=1)
+    if turned is not None:
+        out.positions[members] = x
+        # a turn about z mixes the first two rows of each orientation and keeps the third
+        first, second = out.orientations[members, 0, :], out.orientations[members, 1, :]
+        out.orientations[members, 0, :], out.orientations[members, 1, :] = (
+            turned[0, 0] * first + turned[0, 1] * second, turned[1, 0] * first + turned[1, 1] * second)

@@ -265,7 +265,8 @@ def equilibrium(start, work, loads, stop: Stop, info: dict, gauge: bool = True) 
     from .gauge import remove_rigid_motion
 
     if gauge:
-        work = remove_rigid_motion(start, work, loads)
+        # a planar solve kept the scene planar; otherwise the states decide
+        work = remove_rigid_motion(start, work, loads, planar=True if info.get("planar") else None)
     info = dict(info)
     residual, reactions, reaction_torques = measured(work, loads, info.pop("twist_rule", "energy"))
     reason, message = stop.reason, stop.message
