@@ -24,7 +24,12 @@ median / max over the repeats, with
 iterations, numeric factorisations, whether it converged and whether the
 result is stable, and the load average before and after.
 
-Run: ``.venv/bin/python studies/bench_globalization.py [--repeat 3] [--quick] [--cases shear,uniaxial]``
+``--fold``: instead, where the shear's branch connected to the start ends (pseudo-arclength
+continuation until it loses stability: a limit point), how local its critical mode is, and what
+Newton's load path (increments of ``PATH_STEP``) reaches one increment beyond (:func:`fold`;
+writes ``fold.json``).
+
+Run: ``.venv/bin/python studies/bench_globalization.py [--repeat 3] [--quick] [--cases shear,uniaxial] [--fold]``
 Writes ``results/bench_globalization/globalization.csv`` (``--quick``:
 small sheets, one repeat, into ``results/quick/bench_globalization/``;
 ``--cases``: only those scenes, into ``globalization_<scenes>.csv``).
@@ -34,6 +39,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 import os
 import sys
 import time
@@ -144,6 +150,66 @@ def measure(case: dict, repeat: int, methods: tuple[str, ...] = tuple(METHODS)) 
     return rows
 
 
+def fold(n: int = 1100, stop: float = 20.0) -> dict:
+    """Where the shear's branch connected to the start ends, and what Newton's load path does beyond.
+
+    Pseudo-arclength continuation (:func:`equitissue.continuation`, planar, ``stable_only``) of the
+    shear scene of :func:`measure` from 0 towards ``stop`` F0 stops where the branch loses
+    stability. At its last stable point the lowest Hessian mode (the result's stability report)
+    is measured for how local it is (participation ratio, share within 5 cell sizes of the most
+    compressed link); then the increments of :func:`load_path_energy` are solved to the first
+    multiple of ``PATH_STEP`` past that load.
+
+    Parameters
+    ----------
+    n : int
+        Cells.
+    stop : float
+        Largest load tried, F0.
+
+    Returns
+    -------
+    dict
+        ``limit`` (F0, None if the branch stayed stable up to ``stop``), the critical mode's
+        ``lowest_eigenvalue``, ``participation`` (cells), ``within_5`` (share of the mode), the
+        most compressed link's strain there (``min_strain``) and its height over the sheet
+        (``link_y_fraction``); ``beyond`` (the next increment's load), whether Newton converged
+        there to a stable state, its ``min_strain_beyond``, and ``jump``: the largest particle
+        displacement between the last stable point and that state (cell sizes).
+    """
+    sheet = et.random_sheet(n, seed=0, k1=0.01, k2=0.01)
+    unit = et.force_unit(sheet)
+    path = et.continuation(sheet, lambda s: et.scenes.shear(sheet, force=s * unit), 0.0, stop, planar=True,
+                           progress=False, step=PATH_STEP, stable_only=True)
+    if path.stable.all():
+        return dict(n=n, limit=None, message=path.message)
+    last = int(np.flatnonzero(path.stable)[-1])
+    s, state = float(path.parameter[last]), path.states[last]
+    r = et.equilibrate(state, et.scenes.shear(sheet, force=s * unit))
+    strain = state.link_lengths() / state.rest_length - 1.0
+    worst = int(np.argmin(strain))
+    centre = state.positions[state.links[worst]].mean(axis=0)
+    weight = (r.stability.mode[:, :2] ** 2).sum(axis=1)
+    weight /= weight.sum()
+    near = np.linalg.norm(state.positions[:, :2] - centre[:2], axis=1) < 5.0
+    y = state.positions[:, 1]
+    beyond = PATH_STEP * (np.floor(s / PATH_STEP) + 1.0)
+    current = sheet
+    for f in np.arange(PATH_STEP, beyond + 1e-9, PATH_STEP):
+        full = et.scenes.shear(sheet, force=f * unit)
+        after = et.equilibrate(current, et.Loads(current, forces=full.forces, free_translation=full.free_translation,
+                                                 free_rotation=full.free_rotation), continuation=False)
+        current = after.tissue
+    strain_after = current.link_lengths() / current.rest_length - 1.0
+    return dict(n=n, limit=s, converged_at_limit=bool(r.converged), stable_at_limit=r.stable,
+                lowest_eigenvalue=float(r.stability.lowest_eigenvalue), participation=float(1.0 / (weight**2).sum()),
+                within_5=float(weight[near].sum()), min_strain=float(strain[worst]),
+                link_y_fraction=float((centre[1] - y.min()) / np.ptp(y)), beyond=float(beyond),
+                converged_beyond=bool(after.converged), stable_beyond=after.stable,
+                min_strain_beyond=float(strain_after.min()),
+                jump=float(np.linalg.norm(current.positions - state.positions, axis=1).max()))
+
+
 def main(argv: list[str] | None = None) -> list[dict]:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
@@ -152,7 +218,17 @@ def main(argv: list[str] | None = None) -> list[dict]:
     ap.add_argument("--cases", default=None,
                     help="only these scenes, comma separated (e.g. 'shear,uniaxial' or 'plate_bending')")
     ap.add_argument("--methods", default=",".join(METHODS), help=f"comma separated, of {', '.join(METHODS)}")
+    ap.add_argument("--fold", action="store_true",
+                    help="instead: where the shear's branch from the start ends (continuation) and Newton beyond")
     args = ap.parse_args(argv)
+    if args.fold:
+        row = fold(300 if args.quick else 1100, 8.0 if args.quick else 20.0)
+        out = common.output_dir("bench_globalization", args.quick, args.out)
+        (out / "fold.json").write_text(json.dumps(row, indent=1) + "\n")
+        for key, value in row.items():
+            print(f"{key:>20}: {value}")
+        print(f"wrote {out / 'fold.json'}")
+        return [row]
     methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
     if not methods or set(methods) - set(METHODS):
         ap.error(f"--methods: unknown {sorted(set(methods) - set(METHODS))}; known: {', '.join(METHODS)}")

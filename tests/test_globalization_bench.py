@@ -25,3 +25,13 @@ def test_cases_filter_keeps_only_the_named_scenes():
 def test_cases_filter_names_an_unknown_scene():
     with pytest.raises(ValueError, match="twist"):
         bench_globalization.select(bench_globalization.cases(quick=False), "shear,twist")
+
+
+def test_fold_quick_finds_the_limit_point_of_the_shear_and_newton_beyond_it(tmp_path):
+    row = bench_globalization.main(["--fold", "--quick", "--out", str(tmp_path)])[0]
+    assert (tmp_path / "fold.json").exists()
+    assert 0.0 < row["limit"] < 8.0 and row["converged_at_limit"] and row["stable_at_limit"]
+    # near a limit point the lowest eigenvalue of the Hessian is close to zero, and the mode is local
+    assert 0.0 < row["lowest_eigenvalue"] < 1e-2 and row["participation"] < row["n"] / 4
+    # past the limit point the branch from the start has no equilibrium: the increments land on another one
+    assert row["beyond"] > row["limit"] and row["converged_beyond"] and row["stable_beyond"]
