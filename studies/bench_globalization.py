@@ -108,9 +108,15 @@ def solve(sheet, loads, method: str) -> dict:
                 energy=float(r.energy))
 
 
-def load_path_energy(sheet, scene: str, load: float) -> float | None:
-    """``Pi`` of the equilibrium reached by loading in increments of ``PATH_STEP`` F0 (None if one fails)."""
-    unit, current = et.force_unit(sheet), sheet
+def load_path(sheet, scene: str, load: float):
+    """Load in increments of ``PATH_STEP`` F0, each solved from the last.
+
+    Returns
+    -------
+    (Equilibrium, Loads) or None
+        The last increment's result and its full loads; None if an increment did not converge.
+    """
+    unit, current, last = et.force_unit(sheet), sheet, None
     for f in np.arange(PATH_STEP, load + 1e-9, PATH_STEP):
         full = getattr(et.scenes, scene)(sheet, force=f * unit)
         loads = et.Loads(current, forces=full.forces, free_translation=full.free_translation,
@@ -118,8 +124,17 @@ def load_path_energy(sheet, scene: str, load: float) -> float | None:
         r = et.equilibrate(current, loads, continuation=False)
         if not r.converged:
             return None
-        current = r.tissue
-    return float(et.energy(current) - np.sum(full.forces * current.positions))
+        current, last = r.tissue, (r, full)
+    return last
+
+
+def load_path_energy(sheet, scene: str, load: float) -> float | None:
+    """``Pi`` of the equilibrium reached by :func:`load_path` (None if an increment fails)."""
+    reached = load_path(sheet, scene, load)
+    if reached is None:
+        return None
+    r, full = reached
+    return float(et.energy(r.tissue) - np.sum(full.forces * r.tissue.positions))
 
 
 def measure(case: dict, repeat: int, methods: tuple[str, ...] = tuple(METHODS)) -> list[dict]:
@@ -157,7 +172,7 @@ def fold(n: int = 1100, stop: float = 20.0) -> dict:
     shear scene of :func:`measure` from 0 towards ``stop`` F0 stops where the branch loses
     stability. At its last stable point the lowest Hessian mode (the result's stability report)
     is measured for how local it is (participation ratio, share within 5 cell sizes of the most
-    compressed link); then the increments of :func:`load_path_energy` are solved to the first
+    compressed link); then the increments of :func:`load_path` are solved to the first
     multiple of ``PATH_STEP`` past that load.
 
     Parameters
@@ -194,20 +209,17 @@ def fold(n: int = 1100, stop: float = 20.0) -> dict:
     near = np.linalg.norm(state.positions[:, :2] - centre[:2], axis=1) < 5.0
     y = state.positions[:, 1]
     beyond = PATH_STEP * (np.floor(s / PATH_STEP) + 1.0)
-    current = sheet
-    for f in np.arange(PATH_STEP, beyond + 1e-9, PATH_STEP):
-        full = et.scenes.shear(sheet, force=f * unit)
-        after = et.equilibrate(current, et.Loads(current, forces=full.forces, free_translation=full.free_translation,
-                                                 free_rotation=full.free_rotation), continuation=False)
-        current = after.tissue
-    strain_after = current.link_lengths() / current.rest_length - 1.0
-    return dict(n=n, limit=s, converged_at_limit=bool(r.converged), stable_at_limit=r.stable,
-                lowest_eigenvalue=float(r.stability.lowest_eigenvalue), participation=float(1.0 / (weight**2).sum()),
-                within_5=float(weight[near].sum()), min_strain=float(strain[worst]),
-                link_y_fraction=float((centre[1] - y.min()) / np.ptp(y)), beyond=float(beyond),
-                converged_beyond=bool(after.converged), stable_beyond=after.stable,
-                min_strain_beyond=float(strain_after.min()),
-                jump=float(np.linalg.norm(current.positions - state.positions, axis=1).max()))
+    row = dict(n=n, limit=s, converged_at_limit=bool(r.converged), stable_at_limit=r.stable,
+               lowest_eigenvalue=float(r.stability.lowest_eigenvalue), participation=float(1.0 / (weight**2).sum()),
+               within_5=float(weight[near].sum()), min_strain=float(strain[worst]),
+               link_y_fraction=float((centre[1] - y.min()) / np.ptp(y)), beyond=float(beyond))
+    reached = load_path(sheet, "shear", beyond)
+    if reached is None:
+        return dict(row, converged_beyond=False)
+    after = reached[0].tissue
+    return dict(row, converged_beyond=True, stable_beyond=reached[0].stable,
+                min_strain_beyond=float((after.link_lengths() / after.rest_length - 1.0).min()),
+                jump=float(np.linalg.norm(after.positions - state.positions, axis=1).max()))
 
 
 def main(argv: list[str] | None = None) -> list[dict]:

@@ -190,7 +190,7 @@ def zero_mode_pins(tissue, loads, planar: bool, free: np.ndarray) -> tuple[np.nd
     loaded = np.any(forces != 0, axis=1) | np.any(torques != 0, axis=1)
     soft = []
     for comp, members in enumerate(_components(tissue)):
-        at = slice(None) if len(members) == n else members  # one component: views, not copies
+        at = rows_of(members, n)
         comp_loaded = bool(loaded[at].any())
         V = rigid_modes(tissue.positions[at], planar)  # (m, b, k)
         mask = free[at] & ~pins[at]  # (m, b)
@@ -250,7 +250,7 @@ def gauge_motions(tissue, loads, planar: bool) -> list[tuple[np.ndarray, np.ndar
     out = []
     k = 3 if planar else 6
     for members in _components(tissue):
-        at = slice(None) if len(members) == n else members  # one component: views, not copies
+        at = rows_of(members, n)
         mask = free[at] & ~floppy[at]
         mask[:, :p] &= ~anchored[at, None]
         C = _zero_work(forces[at], torques[at], p, k)
@@ -267,6 +267,11 @@ def gauge_motions(tissue, loads, planar: bool) -> list[tuple[np.ndarray, np.ndar
         q, _ = np.linalg.qr(coeff)
         out.append((members, q))
     return out
+
+
+def rows_of(members: np.ndarray, n: int) -> np.ndarray | slice:
+    """``members`` as an index: a slice (views, not copies) when it is every one of the ``n`` particles."""
+    return slice(None) if len(members) == n else members
 
 
 def _components(tissue) -> list[np.ndarray]:
@@ -302,18 +307,14 @@ def _pin_modes(V: np.ndarray, mask: np.ndarray, C: np.ndarray | None = None) -> 
     """Rigid modes ``V`` (m, b, k) (combined as ``V C``, if given) compatible with ``mask``
     (free unknowns), and a well-conditioned set of unknowns (flat indices into (m, b)) whose
     pinning removes them (pivoted QR)."""
-    fixed_rows = V[~mask]  # (n_fixed, k)
-    if C is not None:
-        fixed_rows = fixed_rows @ C
-    if not len(fixed_rows):  # nothing fixed: every rigid mode is compatible
-        basis = None
-    else:
+    fixed_rows = V[~mask] if C is None else V[~mask] @ C  # (n_fixed, k or j)
+    basis = C  # None: every rigid mode of V
+    if len(fixed_rows):
         w, vecs = np.linalg.eigh(fixed_rows.T @ fixed_rows)
-        basis = vecs[:, w <= 1e-12 * max(w.max(), 1.0)]
-        if basis.shape[1] == 0:
+        null = vecs[:, w <= 1e-12 * max(w.max(), 1.0)]
+        if null.shape[1] == 0:
             return np.zeros(0, dtype=np.int64), None
-    if C is not None:
-        basis = C if basis is None else C @ basis
+        basis = null if C is None else C @ null
     masked = V * mask[:, :, None]
     if basis is None:
         modes = masked.reshape(-1, V.shape[2])

@@ -97,8 +97,7 @@ def remove_rigid_motion(start, state, loads=None, *, planar: bool | None = None,
         planar = dofs.is_planar(start, loads) and dofs.is_planar(state, loads)
     out = state.copy()
     for members, T in dofs.gauge_motions(start, loads, planar):
-        if len(members) == start.n_particles:  # the whole tissue: views instead of copies
-            members = slice(None)
+        members = dofs.rows_of(members, start.n_particles)
         (_planar_sweeps if planar else _sweeps)(start, out, members, T, sweeps)
     return out
 
@@ -149,7 +148,7 @@ def _planar_sweeps(start, out, members, T: np.ndarray, sweeps: int) -> None:
     fit = _Fit(start, members, T, planar=True)
     c = fit.centre
     d = _displacement(start, out, members, True).reshape(-1, 3)
-    x, turned = out.positions[members], None
+    x, x0, turned = out.positions[members], start.positions[members, :2], None
     for _ in range(sweeps):
         motion = fit.correction(d.ravel())
         if motion is None:
@@ -157,7 +156,7 @@ def _planar_sweeps(start, out, members, T: np.ndarray, sweeps: int) -> None:
         t, Q = motion[0], expmap(motion[1])
         x = c + (x - c - t) @ Q
         turned = Q.T if turned is None else Q.T @ turned
-        d = np.concatenate([x[:, :2] - start.positions[members, :2], d[:, 2:] - motion[1][2]], axis=1)
+        d = np.concatenate([x[:, :2] - x0, d[:, 2:] - motion[1][2]], axis=1)
     if turned is not None:
         out.positions[members] = x
         # a turn about z mixes the first two rows of each orientation and keeps the third
