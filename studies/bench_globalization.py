@@ -29,7 +29,13 @@ continuation until it loses stability: a limit point), how local its critical mo
 Newton's load path (increments of ``PATH_STEP``) reaches one increment beyond (:func:`fold`;
 writes ``fold.json``).
 
-Run: ``.venv/bin/python studies/bench_globalization.py [--repeat 3] [--quick] [--cases shear,uniaxial] [--fold]``
+``--path``: instead, the shear cases (1, 5, 10, 20 F0; quick: 300 cells at 1 and 2 F0) solved
+along the branch from the start (``equilibrate(..., continuation="path")``) beside the direct
+solve, ``--repeat`` times alternately: where the branch ends (F0), its points, wall time min /
+median / max, and whether the direct solve's message flags iterates with a Hessian that is not
+positive definite (:func:`branch_check`; writes ``path.csv``).
+
+Run: ``.venv/bin/python studies/bench_globalization.py [--repeat 3] [--quick] [--cases shear,uniaxial] [--fold|--path]``
 Writes ``results/bench_globalization/globalization.csv`` (``--quick``:
 small sheets, one repeat, into ``results/quick/bench_globalization/``;
 ``--cases``: only those scenes, into ``globalization_<scenes>.csv``).
@@ -222,6 +228,45 @@ def fold(n: int = 1100, stop: float = 20.0) -> dict:
                 jump=float(np.linalg.norm(after.positions - state.positions, axis=1).max()))
 
 
+def branch_check(n: int, loads_f0: tuple[float, ...], repeat: int) -> list[dict]:
+    """``equilibrate(..., continuation="path")`` on the shear cases, beside the direct solve.
+
+    For every load (F0) of the shear scene of :func:`measure`, ``repeat`` times alternately: the
+    direct solve (default options; does its message flag iterates with a Hessian that is not
+    positive definite?) and the solve along the branch from the start (where that branch ends,
+    in F0, its continuation points, wall time).
+
+    Returns
+    -------
+    list of dict
+        One row per load: ``path_reason``, ``path_end_f0`` (the load where the branch's last
+        stable point is), ``path_points``, ``path_wall_min/median/max_s``, ``direct_converged``,
+        ``direct_stable``, ``direct_flagged``, ``direct_wall_median_s``.
+    """
+    sheet = et.random_sheet(n, seed=0, k1=0.01, k2=0.01)
+    rows = []
+    for f in loads_f0:
+        loads = et.scenes.shear(sheet, force=f * et.force_unit(sheet))
+        walls = {"path": [], "direct": []}
+        for _ in range(repeat):
+            for mode in ("direct", "path"):
+                t0 = time.perf_counter()
+                r = et.equilibrate(sheet, loads, **({"continuation": "path"} if mode == "path" else {}))
+                walls[mode].append(time.perf_counter() - t0)
+                if mode == "path":
+                    along = r
+                else:
+                    direct = r
+        w = np.array(walls["path"])
+        rows.append(dict(n=n, load=f, path_reason=along.reason.name, path_converged=along.converged,
+                         path_end_f0=f * along.stats["path_reached"], path_points=along.stats["path_points"],
+                         path_wall_min_s=w.min(), path_wall_median_s=float(np.median(w)), path_wall_max_s=w.max(),
+                         direct_converged=direct.converged, direct_stable=direct.stable,
+                         direct_flagged=bool(direct.stats.get("indefinite_iterates")),
+                         direct_wall_median_s=float(np.median(walls["direct"]))))
+    return rows
+
+
 def main(argv: list[str] | None = None) -> list[dict]:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
@@ -232,7 +277,28 @@ def main(argv: list[str] | None = None) -> list[dict]:
     ap.add_argument("--methods", default=",".join(METHODS), help=f"comma separated, of {', '.join(METHODS)}")
     ap.add_argument("--fold", action="store_true",
                     help="instead: where the shear's branch from the start ends (continuation) and Newton beyond")
+    ap.add_argument("--path", action="store_true",
+                    help="instead: the shear cases solved along the branch from the start (continuation='path')")
     args = ap.parse_args(argv)
+    if args.path:
+        load0 = os.getloadavg()
+        rows = branch_check(300 if args.quick else 1100, (1.0, 2.0) if args.quick else (1.0, 5.0, 10.0, 20.0),
+                            1 if args.quick else args.repeat)
+        out = common.output_dir("bench_globalization", args.quick, args.out)
+        with (out / "path.csv").open("w", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+            writer.writeheader()
+            writer.writerows(rows)
+        print(f"load average before: {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}, after: "
+              + " ".join(f"{x:.2f}" for x in os.getloadavg()))
+        for row in rows:
+            print(f"shear N={row['n']} F={row['load']:g} F0: along the branch {row['path_reason']}, its end at "
+                  f"{row['path_end_f0']:.4f} F0, {row['path_points']} points, "
+                  f"{row['path_wall_min_s']:.2f} / {row['path_wall_median_s']:.2f} / {row['path_wall_max_s']:.2f} s; "
+                  f"direct: converged={row['direct_converged']} stable={row['direct_stable']} "
+                  f"flagged={row['direct_flagged']} {row['direct_wall_median_s']:.3f} s", flush=True)
+        print(f"wrote {out / 'path.csv'}")
+        return rows
     if args.fold:
         row = fold(300 if args.quick else 1100, 8.0 if args.quick else 20.0)
         out = common.output_dir("bench_globalization", args.quick, args.out)

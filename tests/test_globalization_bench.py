@@ -35,3 +35,12 @@ def test_fold_quick_finds_the_limit_point_of_the_shear_and_newton_beyond_it(tmp_
     assert 0.0 < row["lowest_eigenvalue"] < 1e-2 and row["participation"] < row["n"] / 4
     # past the limit point the branch from the start has no equilibrium: the increments land on another one
     assert row["beyond"] > row["limit"] and row["converged_beyond"] and row["stable_beyond"]
+
+
+def test_path_quick_follows_tension_and_stops_at_the_snap(tmp_path):
+    rows = bench_globalization.main(["--path", "--quick", "--out", str(tmp_path)])
+    assert (tmp_path / "path.csv").exists()
+    tension, snap = rows
+    assert tension["path_converged"] and tension["path_end_f0"] == 1.0 and not tension["direct_flagged"]
+    assert not snap["path_converged"] and snap["path_reason"] == "DIVERGED_UNSTABLE_PATH"
+    assert 1.0 < snap["path_end_f0"] < 2.0 and snap["direct_converged"] and snap["direct_flagged"]

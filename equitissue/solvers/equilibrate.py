@@ -72,13 +72,26 @@ def equilibrate(
         ``callback(iteration, residual, tissue) -> bool``; return True to stop.
     raise_on_failure : bool
         Raise :class:`ConvergenceError` instead of returning an unconverged result.
-    continuation : {"auto", True, False}
+    continuation : {"auto", True, False, "path"}
         Newton only. Load stepping: the dead forces and torques are applied in
         increments (1/8 of the load, doubled after each converged increment,
         halved after a failed one, down to 1/256), each solve warm-started
         from the last. ``"auto"`` (default): only if the direct solve fails;
         ``True``: always; ``False``: never. ``result.stats["load_steps"]``
-        counts the increments.
+        counts the increments. ``"path"``: follow the branch of equilibria
+        connected to the start by arclength continuation
+        (:func:`equitissue.continuation`, ``stable_only``) of the loads scaled
+        from none to all of them (dead forces and torques times ``s``, targets
+        ``s`` of the way); the result is that branch's equilibrium at the full
+        load, or, where the branch loses stability first (a limit point, where
+        the sample snaps through, or a bifurcation), not converged
+        (:attr:`Reason.DIVERGED_UNSTABLE_PATH`), holding the branch's last
+        stable state and saying at which fraction of the load it ends. Costs a
+        continuation (tens to hundreds of points). ``result.stats``:
+        ``path_points``, ``path_reached`` (the fraction of the load followed).
+        The other modes cannot tell a jump to another branch; a converged
+        result whose final solve met a Hessian that is not positive definite
+        says so in its message and in ``stats["indefinite_iterates"]``.
     validate : bool
         Check ``tissue`` (:meth:`Tissue.validate`) first. Callers that
         built and edited the tissue through its own methods (the plasticity
@@ -170,6 +183,8 @@ def equilibrate(
             _assess(result, loads, options.get("workspace"))
         if stable:
             result = _to_minimum(result, tissue, loads, args, {**options, "gauge": gauge}, escapes)
+        elif method == "newton" and continuation != "path":
+            _branch_hint(result)
     _offset_hint(result, tissue, tol)
     if tissue is not given:  # the factor belongs to the loads: the result keeps the tissue's own rest lengths
         result.tissue.rest_length = given.rest_length.copy()
@@ -187,6 +202,8 @@ def _solve(tissue, loads, method, tol, linear_solver, max_iter, callback, contin
     """The chosen method, with load stepping for Newton (see :func:`equilibrate`)."""
     if method == "newton":
         kwargs = dict(tol=tol, linear_solver=linear_solver, max_iter=max_iter, callback=callback, **options)
+        if continuation == "path":
+            return _follow_branch(tissue, loads, kwargs)
         result = None
         if continuation != True:  # noqa: E712 - "auto" or False
             result = newton(tissue, loads, **kwargs)
@@ -217,8 +234,11 @@ def _check_arguments(method, tol, linear_solver, max_iter, continuation, options
     if max_iter is not None and (isinstance(max_iter, bool) or not isinstance(max_iter, int | np.integer)
                                  or max_iter < 1):
         raise ValueError(f"max_iter must be an integer >= 1, not {max_iter!r}")
-    if not (isinstance(continuation, bool | np.bool_) or isinstance(continuation, str) and continuation == "auto"):
-        raise ValueError(f"continuation must be 'auto', True or False, not {continuation!r}")
+    named = isinstance(continuation, str) and continuation in ("auto", "path")
+    if not (isinstance(continuation, bool | np.bool_) or named):
+        raise ValueError(f"continuation must be 'auto', True, False or 'path', not {continuation!r}")
+    if continuation == "path" and method != "newton":
+        raise ValueError("continuation='path' is a Newton option (arclength continuation); RK4 relaxes in time")
     for name in ("max_time", "max_rotation", "max_link_change", "dt"):
         if name in options:
             positive(name, options[name], allow_none=True)
@@ -276,6 +296,103 @@ def _to_minimum(result: Equilibrium, start, loads, args, options: dict, escapes:
     if result.converged and result.stable is False:
         result.message += f" (still a saddle after {result.stats.get('escapes', 0)} escape steps)"
     return result
+
+
+#: ``continuation="path"``: the first load fraction where only the loads stiffen a free body's turns.
+PATH_START = 1.0 / 256
+
+#: Newton's counters of iterates where the exact Hessian was not positive definite (failed Cholesky,
+#: projected, damped, indefinite or trust-region steps).
+_INDEFINITE = ("failed_factorizations", "projected_steps", "damped_steps", "indefinite_steps", "trust_steps")
+
+
+def _branch_hint(result: Equilibrium) -> None:
+    """Say so when a converged direct solve crossed iterates whose Hessian was not positive definite.
+
+    There the solve may have left the branch of equilibria connected to the start (snap-through,
+    ``studies/BENCHMARKS.md``, "where the shear's branch from the start ends"); only following
+    the branch (``continuation="path"``) can tell. Sets ``stats["indefinite_iterates"]``.
+    """
+    if result.method != "newton" or not result.converged:
+        return
+    met = any(result.stats.get(name, 0) for name in _INDEFINITE)
+    result.stats["indefinite_iterates"] = bool(met)
+    if met:
+        result.message += ("; Newton's iterates met a Hessian that is not positive definite, so this "
+                           "equilibrium may lie on another branch than the start's (continuation='path' "
+                           "follows the start's branch and says where it ends)")
+
+
+def _follow_branch(tissue, loads: Loads | None, kwargs: dict) -> Equilibrium:
+    """The equilibrium at the full load on the branch connected to the start (``continuation="path"``).
+
+    Arclength continuation (:func:`~.continuation.continuation`, ``stable_only``) of
+    :func:`_scaled` loads from ``s = 0`` to 1; then Newton at the full load from the branch's
+    end (converged if the branch got there stable), in the start's gauge.
+    """
+    from .continuation import continuation as trace
+
+    if loads is None or not (loads.forces.any() or loads.torques.any() or loads.has_targets):
+        return newton(tissue, loads, **kwargs)
+    t0 = time.perf_counter()
+    fixed = loads.copy()
+    fixed.rest_scale = None  # already applied to ``tissue`` (equilibrate): kept at its full value
+    planar = dofs.is_planar(tissue, loads) if kwargs.get("planar") is None else bool(kwargs["planar"])
+    _, soft = dofs.zero_mode_pins(tissue, loads, planar, dofs.free_unknowns(loads, tissue.n_particles, planar))
+    first = PATH_START if soft else 0.0  # only the loads stiffen a free body's turns: singular at no load
+    try:
+        path = trace(tissue, lambda s: _scaled(fixed, s, tissue.positions), first, 1.0, stable_only=True,
+                     tol=kwargs["tol"], planar=planar, linear_solver=kwargs["linear_solver"],
+                     progress=False, threads=None)
+    except ConvergenceError as exc:
+        result = newton(tissue, loads, **{**kwargs, "max_iter": 0})
+        result.converged, result.reason = False, Reason.DIVERGED_LINEAR_SOLVE
+        result.message = f"continuation='path' could not follow the branch from the start: {exc}"
+        return result
+    reached = bool(path.parameter[-1] == 1.0 and path.stable.all())
+    kept = np.flatnonzero(path.stable)
+    last = len(path.parameter) - 1 if reached else (int(kept[-1]) if len(kept) else 0)
+    state = path.states[last]
+    if reached:
+        result = newton(state, loads, **kwargs)
+        if result.converged:
+            result.message += f" (on the branch from the start, {len(path.parameter)} continuation points)"
+    else:
+        result = newton(state, loads, **{**kwargs, "max_iter": 0})
+        result.converged = False
+        result.reason, result.message = _branch_end(path, last)
+    result.stats["path_points"] = len(path.parameter)
+    result.stats["path_reached"] = float(path.parameter[last])
+    result.iterations += int(path.iterations.sum())
+    result.wall_time = time.perf_counter() - t0
+    return regauged(result, tissue, loads) if kwargs.get("gauge", True) else result
+
+
+def _branch_end(path, last: int) -> tuple[Reason, str]:
+    """Why the branch from the start does not reach the full load: the reason and one sentence."""
+    s = float(path.parameter[last])
+    if path.stable.all():
+        return Reason.DIVERGED_MAX_ITER, (f"continuation='path' stopped at {s:.6g} of the load, still stable: "
+                                          f"{path.message}")
+    if not path.stable[0]:
+        return Reason.DIVERGED_UNSTABLE_PATH, (
+            f"the branch of equilibria from the start is not stable at its first point, {s:.6g} of the load "
+            f"(dead compressive loads on a free body, for instance): no stable equilibrium is connected to the "
+            f"start; the state returned is that point. Displacement control (scenes.stretch), clamps or "
+            f"stable=True give a stable state")
+    lost = float(path.parameter[np.flatnonzero(~path.stable)[0]])
+    head = f"the branch of equilibria from the start loses stability at {lost:.6g} of the load"
+    tail = f"the state returned is the branch's last stable point, at {s:.6g} of the load"
+    if len(path.bifurcations) and not len(path.limit_points):
+        return Reason.DIVERGED_UNSTABLE_PATH, (
+            f"{head} (a bifurcation: buckling, for instance); {tail}. Past it the start's branch goes on "
+            f"unstable (a direct solve, continuation='auto', returns it with stable=False); stable=True steps "
+            f"onto a stable branch, et.continuation(...).branch(i) follows the branches that cross")
+    return Reason.DIVERGED_UNSTABLE_PATH, (
+        f"{head} (a limit point: the sample snaps through): no equilibrium at the full load is connected "
+        f"to the start; {tail}. A direct solve (continuation='auto') returns an equilibrium of another "
+        f"branch; under displacement control (scenes.stretch, scenes.shear_displacement) the branch may go "
+        f"on where dead loads snap")
 
 
 def _worth_stepping(result: Equilibrium) -> bool:

@@ -37,6 +37,10 @@ class Reason(enum.Enum):
     """Wall-time limit ``max_time`` reached."""
     DIVERGED_USER = -8
     """The callback asked to stop."""
+    DIVERGED_UNSTABLE_PATH = -9
+    """``continuation="path"``: the branch of equilibria from the start lost stability before the
+    full load (a limit point, where it snaps through, or a bifurcation): no stable equilibrium at
+    the full load is connected to the start along the load path."""
 
     @property
     def converged(self) -> bool:
