@@ -80,6 +80,15 @@ CHORD_CONTRACTION = 0.5
 INERTIA_EVERY = 3
 #: A point keeps the previous factorisation only if its corrector converged in at most this many chord steps.
 REUSE_ITERATIONS = 2
+#: A corrected point is rejected (the step halved) when some particle moved farther from its
+#: predicted position than this fraction of the predictor's largest move: the corrector left the
+#: branch, e.g. across a fold whose snap is local (a few cells), which the path metric, a norm
+#: over the whole tissue, and the tangent barely see (measured: a 300-cell shear, jump 0.93, steps on
+#: the branch 0.02-0.07; a jump at 0.46 once the predictor moved 2 cell sizes).
+MAX_CORRECTION = 0.25
+#: A predictor step moving some particle farther than this many mean rest lengths is not tried
+#: (the step is halved): on a branch whose folds are local, steps must resolve a cell's snap.
+MAX_PREDICTOR_MOVE = 0.5
 
 
 @dataclass
@@ -173,6 +182,7 @@ class System:
                  workspace: Workspace, reference: Loads, span: float) -> None:
         self.tissue, self.loads_at, self.planar = tissue.copy(), loads_at, planar
         self.rest_length = tissue.rest_length.copy()  # ell; times Loads.rest_scale per parameter value
+        self.cell_size = float(self.rest_length.mean()) if len(self.rest_length) else 1.0
         self.b = 3 if planar else 6
         self.pos, self.rot = POSITION[self.b], ROTATION[self.b]
         self.p = len(self.pos)
@@ -416,6 +426,9 @@ class Corrector:
         acc_x, acc_s = dx0.copy(), float(ds0)
         s = base.s + acc_s
         P, R = sys.move(base.positions, base.orientations, dx0, s)
+        predicted, reach_x = P, _largest_move(P, base.positions)
+        if reach_x > MAX_PREDICTOR_MOVE * sys.cell_size:
+            return None
         last, spent, chords = np.inf, sys.factorizations, 0
         reach = max(float(np.sqrt(self.weight * dx0 @ dx0 + ds0 * ds0)), abs(border.sigma))
         chord = base.chord if base.chord is not None and base.chord[2] == sys.factorizations else None
@@ -426,6 +439,8 @@ class Corrector:
             if not np.isfinite(res) or (it > 1 and res > 1e3 * last):
                 return None
             if res <= self.options.tol and abs(N) <= 1e-9 * max(abs(border.sigma), 1e-300):
+                if it and _largest_move(P, predicted) > MAX_CORRECTION * reach_x:
+                    return None  # another branch
                 return PointData(P, R, s, np.zeros(0), None, res, it, sys.factorizations - spent, gradient=G)
             if it == self.options.max_corrector:
                 return None
@@ -447,6 +462,11 @@ class Corrector:
             s = base.s + acc_s
             P, R = sys.move(P, R, dx, s)
         return None
+
+
+def _largest_move(a: np.ndarray, b: np.ndarray) -> float:
+    """The largest distance between a particle's positions in ``a`` and ``b`` (N, 3)."""
+    return float(np.sqrt(((a - b) ** 2).sum(axis=1).max(initial=0.0)))
 
 
 def _secant(lo: float, hi: float, f_lo: float, f_hi: float) -> float:

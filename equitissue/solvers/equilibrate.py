@@ -300,6 +300,10 @@ def _to_minimum(result: Equilibrium, start, loads, args, options: dict, escapes:
 
 #: ``continuation="path"``: the first load fraction where only the loads stiffen a free body's turns.
 PATH_START = 1.0 / 256
+#: ``continuation="path"``: the first step, a fraction of the load (steps adapt from 1/1000 of it
+#: to 4 times it; 1/25, the continuation's default, failed to get round a 1100-cell shear's fold at
+#: 10 and 20 F0 where 1/100 located it).
+PATH_STEP = 0.01
 
 #: Newton's counters of iterates where the exact Hessian was not positive definite (failed Cholesky,
 #: projected, damped, indefinite or trust-region steps).
@@ -342,6 +346,7 @@ def _follow_branch(tissue, loads: Loads | None, kwargs: dict) -> Equilibrium:
     first = PATH_START if soft else 0.0  # only the loads stiffen a free body's turns: singular at no load
     try:
         path = trace(tissue, lambda s: _scaled(fixed, s, tissue.positions), first, 1.0, stable_only=True,
+                     step=PATH_STEP,
                      tol=kwargs["tol"], planar=planar, linear_solver=kwargs["linear_solver"],
                      progress=False, threads=None)
     except ConvergenceError as exc:
@@ -361,11 +366,24 @@ def _follow_branch(tissue, loads: Loads | None, kwargs: dict) -> Equilibrium:
         result = newton(state, loads, **{**kwargs, "max_iter": 0})
         result.converged = False
         result.reason, result.message = _branch_end(path, last)
+        if path.stable.all():  # stopped short, still stable: how close to losing stability?
+            result.message += _softening(path, last, lambda s: _scaled(fixed, s, tissue.positions), planar)
     result.stats["path_points"] = len(path.parameter)
     result.stats["path_reached"] = float(path.parameter[last])
     result.iterations += int(path.iterations.sum())
     result.wall_time = time.perf_counter() - t0
     return regauged(result, tissue, loads) if kwargs.get("gauge", True) else result
+
+
+def _softening(path, last: int, loads_at, planar: bool) -> str:
+    """The lowest Hessian eigenvalue at the path's point ``last`` against its first point's (a clause)."""
+    from .stability import check_stability
+
+    ends = [check_stability(path.states[i], loads_at(float(path.parameter[i])), planar=planar).lowest_eigenvalue
+            for i in (0, last)]
+    close = " (close to a limit point or bifurcation)" if 0 <= ends[1] < 0.1 * ends[0] else ""
+    return (f"; the lowest Hessian eigenvalue there is {ends[1]:.3g}, at the first point {ends[0]:.3g}"
+            f"{close}")
 
 
 def _branch_end(path, last: int) -> tuple[Reason, str]:
