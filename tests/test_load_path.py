@@ -85,3 +85,12 @@ def test_unloaded_path_is_the_direct_solve(sheet):
 def test_bad_arguments(sheet, kwargs, words):
     with pytest.raises(ValueError, match=words):
         et.equilibrate(sheet, None, **kwargs)
+
+
+@pytest.mark.parametrize("f, flagged", [(1.0, False), (2.0, True)])
+def test_load_stepping_counts_every_increment(sheet, f, flagged):
+    """Past the snap the jump happens in one increment; the last one may be harmless."""
+    r = et.equilibrate(sheet, shear(sheet, f), continuation=True)
+    assert r.converged and r.stats["load_steps"] >= 1
+    assert (r.stats["indefinite_increments"] > 0) is flagged and r.stats["indefinite_iterates"] is flagged
+    assert ("may lie on another branch" in r.message) is flagged

@@ -10,7 +10,9 @@ must either converge to tol or return ``converged=False`` with a reason;
 never NaN/Inf; never a result marked converged whose residual, recomputed
 independently with the hand-written ``forces()``, exceeds tol; and never a
 saddle reported as stable: the stability report of every converged case is
-checked against the dense eigenvalues of its stiffness matrix.
+checked against the dense eigenvalues of its stiffness matrix. No silent branch jump either
+(both grids' scenes, seed 0: 525 cases): a direct solve that converged to a stable state off the
+branch of equilibria from the start (``continuation="path"``) must say that it may have.
 """
 
 from __future__ import annotations
@@ -117,6 +119,59 @@ def test_full_hard_grid():
         counts[(case[3], check_case(*case))] += 1
     print("hard grid outcome:", dict(counts))
     assert sum(counts.values()) == 1200
+
+
+JUMP_SCENES = SCENES + HARD_SCENES
+
+
+def check_branch(k1, k2, load, scene, seed=0) -> str:
+    """No silent branch jump: a direct solve that converged to a stable state other than the
+    equilibrium on the branch from the start (``continuation="path"``), or where that branch ends
+    before the full load, must say that it may lie on another branch. Returns the outcome's name:
+    ``"on_path"``, ``"flagged"`` (off the branch, said so), ``"unstable"`` (direct result a saddle or not
+    converged: not claimed), or ``"unverified"`` (the continuation could not follow the branch)."""
+    t = sheet(seed, k1, k2)
+    loads = scene_loads(t, scene, load)
+    planar = False if scene == "stretch_compression" else None
+    direct = et.equilibrate(t, loads, tol=TOL, max_iter=200, planar=planar)
+    path = et.equilibrate(t, loads, tol=TOL, max_iter=200, planar=planar, continuation="path")
+    answered = path.converged or path.reason is et.Reason.DIVERGED_UNSTABLE_PATH
+    if path.converged:
+        assert path.stable and path.stats["path_reached"] == 1.0
+    if not (direct.converged and direct.stable):
+        return "unstable"
+    if not answered:
+        return "unverified"
+    if path.converged and np.abs(path.tissue.positions - direct.tissue.positions).max() < 1e-6:
+        return "on_path"
+    assert direct.stats["indefinite_iterates"] and "may lie on another branch" in direct.message, (
+        "silent branch jump", k1, k2, load, scene, path.message)
+    return "flagged"
+
+
+@pytest.mark.parametrize("k1, k2, load, scene, expected", [
+    (1e-2, 1e-2, 10.0, "shear", "flagged"),  # past the snap-through of the soft sheet
+    (1e-2, 1.0, 10.0, "stretch_compression", "flagged"),  # past buckling: the direct solve found a buckled minimum
+    (1e-2, 1e-2, 1.0, "uniaxial", "on_path"),
+    (1e-2, 1e-2, 10.0, "large_bending", "on_path"),
+    (1.0, 1.0, 10.0, "compression", "unstable")])  # dead compression of a free sheet: a saddle, reported
+def test_no_silent_branch_jump(k1, k2, load, scene, expected):
+    assert check_branch(k1, k2, load, scene) == expected
+
+
+@pytest.mark.stress
+def test_full_grid_has_no_silent_branch_jump():
+    from collections import Counter
+
+    counts: Counter = Counter()
+    for case in itertools.product(STIFFNESS, STIFFNESS, LOADS, JUMP_SCENES):
+        counts[(case[3], check_branch(*case))] += 1
+    print("branch check outcome:", dict(counts))
+    total = sum(counts.values())
+    assert total == 525
+    # where the continuation cannot follow: soft plates (k1 <= 1e-4; two at 1e-2 under 10 F0), whose flat
+    # start is nearly singular out of plane (the corrector fails at s = 0); nowhere else
+    assert {scene for (scene, o) in counts if o == "unverified"} <= {"bending", "large_bending"}
 
 
 @pytest.mark.stress

@@ -310,16 +310,22 @@ PATH_STEP = 0.01
 _INDEFINITE = ("failed_factorizations", "projected_steps", "damped_steps", "indefinite_steps", "trust_steps")
 
 
+def _met_indefinite(result: Equilibrium) -> bool:
+    """Whether a Newton solve's iterates met a Hessian that is not positive definite (its counters)."""
+    return any(result.stats.get(name, 0) for name in _INDEFINITE)
+
+
 def _branch_hint(result: Equilibrium) -> None:
     """Say so when a converged direct solve crossed iterates whose Hessian was not positive definite.
 
     There the solve may have left the branch of equilibria connected to the start (snap-through,
     ``studies/BENCHMARKS.md``, "where the shear's branch from the start ends"); only following
-    the branch (``continuation="path"``) can tell. Sets ``stats["indefinite_iterates"]``.
+    the branch (``continuation="path"``) can tell. With load stepping, any increment's iterates
+    count (``stats["indefinite_increments"]``). Sets ``stats["indefinite_iterates"]``.
     """
     if result.method != "newton" or not result.converged:
         return
-    met = any(result.stats.get(name, 0) for name in _INDEFINITE)
+    met = _met_indefinite(result) or result.stats.get("indefinite_increments", 0) > 0
     result.stats["indefinite_iterates"] = bool(met)
     if met:
         result.message += ("; Newton's iterates met a Hessian that is not positive definite, so this "
@@ -433,7 +439,15 @@ def _load_stepping(tissue, loads: Loads | None, direct: Equilibrium | None, kwar
     if loads is None or not (loads.forces.any() or loads.torques.any() or loads.has_targets):
         return direct if direct is not None else newton(tissue, loads, **kwargs)
     t0 = time.perf_counter()
-    path = follow(lambda state, s: newton(state, _scaled(loads, s, tissue.positions), **kwargs), tissue)
+    indefinite = []  # per converged increment: did its iterates meet a Hessian that is not positive definite?
+
+    def increment(state, s):
+        result = newton(state, _scaled(loads, s, tissue.positions), **kwargs)
+        if result.converged:
+            indefinite.append(_met_indefinite(result))
+        return result
+
+    path = follow(increment, tissue)
     last = path.result
     if not path.converged:
         # report the last state reached against the full loads, not the partial ones
@@ -442,6 +456,7 @@ def _load_stepping(tissue, loads: Loads | None, direct: Equilibrium | None, kwar
         last.reason, last.converged = reason, False
         last.message = f"load stepping stalled at {path.reached:.4f} of the load: {message}"
     last.stats["load_steps"] = path.steps
+    last.stats["indefinite_increments"] = int(sum(indefinite))
     last.stats["load_step_iterations"] = path.iterations
     direct_iterations = direct.iterations if direct is not None else 0
     last.iterations = direct_iterations + path.iterations  # everything spent, the direct attempt included
