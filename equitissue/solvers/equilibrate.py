@@ -90,8 +90,9 @@ def equilibrate(
         continuation (tens to hundreds of points). ``result.stats``:
         ``path_points``, ``path_reached`` (the fraction of the load followed).
         The other modes cannot tell a jump to another branch; a converged
-        result whose final solve met a Hessian that is not positive definite
-        says so in its message and in ``stats["indefinite_iterates"]``.
+        result whose solve (with load stepping: any increment) met a Hessian
+        that is not positive definite says so in its message and in
+        ``stats["indefinite_iterates"]``.
     validate : bool
         Check ``tissue`` (:meth:`Tissue.validate`) first. Callers that
         built and edited the tissue through its own methods (the plasticity
