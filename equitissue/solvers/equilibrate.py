@@ -87,8 +87,12 @@ def equilibrate(
         the sample snaps through, or a bifurcation), not converged
         (:attr:`Reason.DIVERGED_UNSTABLE_PATH`), holding the branch's last
         stable state and saying at which fraction of the load it ends. Costs a
-        continuation (tens to hundreds of points). ``result.stats``:
+        continuation (tens to hundreds of points) and needs a direct linear
+        solver; ``callback`` and ``max_time`` apply to the final Newton solve
+        only, ``stable=True`` to a converged result only. ``result.stats``:
         ``path_points``, ``path_reached`` (the fraction of the load followed).
+        Loads that hold the start (anchors, clamps) and nothing else: the
+        direct solve.
         The other modes cannot tell a jump to another branch; a converged
         result whose solve (with load stepping: any increment) met a Hessian
         that is not positive definite says so in its message and in
