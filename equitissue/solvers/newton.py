@@ -484,6 +484,9 @@ class Newton:
             if self.trust.update(rho, shrink * cg.m_norm, cg.on_boundary and shrink == 1.0):
                 record.stats["trust_steps"] += 1
                 self.terms = terms
+                # the kept factorisation is a modified matrix's, not a Newton matrix: no chord steps
+                # on it (on plates they were all rejected, a solve and a trial each)
+                self.newton_res, self.chord_ok = None, False
                 # stay on the kept factorisation while CG finds negative curvature within the cap;
                 # an interior CG solution suggests a positive definite Hessian (try Cholesky next),
                 # and a CG run to the cap a preconditioner gone stale (refactorise)
