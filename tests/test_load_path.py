@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import equitissue as et
-from equitissue.solvers.equilibrate import _scaled
+from equitissue.solvers.branch import scaled_loads as _scaled
 
 
 @pytest.fixture(scope="module")
