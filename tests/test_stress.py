@@ -128,7 +128,8 @@ def check_branch(k1, k2, load, scene, seed=0) -> str:
     """No silent branch jump: a direct solve that converged to a stable state other than the
     equilibrium on the branch from the start (``continuation="path"``), or where that branch ends
     before the full load, must say that it may lie on another branch. Returns the outcome's name:
-    ``"on_path"``, ``"flagged"`` (off the branch, said so), ``"unstable"`` (direct result a saddle or not
+    ``"on_path"`` (``"on_path_warned"``: with the warning all the same), ``"flagged"`` (off the branch,
+    said so), ``"unstable"`` (direct result a saddle or not
     converged: not claimed), or ``"unverified"`` (the continuation could not follow the branch)."""
     t = sheet(seed, k1, k2)
     loads = scene_loads(t, scene, load)
@@ -143,7 +144,7 @@ def check_branch(k1, k2, load, scene, seed=0) -> str:
     if not answered:
         return "unverified"
     if path.converged and np.abs(path.tissue.positions - direct.tissue.positions).max() < 1e-6:
-        return "on_path"
+        return "on_path_warned" if direct.stats["indefinite_iterates"] else "on_path"  # a "may": false alarm
     assert direct.stats["indefinite_iterates"] and "may lie on another branch" in direct.message, (
         "silent branch jump", k1, k2, load, scene, path.message)
     return "flagged"
@@ -156,7 +157,7 @@ def check_branch(k1, k2, load, scene, seed=0) -> str:
     (1e-2, 1e-2, 10.0, "large_bending", "on_path"),
     (1.0, 1.0, 10.0, "compression", "unstable")])  # dead compression of a free sheet: a saddle, reported
 def test_no_silent_branch_jump(k1, k2, load, scene, expected):
-    assert check_branch(k1, k2, load, scene) == expected
+    assert check_branch(k1, k2, load, scene).replace("on_path_warned", "on_path") == expected
 
 
 @pytest.mark.stress
