@@ -182,6 +182,10 @@ def _branch_end(path, last: int) -> tuple[Reason, str]:
             f"{head} (a bifurcation: buckling, for instance); {tail}. Past it the start's branch goes on "
             f"unstable (a direct solve, continuation='auto', returns it with stable=False); stable=True steps "
             f"onto a stable branch, et.continuation(...).branch(i) follows the branches that cross")
+    if not len(path.limit_points):
+        return Reason.DIVERGED_UNSTABLE_PATH, (
+            f"{head} (where exactly was not located); {tail}. A direct solve (continuation='auto') may "
+            f"return an equilibrium of another branch")
     return Reason.DIVERGED_UNSTABLE_PATH, (
         f"{head} (a limit point: the sample snaps through): no equilibrium at the full load is connected "
         f"to the start; {tail}. A direct solve (continuation='auto') returns an equilibrium of another "
