@@ -156,7 +156,8 @@ def refactor_seconds(tissue: et.Tissue, loads: et.Loads | None, params: Plastici
     return float(np.median(times))
 
 
-def one_run(name: str, n: int, tissue: et.Tissue, loads: et.Loads | None, events: int, seed: int) -> dict:
+def one_run(name: str, n: int, tissue: et.Tissue, loads: et.Loads | None, events: int, seed: int,
+            tol: float | None = None) -> dict:
     """One timed run: throughput, cost per event and its phases in refactorisation-equivalents.
 
     Parameters
@@ -171,13 +172,15 @@ def one_run(name: str, n: int, tissue: et.Tissue, loads: et.Loads | None, events
         Link events of the run.
     seed : int
         The run's seed.
+    tol : float, optional
+        The equilibrium tolerance of every event (``PlasticityParams.tol``; default its default).
 
     Returns
     -------
     dict
         One row of ``runs.csv``.
     """
-    params = PlasticityParams()
+    params = PlasticityParams() if tol is None else PlasticityParams(tol=tol)
     load0 = os.getloadavg()
     with pinned_blas_threads(1):
         ref0 = refactor_seconds(tissue, loads, params)
@@ -188,7 +191,7 @@ def one_run(name: str, n: int, tissue: et.Tissue, loads: et.Loads | None, events
     load1 = os.getloadavg()
     wall, k = run.stats["wall_time"], max(run.n_events, 1)
     ev = run.events
-    row = dict(scene=name, n=n, seed=seed, events=run.n_events, steps=run.n_steps, simulated_s=run.time,
+    row = dict(scene=name, n=n, seed=seed, tol=params.tol, events=run.n_events, steps=run.n_steps, simulated_s=run.time,
                wall_s=wall, events_per_s=run.n_events / wall, simulated_per_wall=run.time / wall,
                refactor_ms=1e3 * ref, event_ms=1e3 * wall / k, cost=wall / k / ref,
                factorizations_per_event=float(ev["factorizations"].sum()) / k,
@@ -276,7 +279,8 @@ def _write_csv(path: Path, rows: list[dict]) -> None:
 
 
 def run(quick: bool = False, out: Path | None = None, *, sizes: tuple[int, ...] | None = None,
-        scenes: tuple[str, ...] = SCENES, runs: int = 3, events: dict | None = None, quiet: bool = False) -> dict:
+        scenes: tuple[str, ...] = SCENES, runs: int = 3, events: dict | None = None, quiet: bool = False,
+        tol: float | None = None) -> dict:
     """Run the benchmark and write its tables.
 
     Parameters
@@ -295,6 +299,8 @@ def run(quick: bool = False, out: Path | None = None, *, sizes: tuple[int, ...] 
         Events per run by size (default :data:`EVENTS`; sizes not in it: 60).
     quiet : bool
         Print nothing.
+    tol : float, optional
+        Equilibrium tolerance of the plastic runs (default ``PlasticityParams``'s, 1e-9 F0).
 
     Returns
     -------
@@ -320,7 +326,7 @@ def run(quick: bool = False, out: Path | None = None, *, sizes: tuple[int, ...] 
             with pinned_blas_threads(1):
                 tissue, loads = scene(name, n)
             for seed in range(1, runs + 1):
-                rows.append(one_run(name, n, tissue, loads, events.get(n, 60), seed))
+                rows.append(one_run(name, n, tissue, loads, events.get(n, 60), seed, tol))
                 if not quiet:
                     print(json.dumps({k: (float(f"{v:.4g}") if isinstance(v, float) else v)
                                       for k, v in rows[-1].items()}), flush=True)
@@ -435,6 +441,7 @@ def main(argv: list[str] | None = None) -> dict | None:
     ap.add_argument("--scenes", default=",".join(SCENES), help="comma-separated, among fig5,fig8")
     ap.add_argument("--runs", type=int, default=3, help="runs per scene and size (seeds 1..runs)")
     ap.add_argument("--out", type=Path, default=None, help="output folder")
+    ap.add_argument("--tol", type=float, default=None, help="equilibrium tolerance of every event (default 1e-9)")
     ap.add_argument("--profile", default=None, metavar="SCENE:N:EVENTS",
                     help="one run under cProfile: where an event's time goes (e.g. fig8:1100:200)")
     args = ap.parse_args(argv)
@@ -448,7 +455,8 @@ def main(argv: list[str] | None = None) -> dict | None:
         threads_check()
         return None
     sizes = None if args.sizes is None else tuple(int(float(s)) for s in args.sizes.split(","))
-    return run(args.quick, args.out, sizes=sizes, scenes=tuple(args.scenes.split(",")), runs=args.runs)
+    return run(args.quick, args.out, sizes=sizes, scenes=tuple(args.scenes.split(",")), runs=args.runs,
+               tol=args.tol)
 
 
 if __name__ == "__main__":

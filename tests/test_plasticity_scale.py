@@ -127,6 +127,18 @@ def test_bench_plasticity_quick(tmp_path, monkeypatch):
         bench_plasticity.scene("fig6", 50)
 
 
+def test_bench_plasticity_tolerance_is_passed_to_the_runs(tmp_path):
+    import bench_plasticity
+
+    res = bench_plasticity.run(out=tmp_path, sizes=(120,), scenes=("fig8",), runs=1, events={120: 10}, quiet=True,
+                               tol=1e-6)
+    loose = res["runs"][0]
+    tight = bench_plasticity.run(out=tmp_path, sizes=(120,), scenes=("fig8",), runs=1, events={120: 10},
+                                 quiet=True)["runs"][0]
+    assert loose["tol"] == 1e-6 and tight["tol"] == 1e-9
+    assert loose["iterations_per_event"] < tight["iterations_per_event"]
+
+
 # ------------------------------------------------------------ local relaxation
 def test_neighbourhood_counts_link_hops():
     from equitissue.plasticity.reequilibrate import neighbourhood
