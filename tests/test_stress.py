@@ -155,7 +155,8 @@ def check_branch(k1, k2, load, scene, seed=0) -> str:
     (1e-2, 1.0, 10.0, "stretch_compression", "flagged"),  # past buckling: the direct solve found a buckled minimum
     (1e-2, 1e-2, 1.0, "uniaxial", "on_path"),
     (1e-2, 1e-2, 10.0, "large_bending", "on_path"),
-    (1.0, 1.0, 10.0, "compression", "unstable")])  # dead compression of a free sheet: a saddle, reported
+    (1.0, 1.0, 10.0, "compression", "unstable"),  # dead compression of a free sheet: a saddle, reported
+    (100.0, 1.0, 10.0, "compression", "unstable")])  # stiff bending: its first step raises the residual 4x
 def test_no_silent_branch_jump(k1, k2, load, scene, expected):
     assert check_branch(k1, k2, load, scene).replace("on_path_warned", "on_path") == expected
 

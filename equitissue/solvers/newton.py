@@ -44,6 +44,11 @@ from .workspace import Workspace
 __all__ = ["Newton", "Workspace", "newton"]
 
 _EPS = np.finfo(float).eps
+#: Saddle-following exact steps (LDL') are tried while the residual is at most this many times the
+#: start's: the first step from a stress-free start under dead compression may raise it several-fold
+#: (a stiff-bending sheet, k1 = 100 k3: 4x), and switching them off there let the descent turn the
+#: sample around (the stress grid's dead compressions: 5 of 75 at 1 times the start's, none at 10).
+_SADDLE_GROWTH = 10.0
 _MAX_SECANT = 30  # most Broyden updates on one factorisation
 _CG_REFRESH = 25  # most CG iterations of a trust-region step; more (or the cap reached) refactorises next
 #: Relative model residual of the CG on a stale preconditioner (:meth:`Newton.stale_iteration`).
@@ -361,8 +366,8 @@ class Newton:
         self.trust_active = False
         trust = self.options.globalization == "trust-region" and hessian == "exact"
         # the exact step of an indefinite system is trusted only next to the start's stationary point:
-        # not once the residual has grown beyond the start's (an LDL' costs several Cholesky factorisations)
-        saddles = self.saddles and not soft and res <= self.res0
+        # not once the residual has grown well beyond the start's (an LDL' costs several Cholesky factorisations)
+        saddles = self.saddles and not soft and res <= _SADDLE_GROWTH * self.res0
         for rung in ([hessian] if hessian == "projected" else ["exact", "projected"]):
             try:
                 step, mode = descent_direction(prob, self.terms.H, g, rtol, rung, clamp, saddles=saddles, exact=K)
