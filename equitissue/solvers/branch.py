@@ -22,7 +22,7 @@ from . import dofs
 from .newton import newton
 from .result import Equilibrium, Reason, regauged
 
-__all__ = ["PATH_START", "PATH_STEP", "branch_hint", "follow_branch", "met_indefinite", "scaled_loads"]
+__all__ = ["PATH_START", "PATH_STEP", "branch_hint", "follow_branch", "met_indefinite", "moves_with_s", "scaled_loads"]
 
 
 def scaled_loads(loads: Loads, s: float, base: np.ndarray) -> Loads:
@@ -48,6 +48,11 @@ def scaled_loads(loads: Loads, s: float, base: np.ndarray) -> Loads:
     out.torques = loads.torques * s
     out.targets = base + s * (loads.targets - base)
     return out
+
+
+def moves_with_s(loads: Loads | None) -> bool:
+    """Whether :func:`scaled_loads` changes anything: dead forces or torques, or prescribed targets."""
+    return loads is not None and bool(loads.forces.any() or loads.torques.any() or loads.has_targets)
 
 
 #: ``continuation="path"``: the first load fraction where only the loads stiffen a free body's turns.
@@ -112,19 +117,21 @@ def follow_branch(tissue, loads: Loads | None, kwargs: dict) -> Equilibrium:
     """
     from .continuation import continuation as trace
 
-    if loads is None or not (loads.forces.any() or loads.torques.any() or loads.has_targets):
+    if not moves_with_s(loads):
         return newton(tissue, loads, **kwargs)
     t0 = time.perf_counter()
     fixed = loads.copy()
     fixed.rest_scale = None  # already applied to ``tissue`` (equilibrate): kept at its full value
+
+    def loads_at(s: float) -> Loads:
+        return scaled_loads(fixed, s, tissue.positions)
+
     planar = dofs.is_planar(tissue, loads) if kwargs.get("planar") is None else bool(kwargs["planar"])
     _, soft = dofs.zero_mode_pins(tissue, loads, planar, dofs.free_unknowns(loads, tissue.n_particles, planar))
     first = PATH_START if soft else 0.0  # only the loads stiffen a free body's turns: singular at no load
     try:
-        path = trace(tissue, lambda s: scaled_loads(fixed, s, tissue.positions), first, 1.0, stable_only=True,
-                     step=PATH_STEP,
-                     tol=kwargs["tol"], planar=planar, linear_solver=kwargs["linear_solver"],
-                     progress=False, threads=None)
+        path = trace(tissue, loads_at, first, 1.0, stable_only=True, step=PATH_STEP, tol=kwargs["tol"],
+                     planar=planar, linear_solver=kwargs["linear_solver"], progress=False, threads=None)
     except ConvergenceError as exc:
         result = newton(tissue, loads, **{**kwargs, "max_iter": 0})
         result.converged, result.reason = False, Reason.DIVERGED_LINEAR_SOLVE
@@ -143,7 +150,7 @@ def follow_branch(tissue, loads: Loads | None, kwargs: dict) -> Equilibrium:
         result.converged = False
         result.reason, result.message = _branch_end(path, last)
         if path.stable.all():  # stopped short, still stable: how close to losing stability?
-            result.message += _softening(path, last, lambda s: scaled_loads(fixed, s, tissue.positions), planar)
+            result.message += _softening(path, last, loads_at, planar)
     result.stats["path_points"] = len(path.parameter)
     result.stats["path_reached"] = float(path.parameter[last])
     result.iterations += int(path.iterations.sum())

@@ -9,7 +9,7 @@ import numpy as np
 from ..errors import ConvergenceError
 from ..loads import Loads
 from . import dofs
-from .branch import branch_hint, follow_branch, met_indefinite, scaled_loads
+from .branch import branch_hint, follow_branch, met_indefinite, moves_with_s, scaled_loads
 from .newton import newton
 from .relax import rk4
 from .result import Equilibrium, Reason, regauged
@@ -311,7 +311,7 @@ def _worth_stepping(result: Equilibrium) -> bool:
 
 def _load_stepping(tissue, loads: Loads | None, direct: Equilibrium | None, kwargs: dict) -> Equilibrium:
     """Apply the dead loads in adaptive increments (see ``continuation``; :func:`.stepping.follow`)."""
-    if loads is None or not (loads.forces.any() or loads.torques.any() or loads.has_targets):
+    if not moves_with_s(loads):
         return direct if direct is not None else newton(tissue, loads, **kwargs)
     t0 = time.perf_counter()
     indefinite = []  # per converged increment: did its iterates meet a Hessian that is not positive definite?
