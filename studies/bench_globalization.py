@@ -247,24 +247,65 @@ def branch_check(n: int, loads_f0: tuple[float, ...], repeat: int) -> list[dict]
     rows = []
     for f in loads_f0:
         loads = et.scenes.shear(sheet, force=f * et.force_unit(sheet))
-        walls = {"path": [], "direct": []}
+        direct_walls, path_walls = [], []
         for _ in range(repeat):
-            for mode in ("direct", "path"):
-                t0 = time.perf_counter()
-                r = et.equilibrate(sheet, loads, **({"continuation": "path"} if mode == "path" else {}))
-                walls[mode].append(time.perf_counter() - t0)
-                if mode == "path":
-                    along = r
-                else:
-                    direct = r
-        w = np.array(walls["path"])
+            direct, wall = _timed(sheet, loads)
+            direct_walls.append(wall)
+            along, wall = _timed(sheet, loads, continuation="path")
+            path_walls.append(wall)
+        w = np.array(path_walls)
         rows.append(dict(n=n, load=f, path_reason=along.reason.name, path_converged=along.converged,
                          path_end_f0=f * along.stats["path_reached"], path_points=along.stats["path_points"],
                          path_wall_min_s=w.min(), path_wall_median_s=float(np.median(w)), path_wall_max_s=w.max(),
                          direct_converged=direct.converged, direct_stable=direct.stable,
                          direct_flagged=bool(direct.stats.get("indefinite_iterates")),
-                         direct_wall_median_s=float(np.median(walls["direct"]))))
+                         direct_wall_median_s=float(np.median(direct_walls))))
     return rows
+
+
+def _timed(sheet, loads, **options):
+    """``(equilibrate(sheet, loads, **options), its wall time in s)``."""
+    t0 = time.perf_counter()
+    result = et.equilibrate(sheet, loads, **options)
+    return result, time.perf_counter() - t0
+
+
+def _write_csv(path: Path, rows: list[dict]) -> None:
+    """``rows`` as a CSV file with one column per key of the first row."""
+    with path.open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def _main_path(args) -> list[dict]:
+    """``--path``: :func:`branch_check` on the shear cases, printed and written to ``path.csv``."""
+    load0 = os.getloadavg()
+    rows = branch_check(300 if args.quick else 1100, (1.0, 2.0) if args.quick else (1.0, 5.0, 10.0, 20.0),
+                        1 if args.quick else args.repeat)
+    out = common.output_dir("bench_globalization", args.quick, args.out)
+    _write_csv(out / "path.csv", rows)
+    print(f"load average before: {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}, after: "
+          + " ".join(f"{x:.2f}" for x in os.getloadavg()))
+    for row in rows:
+        print(f"shear N={row['n']} F={row['load']:g} F0: along the branch {row['path_reason']}, its end at "
+              f"{row['path_end_f0']:.4f} F0, {row['path_points']} points, "
+              f"{row['path_wall_min_s']:.2f} / {row['path_wall_median_s']:.2f} / {row['path_wall_max_s']:.2f} s; "
+              f"direct: converged={row['direct_converged']} stable={row['direct_stable']} "
+              f"flagged={row['direct_flagged']} {row['direct_wall_median_s']:.3f} s", flush=True)
+    print(f"wrote {out / 'path.csv'}")
+    return rows
+
+
+def _main_fold(args) -> list[dict]:
+    """``--fold``: :func:`fold`, printed and written to ``fold.json``."""
+    row = fold(300 if args.quick else 1100, 8.0 if args.quick else 20.0)
+    out = common.output_dir("bench_globalization", args.quick, args.out)
+    (out / "fold.json").write_text(json.dumps(row, indent=1) + "\n")
+    for key, value in row.items():
+        print(f"{key:>20}: {value}")
+    print(f"wrote {out / 'fold.json'}")
+    return [row]
 
 
 def main(argv: list[str] | None = None) -> list[dict]:
@@ -281,32 +322,9 @@ def main(argv: list[str] | None = None) -> list[dict]:
                     help="instead: the shear cases solved along the branch from the start (continuation='path')")
     args = ap.parse_args(argv)
     if args.path:
-        load0 = os.getloadavg()
-        rows = branch_check(300 if args.quick else 1100, (1.0, 2.0) if args.quick else (1.0, 5.0, 10.0, 20.0),
-                            1 if args.quick else args.repeat)
-        out = common.output_dir("bench_globalization", args.quick, args.out)
-        with (out / "path.csv").open("w", newline="") as fh:
-            writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-            writer.writeheader()
-            writer.writerows(rows)
-        print(f"load average before: {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}, after: "
-              + " ".join(f"{x:.2f}" for x in os.getloadavg()))
-        for row in rows:
-            print(f"shear N={row['n']} F={row['load']:g} F0: along the branch {row['path_reason']}, its end at "
-                  f"{row['path_end_f0']:.4f} F0, {row['path_points']} points, "
-                  f"{row['path_wall_min_s']:.2f} / {row['path_wall_median_s']:.2f} / {row['path_wall_max_s']:.2f} s; "
-                  f"direct: converged={row['direct_converged']} stable={row['direct_stable']} "
-                  f"flagged={row['direct_flagged']} {row['direct_wall_median_s']:.3f} s", flush=True)
-        print(f"wrote {out / 'path.csv'}")
-        return rows
+        return _main_path(args)
     if args.fold:
-        row = fold(300 if args.quick else 1100, 8.0 if args.quick else 20.0)
-        out = common.output_dir("bench_globalization", args.quick, args.out)
-        (out / "fold.json").write_text(json.dumps(row, indent=1) + "\n")
-        for key, value in row.items():
-            print(f"{key:>20}: {value}")
-        print(f"wrote {out / 'fold.json'}")
-        return [row]
+        return _main_fold(args)
     methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
     if not methods or set(methods) - set(METHODS):
         ap.error(f"--methods: unknown {sorted(set(methods) - set(METHODS))}; known: {', '.join(METHODS)}")
@@ -327,10 +345,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     load1 = os.getloadavg()
     print(f"load average after: {load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f}")
     path = out / ("globalization.csv" if args.cases is None else f"globalization_{args.cases.replace(',', '_')}.csv")
-    with path.open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    _write_csv(path, rows)
     print(f"wrote {path}")
     return rows
 
