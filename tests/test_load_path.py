@@ -94,3 +94,20 @@ def test_load_stepping_counts_every_increment(sheet, f, flagged):
     assert r.converged and r.stats["load_steps"] >= 1
     assert (r.stats["indefinite_increments"] > 0) is flagged and r.stats["indefinite_iterates"] is flagged
     assert ("may lie on another branch" in r.message) is flagged
+
+
+def test_soft_plate_leaves_its_nearly_singular_flat_start():
+    """Bending 1e4 times softer than stretching: the flat start's linear response to the tip loads
+    moves the plate by about 1e4 cell sizes, which its membrane then stiffens. The path's opening step
+    is cut to one the predictor can take and its metric counts moves of the tissue's own size, so
+    it leaves the start (it could not before) and finds where the hanging plate snaps."""
+    base = et.random_sheet(100, seed=0)
+    plate = et.Tissue(base.positions, base.links, k1=1e-4, k2=1e-4, k3=1.0)
+    loads = et.scenes.plate_bending(plate, 0.1 * et.force_unit(plate))
+    r = et.equilibrate(plate, loads, continuation="path")
+    assert r.reason is et.Reason.DIVERGED_UNSTABLE_PATH and "limit point" in r.message
+    s = r.stats["path_reached"]
+    assert 0.01 < s < 0.05 and r.stats["path_points"] > 20
+    at = et.equilibrate(r.tissue, _scaled(loads, s, plate.positions), max_iter=3)
+    assert at.converged and at.stable and at.iterations <= 1
+    assert np.abs(r.tissue.positions[:, 2]).max() > 5.0  # hanging, far from the linear prediction

@@ -129,8 +129,10 @@ def check_branch(k1, k2, load, scene, seed=0) -> str:
     equilibrium on the branch from the start (``continuation="path"``), or where that branch ends
     before the full load, must say that it may lie on another branch. Returns the outcome's name:
     ``"on_path"`` (``"on_path_warned"``: with the warning all the same), ``"flagged"`` (off the branch,
-    said so), ``"unstable"`` (direct result a saddle or not
-    converged: not claimed), or ``"unverified"`` (the continuation could not follow the branch)."""
+    said so), ``"unstable"`` (direct result a saddle or not converged: not claimed),
+    ``"on_bifurcated_branch"`` (unwarned, on a stable branch from where the start's bifurcates:
+    :func:`bifurcated`), or ``"unverified"`` (the continuation could not follow the branch, or no
+    branch from its bifurcation)."""
     t = sheet(seed, k1, k2)
     loads = scene_loads(t, scene, load)
     planar = False if scene == "stretch_compression" else None
@@ -145,9 +147,38 @@ def check_branch(k1, k2, load, scene, seed=0) -> str:
         return "unverified"
     if path.converged and np.abs(path.tissue.positions - direct.tissue.positions).max() < 1e-6:
         return "on_path_warned" if direct.stats["indefinite_iterates"] else "on_path"  # a "may": false alarm
-    assert direct.stats["indefinite_iterates"] and "may lie on another branch" in direct.message, (
-        "silent branch jump", k1, k2, load, scene, path.message)
-    return "flagged"
+    if direct.stats["indefinite_iterates"] and "may lie on another branch" in direct.message:
+        return "flagged"
+    assert "(a bifurcation" in path.message, ("silent branch jump", k1, k2, load, scene, path.message)
+    return bifurcated(t, loads, planar, direct)
+
+
+def bifurcated(t, loads, planar, direct) -> str:
+    """Where the start's branch bifurcates: ``"on_bifurcated_branch"`` if a stable branch from the
+    bifurcation reaches the full load at the direct solve's result (connected to the start all the
+    same: no jump), ``"unverified"`` if no branch from it could be followed that far; else a silent jump."""
+    from equitissue.solvers.branch import PATH_STEP, scaled_loads
+
+    def loads_at(s):
+        return scaled_loads(loads, s, t.positions)
+
+    path = et.continuation(t, loads_at, 0.0, 1.0, stable_only=True, step=PATH_STEP, tol=TOL,
+                           planar=direct.planar, progress=False)
+    followed = False
+    for i in path.bifurcations:
+        try:
+            branches = path.branch(int(i), stable_only=True)
+        except et.ConvergenceError:
+            continue
+        for b in branches:
+            if b.parameter[-1] != 1.0 or not b.stable.all():
+                continue
+            followed = True
+            end = et.equilibrate(b.states[-1], loads, tol=TOL, max_iter=200, planar=planar)
+            if end.converged and np.abs(end.tissue.positions - direct.tissue.positions).max() < 1e-6:
+                return "on_bifurcated_branch"
+    assert not followed, ("silent branch jump past a bifurcation", path.message)
+    return "unverified"
 
 
 @pytest.mark.parametrize("k1, k2, load, scene, expected", [
@@ -171,8 +202,9 @@ def test_full_grid_has_no_silent_branch_jump():
     print("branch check outcome:", dict(counts))
     total = sum(counts.values())
     assert total == 525
-    # where the continuation cannot follow: soft plates (k1 <= 1e-4; two at 1e-2 under 10 F0), whose flat
-    # start is nearly singular out of plane (the corrector fails at s = 0); nowhere else
+    # where the continuation cannot follow: soft plates (k1 <= 1e-4), which it leaves flat for a large
+    # deflection at tiny load and then loses (the corrector fails, or max_points), or whose branch
+    # bifurcates at once with no branch from there followed (k1 = 1e-6 k2 = 1e-4 at 10 F0); nowhere else
     assert {scene for (scene, o) in counts if o == "unverified"} <= {"bending", "large_bending"}
 
 

@@ -12,7 +12,11 @@ track of stability on the way (Keller's pseudo-arclength method):
 * **Predictor.** From a converged point, a step ``sigma`` along the unit
   tangent ``t = (z, 1) / |(z, 1)|`` with ``K z = -dG/ds``, oriented to
   continue the previous tangent. The metric is ``|(dx, ds)|^2 = w |dx|^2 +
-  ds^2``; ``w`` makes the start's tangent 45 degrees (``w = 1 / |z_0|^2``).
+  ds^2``; ``w`` makes the start's tangent 45 degrees (``w = 1 / |z_0|^2``),
+  but is at least ``1 / (n D^2)`` (``n`` unknowns, ``D`` the tissue's
+  largest extent), so that a start whose linear response moves the tissue
+  by more than its own size (a soft plate from flat, stiffened by its
+  membrane as it deflects) does not make every later move look small.
 * **Corrector.** Newton on the bordered system ``[[K, G_s], [c_x^T, c_s]]
   (dx, ds) = -(G, N)`` with the arclength row ``N = c . (x - x_i, s - s_i) -
   sigma`` (``c = (w t_x, t_s)``), solved by block elimination: one sparse
@@ -29,6 +33,9 @@ track of stability on the way (Keller's pseudo-arclength method):
   controlled scene has none. Orientations move by the exponential map.
 * **Step size** adapts to the corrector's iterations; a point whose corrector
   did not reach ``tol`` is never recorded (the step is halved and retried).
+  The opening step is the one of ``step``, or shorter where its predictor
+  would move a particle by more than ``MAX_PREDICTOR_MOVE`` cell sizes; the
+  steps then range from 1/1000 of the opening step to 4 times ``step``'s.
 * **Stability** at every point: the inertia of the factorisation of ``K``
   there (Sylvester's law: the negative pivots of LDL' are its negative
   eigenvalues; a successful Cholesky proves none). To save factorisations,
@@ -778,7 +785,9 @@ def continuation(tissue, loads_at: Callable[[float], Loads], start: float, stop:
     step : float, optional
         First parameter increment (same sign as ``stop - start`` or its magnitude);
         default ``(stop - start) / 25``. Arclength steps then adapt between
-        ``step / 1000`` and ``4 step`` (in the path metric).
+        ``step / 1000`` and ``4 step`` (in the path metric); the first is shorter where
+        ``step``'s predictor would move a particle by more than ``MAX_PREDICTOR_MOVE`` cell
+        sizes, and the smallest 1/1000 of it.
     max_points : int, default 500
         Most points recorded (located critical points included).
     stable_only : bool, default False
@@ -858,12 +867,13 @@ def _trace(tissue, system: System, start: float, stop: float, sigma_step: float,
     from .path import Path, default_measure
 
     first = _first_point(tissue, system, start, options.tol, linear_solver)
-    weight = _weight(first)
+    weight = _weight(first, _extent(first.positions, system.cell_size))
     sigma = abs(sigma_step) * np.sqrt(weight * first.tangent[:-1] @ first.tangent[:-1] / first.tangent[-1] ** 2 + 1.0)
-    options.min_step, options.max_step = sigma / 1000.0, 4.0 * sigma
     tracer = Tracer(system, options, weight, stop, start)
     first = tracer.finish(first, np.concatenate([np.zeros(system.n), [np.sign(stop - start)]]))
-    points, critical, message = tracer.trace(first, sigma, progress)
+    opening = _opening_step(system, first, sigma)
+    options.min_step, options.max_step = opening / 1000.0, 4.0 * sigma
+    points, critical, message = tracer.trace(first, opening, progress)
     measure = measure or default_measure(tissue, first_loads, last_loads)
     return Path.from_points(tissue, points, critical, message, measure, tracer, sigma)
 
@@ -899,10 +909,33 @@ def _first_point(tissue, system: System, s: float, tol: float, linear_solver: st
     return PointData(P.copy(), R.copy(), s, np.concatenate([z, [1.0]]), negative, system.residual(G))
 
 
-def _weight(first: PointData) -> float:
-    """``w = 1 / |z_0|^2``: the start's tangent at 45 degrees in the path metric (1 if ``z_0 = 0``)."""
-    zz = float(first.tangent[:-1] @ first.tangent[:-1])
-    return 1.0 / zz if zz > 1e-300 else 1.0
+def _weight(first: PointData, extent: float) -> float:
+    """``w = 1 / |z_0|^2``: the start's tangent at 45 degrees in the path metric (1 if ``z_0 = 0``),
+    but at least ``1 / (n extent^2)`` (``n`` unknowns): where the start's linear response moves the
+    tissue by more than its own size (rms), as a soft plate's from flat, which its membrane then
+    stiffens, the path's first steps would otherwise all lie along ``z_0``, none of them a step
+    of the corrector's size, and the continuation could not leave the start."""
+    z = first.tangent[:-1]
+    zz = float(z @ z)
+    if zz <= 1e-300:
+        return 1.0
+    return max(1.0 / zz, 1.0 / (len(z) * extent * extent))
+
+
+def _opening_step(system: System, first: PointData, sigma: float) -> float:
+    """The first step: ``sigma``, or shorter where its predictor would move a particle by more
+    than ``MAX_PREDICTOR_MOVE`` cell sizes (a nearly singular start: the steps then adapt
+    from this one, down to 1/1000 of it, up to ``4 sigma``)."""
+    t = first.tangent
+    P, _ = system.move(first.positions, first.orientations, sigma * t[:-1], first.s + sigma * float(t[-1]))
+    reach = _largest_move(P, first.positions)
+    allowed = MAX_PREDICTOR_MOVE * system.cell_size
+    return sigma if reach <= allowed else sigma * allowed / reach
+
+
+def _extent(positions: np.ndarray, cell_size: float) -> float:
+    """The tissue's size: its largest extent along x, y or z (at least one cell size)."""
+    return max(float(np.ptp(positions, axis=0).max(initial=0.0)), cell_size)
 
 
 def _check_arguments(tissue, loads_at, start, stop, step, max_points, tol, measure) -> tuple[float, float, float]:
