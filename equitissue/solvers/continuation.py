@@ -11,7 +11,9 @@ track of stability on the way (Keller's pseudo-arclength method):
 
 * **Predictor.** From a converged point, a step ``sigma`` along the unit
   tangent ``t = (z, 1) / |(z, 1)|`` with ``K z = -dG/ds``, oriented to
-  continue the previous tangent. The metric is ``|(dx, ds)|^2 = w |dx|^2 +
+  continue the previous tangent; in 3D (6N) its positions follow the turned
+  links (:mod:`.corotation`, as Newton's steps: the same tangent, bent onto
+  arcs where particles turn by more than ``MIN_ROTATION``). The metric is ``|(dx, ds)|^2 = w |dx|^2 +
   ds^2``; ``w`` makes the start's tangent 45 degrees (``w = 1 / |z_0|^2``),
   but is at least ``1 / (n D^2)`` (``n`` unknowns, ``D`` the tissue's
   largest extent), so that a start whose linear response moves the tissue
@@ -72,6 +74,7 @@ from ..mechanics.law import optional_terms_needed
 from ..mechanics.terms import link_terms
 from . import dofs
 from .assembly import POSITION, ROTATION
+from .corotation import MIN_ROTATION, Corotation
 from .gauge import remove_rigid_motion
 from .linsolve import FactorizationError
 from .threads import for_unknowns, limited
@@ -201,6 +204,9 @@ class System:
             raise ValueError(f"continuation needs a direct linear solver (cholmod or superlu), not "
                              f"{self.solver.name!r}: the inertia along the path comes from its factorisation")
         self.clamp = self.layout.index[np.flatnonzero(pins.ravel())]
+        # as Newton's "auto": positions along turned links in 3D (the predictor bent onto arcs)
+        self.corotation = (Corotation(tissue.links, tissue.n_particles, self.free[:, : self.p], planar)
+                           if not planar and len(tissue.links) else None)
         self.n = self.layout.n_free
         self.h = 1e-6 * span
         self.factorizations = 0
@@ -362,12 +368,19 @@ class System:
                                     planar=self.planar)
         return state.positions, state.orientations
 
-    def move(self, positions, orientations, dx: np.ndarray, s: float) -> tuple[np.ndarray, np.ndarray]:
+    def move(self, positions, orientations, dx: np.ndarray, s: float,
+             turn: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """The state moved by the free-unknown increment ``dx`` (translations added, rotations by
-        the exponential map ``R <- exp([dtheta]x) R``), prescribed coordinates placed for ``s``."""
+        the exponential map ``R <- exp([dtheta]x) R``), prescribed coordinates placed for ``s``.
+        ``turn`` (the predictor): in 3D, positions along the turned links (:mod:`.corotation`)."""
         blocks = self.layout.expand(dx)
         P = positions.copy()
-        P[:, self.pos] += blocks[:, : self.p]
+        dr = blocks[:, : self.p]
+        turned = np.sqrt((blocks[:, self.p :] ** 2).sum(axis=1).max(initial=0.0))
+        if turn and self.corotation is not None and turned > MIN_ROTATION:
+            w = self.corotation.link_rotations(blocks, 1.0)
+            dr = dr + self.corotation.correction(positions[:, self.pos], dr, w)
+        P[:, self.pos] += dr
         theta = np.zeros_like(positions)
         theta[:, self.rot] = blocks[:, self.p :]
         return self.place(P, s), expmap(theta) @ orientations
@@ -432,7 +445,7 @@ class Corrector:
         sys = self.system
         acc_x, acc_s = dx0.copy(), float(ds0)
         s = base.s + acc_s
-        P, R = sys.move(base.positions, base.orientations, dx0, s)
+        P, R = sys.move(base.positions, base.orientations, dx0, s, turn=True)
         predicted, reach_x = P, _largest_move(P, base.positions)
         if reach_x > MAX_PREDICTOR_MOVE * sys.cell_size:
             return None
