@@ -44,7 +44,6 @@ small sheets, one repeat, into ``results/quick/bench_globalization/``;
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import os
 import sys
@@ -270,21 +269,13 @@ def _timed(sheet, loads, **options):
     return result, time.perf_counter() - t0
 
 
-def _write_csv(path: Path, rows: list[dict]) -> None:
-    """``rows`` as a CSV file with one column per key of the first row."""
-    with path.open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-
-
 def _main_path(args) -> list[dict]:
     """``--path``: :func:`branch_check` on the shear cases, printed and written to ``path.csv``."""
     load0 = os.getloadavg()
     rows = branch_check(300 if args.quick else 1100, (1.0, 2.0) if args.quick else (1.0, 5.0, 10.0, 20.0),
                         1 if args.quick else args.repeat)
     out = common.output_dir("bench_globalization", args.quick, args.out)
-    _write_csv(out / "path.csv", rows)
+    et.sweep.to_csv(rows, out / "path.csv")
     print(f"load average before: {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}, after: "
           + " ".join(f"{x:.2f}" for x in os.getloadavg()))
     for row in rows:
@@ -345,7 +336,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     load1 = os.getloadavg()
     print(f"load average after: {load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f}")
     path = out / ("globalization.csv" if args.cases is None else f"globalization_{args.cases.replace(',', '_')}.csv")
-    _write_csv(path, rows)
+    et.sweep.to_csv(rows, path)
     print(f"wrote {path}")
     return rows
 

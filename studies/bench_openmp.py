@@ -23,7 +23,6 @@ Run: ``.venv/bin/python studies/bench_openmp.py [--repeat 3] [--cases 1100:3N,10
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import os
 import subprocess
@@ -120,10 +119,9 @@ def run(cases: list[tuple[int, str]], repeat: int, busy: bool, out: Path, quiet:
                       f"unlimited {row['unlimited_min_ms']:.1f} / {row['unlimited_median_ms']:.1f} / "
                       f"{row['unlimited_max_ms']:.1f} ms ({row['unlimited_switches']:.0f} switches), "
                       f"ratio {row['ratio']:.2f}, same bits {row['same_bits']}", flush=True)
-    with open(out / "openmp.csv", "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    from equitissue.sweep import to_csv  # the parent imports the library only here: children are measured
+
+    to_csv(rows, out / "openmp.csv")
     return rows
 
 

@@ -27,7 +27,6 @@ Run: ``.venv/bin/python studies/bench_ordering.py [--repeat 3] [--sizes 1100,100
 from __future__ import annotations
 
 import argparse
-import csv
 import os
 import sys
 import time
@@ -206,10 +205,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     repeat = 1 if args.quick else args.repeat
     rows = [row for n in sizes for row in measure(n, repeat)]
     out = output_dir(NAME, args.quick, args.out)
-    with open(out / "ordering.csv", "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    et.sweep.to_csv(rows, out / "ordering.csv")
     print(table(rows))
     return rows
 

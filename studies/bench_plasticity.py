@@ -270,14 +270,6 @@ def markdown(rows: list[dict]) -> str:
     return "".join(lines)
 
 
-def _write_csv(path: Path, rows: list[dict]) -> None:
-    keys = list(dict.fromkeys(k for r in rows for k in r))
-    with open(path, "w") as fh:
-        fh.write(",".join(keys) + "\n")
-        for r in rows:
-            fh.write(",".join(str(r.get(k, "")) for k in keys) + "\n")
-
-
 def run(quick: bool = False, out: Path | None = None, *, sizes: tuple[int, ...] | None = None,
         scenes: tuple[str, ...] = SCENES, runs: int = 3, events: dict | None = None, quiet: bool = False,
         tol: float | None = None) -> dict:
@@ -332,8 +324,8 @@ def run(quick: bool = False, out: Path | None = None, *, sizes: tuple[int, ...] 
                                       for k, v in rows[-1].items()}), flush=True)
     table = summary(rows)
     files = [out / "runs.csv", out / "summary.csv", out / "summary.md"]
-    _write_csv(files[0], rows)
-    _write_csv(files[1], table)
+    et.sweep.to_csv(rows, files[0])
+    et.sweep.to_csv(table, files[1])
     files[2].write_text(markdown(table))
     if not quiet:
         print(markdown(table))

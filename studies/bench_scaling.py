@@ -19,7 +19,6 @@ Writes ``results/scaling.csv``.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import subprocess
 import sys
@@ -107,12 +106,9 @@ def main() -> None:
         bar.update()
         report(row)
     bar.close()
-    args.out.mkdir(parents=True, exist_ok=True)
-    keys = sorted({k for r in rows for k in r})
-    with (args.out / "scaling.csv").open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=keys)
-        writer.writeheader()
-        writer.writerows(rows)
+    from equitissue.sweep import to_csv  # the parent imports the library only here: children are measured
+
+    to_csv(rows, args.out / "scaling.csv")
     print(f"wrote {args.out / 'scaling.csv'}")
 
 

@@ -19,7 +19,6 @@ Writes ``results/bench_threads/threads.csv``.
 from __future__ import annotations
 
 import argparse
-import csv
 import os
 import sys
 import time
@@ -89,11 +88,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
                   f"({row['equivalents_2t']:.1f} refact.)   2t/1t {row['ratio_2t_over_1t']:.2f}", flush=True)
     load1 = os.getloadavg()
     print(f"load average (1, 5, 15 min) before {load0}, after {load1}")
-    args.out.mkdir(parents=True, exist_ok=True)
-    with open(args.out / "threads.csv", "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    et.sweep.to_csv(rows, args.out / "threads.csv")
     return rows
 
 

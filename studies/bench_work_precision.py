@@ -16,13 +16,15 @@ recorded as not reached). Error: max position error against a reference
 equilibrium (Newton to 1e-13; after rigid alignment for free samples).
 
 Run: ``.venv/bin/python studies/bench_work_precision.py [--budget S] [--scenes abcd] [--quick]``
-Writes ``results/work_precision.csv`` and ``results/work_precision_<scene>.png``.
+Writes ``results/work_precision.csv`` and ``results/work_precision_<scene>.png``;
+``--quick`` (small sheets, 2 s per method and scene) writes them into
+``results/quick/bench_work_precision/`` instead.
 """
 
 from __future__ import annotations
 
 import argparse
-import csv
+import sys
 import time
 from pathlib import Path
 
@@ -31,6 +33,11 @@ import numpy as np
 import equitissue as et
 from equitissue.io.progress import progress
 from equitissue.mechanics.geometry import expmap, hat
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import common  # noqa: E402
+
+NAME = "bench_work_precision"
 
 TOLS = [1e-2, 1e-4, 1e-6, 1e-8, 1e-10, 1e-12]
 
@@ -179,15 +186,22 @@ METHODS = {
 }
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> list[dict]:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--budget", type=float, default=300.0, help="wall seconds per method and scene")
+    parser.add_argument("--budget", type=float, default=None,
+                        help="wall seconds per method and scene (default 300, 2 with --quick)")
     parser.add_argument("--scenes", default="abcd")
     parser.add_argument("--methods", default=",".join(METHODS))
     parser.add_argument("--quick", action="store_true", help="small sheets (smoke test)")
-    parser.add_argument("--out", type=Path, default=Path("results"))
-    args = parser.parse_args()
-    args.out.mkdir(parents=True, exist_ok=True)
+    parser.add_argument("--out", type=Path, default=None,
+                        help="output folder (default results/, results/quick/bench_work_precision/ with --quick)")
+    args = parser.parse_args(argv)
+    args.budget = args.budget or (2.0 if args.quick else 300.0)
+    if args.quick:
+        args.out = common.output_dir(NAME, True, args.out)
+    else:
+        args.out = args.out or common.RESULTS
+        args.out.mkdir(parents=True, exist_ok=True)
     rows = []
     methods = args.methods.split(",")
     bar = progress(len(args.scenes) * len(methods), "work-precision", unit="run")
@@ -213,14 +227,10 @@ def main() -> None:
                                                                    f"  (not reached within {args.budget:.0f} s: "
                                                                    f"{len(TOLS) - len(got)} tolerances)"))
     bar.close()
-    path = args.out / "work_precision.csv"
-    with path.open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-    print(f"wrote {path}")
+    print(f"wrote {et.sweep.to_csv(rows, args.out / 'work_precision.csv')}")
     speedups(rows, args.budget)
     plot(rows, args.out)
+    return rows
 
 
 def speedups(rows, budget: float) -> None:

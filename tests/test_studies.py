@@ -239,6 +239,22 @@ def test_bench_globalization_quick(results):
     assert shear["trust-region"]["factorizations"] < shear["line-search"]["factorizations"]
 
 
+def test_bench_work_precision_quick(results):
+    import bench_work_precision as wp
+
+    rows = wp.main(["--quick", "--scenes", "ab", "--methods", "newton-cholmod,rk4,l-bfgs", "--budget", "1"])
+    out = results / "quick" / "bench_work_precision"
+    assert {p.name for p in out.iterdir()} == {"work_precision.csv", "work_precision_a.png", "work_precision_b.png"}
+    assert not (results / "work_precision.csv").exists()  # the full run's file is untouched
+    assert len(rows) == 2 * 3 * len(wp.TOLS)
+    for scene in "ab":
+        newton = {r["tol"]: r for r in rows if r["scene"] == scene and r["method"] == "newton-cholmod"}
+        assert all(r["reached"] for r in newton.values())  # Newton reaches every tolerance within the budget
+        assert newton[1e-12]["error"] < 1e-8 < newton[1e-2]["error"]  # and its error follows the tolerance down
+    for r in rows:
+        assert r["reached"] == (r["residual"] <= r["tol"])  # a hit is a residual at or below its tolerance
+
+
 def test_bench_openmp_quick(results):
     import bench_openmp
 
