@@ -8,7 +8,7 @@ from conftest import random_state
 
 import equitissue as et
 from equitissue import energy, forces, link_energies
-from equitissue.mechanics.geometry import expmap
+from equitissue.mechanics.geometry import cross, expmap, hat
 
 
 def test_momentum_conservation(state3d):
@@ -107,3 +107,22 @@ def test_planar_paper_form_equals_the_general_one_and_is_used_only_in_the_plane(
     assert not pf._exactly_planar(lifted)
     with pytest.raises(ValueError, match="twist_rule"):
         pf.link_forces(bent, twist_rule="bogus")
+
+
+def test_fast_cross_and_hat_give_numpys_bits():
+    # the force law's cross products and the rotation matrices bit for bit as numpy.cross forms them,
+    # so trajectories and fingerprints do not depend on which one a kernel calls
+    rng = np.random.default_rng(5)
+    for shape_a, shape_b in [((64, 3), (64, 3)), ((3,), (9, 3)), ((4, 1, 3), (1, 6, 3))]:
+        a = rng.normal(size=shape_a) * 10.0 ** rng.uniform(-9, 9, size=shape_a)
+        b = rng.normal(size=shape_b)
+        assert cross(a, b).tobytes() == np.cross(a, b).tobytes()
+    v = rng.normal(size=(20, 3))
+    v[::4] = 0.0
+    w = rng.normal(size=(20, 3))
+    K = hat(v)
+    assert np.array_equal(K, -np.swapaxes(K, -1, -2))  # antisymmetric
+    np.testing.assert_allclose((K @ w[..., None])[..., 0], np.cross(v, w), rtol=0, atol=1e-15)
+    x, y, z, o = v[:, 0], v[:, 1], v[:, 2], np.zeros(20)
+    stacked = np.stack([np.stack([o, -z, y], -1), np.stack([z, o, -x], -1), np.stack([-y, x, o], -1)], -2)
+    assert K.tobytes() == stacked.tobytes()  # signed zeros included

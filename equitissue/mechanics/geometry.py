@@ -8,18 +8,45 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["expmap", "hat", "link_normal", "planar_link_vectors", "rotate", "rotation_error", "unit"]
+__all__ = ["cross", "expmap", "hat", "link_normal", "planar_link_vectors", "rotate", "rotation_error", "unit"]
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross products ``a x b`` of (..., 3) arrays (broadcast).
+
+    The same products and differences as :func:`numpy.cross`, so the same
+    bits, without its axis handling: that costs more than the arithmetic on
+    the small arrays of a time step.
+
+    Parameters
+    ----------
+    a, b : ndarray (..., 3)
+        The factors, broadcast against each other.
+
+    Returns
+    -------
+    ndarray (..., 3)
+        ``a x b``.
+    """
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    np.subtract(a1 * b2, a2 * b1, out=out[..., 0])
+    np.subtract(a2 * b0, a0 * b2, out=out[..., 1])
+    np.subtract(a0 * b1, a1 * b0, out=out[..., 2])
+    return out
 
 
 def hat(v: np.ndarray) -> np.ndarray:
     """Cross-product matrices ``[v]x`` of vectors ``v`` (..., 3) -> (..., 3, 3)."""
     v = np.asarray(v, dtype=float)
-    z = np.zeros(v.shape[:-1])
     x, y, w = v[..., 0], v[..., 1], v[..., 2]
-    return np.stack(
-        [np.stack([z, -w, y], -1), np.stack([w, z, -x], -1), np.stack([-y, x, z], -1)],
-        -2,
-    )
+    K = np.zeros(v.shape[:-1] + (3, 3))
+    K[..., 0, 1], K[..., 0, 2] = -w, y
+    K[..., 1, 0], K[..., 1, 2] = w, -x
+    K[..., 2, 0], K[..., 2, 1] = -y, x
+    return K
 
 
 def _rodrigues(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -62,8 +89,8 @@ def rotate(theta: np.ndarray, v: np.ndarray) -> np.ndarray:
     """
     theta = np.asarray(theta, dtype=float)
     s, c = _rodrigues(theta)
-    tv = np.cross(theta, v)
-    return v + s[..., None] * tv + c[..., None] * np.cross(theta, tv)
+    tv = cross(theta, v)
+    return v + s[..., None] * tv + c[..., None] * cross(theta, tv)
 
 
 def rotation_error(R: np.ndarray) -> np.ndarray:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .geometry import planar_link_vectors
+from .geometry import cross, planar_link_vectors
 
 __all__ = ["TWIST_RULES", "energy", "forces", "link_energies", "link_forces", "twist_torque"]
 
@@ -55,9 +55,9 @@ def twist_torque(nA: np.ndarray, nB: np.ndarray, u: np.ndarray, k2: np.ndarray,
         Unknown ``rule``.
     """
     if rule == "energy":
-        return k2 * np.cross(nA, nB)
+        return k2 * cross(nA, nB)
     if rule == "reference":
-        return k2 * np.cross(_perpendicular(nA, u), _perpendicular(nB, u))
+        return k2 * cross(_perpendicular(nA, u), _perpendicular(nB, u))
     raise ValueError(f"twist_rule must be one of {TWIST_RULES}, not {rule!r}")
 
 
@@ -97,10 +97,10 @@ def link_forces(tissue, twist_rule: str = "energy") -> tuple[np.ndarray, np.ndar
     u = d / length[:, None]
     k1, k2, k3 = tissue.k1[:, None], tissue.k2[:, None], tissue.k3[:, None]
     twist = twist_torque(nA, nB, u, k2, twist_rule)  # eq Mtorque
-    M_A = k1 * np.cross(tA, u) + twist  # eq MA
-    M_B = -k1 * np.cross(tB, u) - twist  # eq MB (u_BA = -u_AB)
+    M_A = k1 * cross(tA, u) + twist  # eq MA
+    M_B = -k1 * cross(tB, u) - twist  # eq MB (u_BA = -u_AB)
     axial = k3 * (length - tissue.rest_length)[:, None] * u  # eq Fpara
-    shear = -np.cross(u, M_A + M_B) / length[:, None]  # eq torq_balance solved for F_A
+    shear = -cross(u, M_A + M_B) / length[:, None]  # eq torq_balance solved for F_A
     return axial + shear, M_A, M_B
 
 
