@@ -74,7 +74,7 @@ from ..mechanics.law import optional_terms_needed
 from ..mechanics.terms import link_terms
 from . import dofs
 from .assembly import POSITION, ROTATION
-from .corotation import MIN_ROTATION, Corotation
+from .corotation import MIN_ROTATION, Corotation, largest_rotation
 from .gauge import remove_rigid_motion
 from .linsolve import FactorizationError
 from .threads import for_unknowns, limited
@@ -376,8 +376,7 @@ class System:
         blocks = self.layout.expand(dx)
         P = positions.copy()
         dr = blocks[:, : self.p]
-        turned = np.sqrt((blocks[:, self.p :] ** 2).sum(axis=1).max(initial=0.0))
-        if turn and self.corotation is not None and turned > MIN_ROTATION:
+        if turn and self.corotation is not None and largest_rotation(blocks, self.p) > MIN_ROTATION:
             w = self.corotation.link_rotations(blocks, 1.0)
             dr = dr + self.corotation.correction(positions[:, self.pos], dr, w)
         P[:, self.pos] += dr

@@ -31,13 +31,31 @@ import scipy.sparse as sp
 from ..mechanics.geometry import rotate
 from .linsolve import choose_solver, make_solver
 
-__all__ = ["MIN_ROTATION", "Corotation"]
+__all__ = ["MIN_ROTATION", "Corotation", "largest_rotation"]
 
 #: Steps whose largest particle rotation is below this (rad) keep the linear update
 #: (the correction is of order ``phi^2``, far below any tolerance's effect).
 MIN_ROTATION = 1e-3
 #: Diagonal regularisation of the Laplacian's free block (fixes its rigid translations at zero correction).
 _REGULARISATION = 1e-9
+
+
+def largest_rotation(step: np.ndarray, p: int) -> float:
+    """Largest rotation angle (rad) of any particle in a step.
+
+    Parameters
+    ----------
+    step : ndarray (N, b)
+        Per-particle increments: ``p`` translations, then the rotation vector's components.
+    p : int
+        Translations per particle.
+
+    Returns
+    -------
+    float
+        ``max_i |dtheta_i|`` (0 for no particles).
+    """
+    return float(np.sqrt((step[:, p:] ** 2).sum(axis=1)).max(initial=0.0))
 
 
 class Corotation:

@@ -22,7 +22,7 @@ from ..mechanics.law import optional_terms_needed
 from ..mechanics.terms import link_terms
 from . import dofs
 from .assembly import POSITION, ROTATION
-from .corotation import MIN_ROTATION, Corotation
+from .corotation import MIN_ROTATION, Corotation, largest_rotation
 from .workspace import Workspace
 
 __all__ = ["NewtonOptions", "Point", "Problem", "Record"]
@@ -386,7 +386,7 @@ class Problem:
 
     def rotation(self, step: np.ndarray) -> float:
         """Largest rotation angle (rad) of any particle in a step."""
-        return float(np.sqrt((step[:, self.p :] ** 2).sum(axis=1)).max(initial=0.0))
+        return largest_rotation(step, self.p)
 
     def trial(self, P0: np.ndarray, R0: np.ndarray, step: np.ndarray, alpha: float, torque_work: float):
         """Move to ``P0 + alpha step`` and return the link terms (energy,
