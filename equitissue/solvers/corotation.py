@@ -28,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from ..mechanics.geometry import rotate
+from ..mechanics.geometry import cross, rotate
 from .linsolve import choose_solver, make_solver
 
 __all__ = ["MIN_ROTATION", "Corotation", "largest_rotation"]
@@ -138,7 +138,7 @@ class Corotation:
         ndarray (L, 3)
             ``de - w x e``.
         """
-        return self.vectors(dr) - np.cross(w, self.vectors(positions))
+        return self.vectors(dr) - cross(w, self.vectors(positions))
 
     def correction(self, positions: np.ndarray, dr: np.ndarray, w: np.ndarray) -> np.ndarray:
         """Correction ``c`` (N, p) such that ``positions + dr + c`` fits the turned links.
@@ -159,7 +159,7 @@ class Corotation:
         """
         e = self.vectors(positions)
         de = self.vectors(dr)
-        target = rotate(w, e + de - np.cross(w, e))
+        target = rotate(w, e + de - cross(w, e))
         p = positions.shape[1]
         rhs = self.incidence.T @ (target - e - de)[:, :p]
         out = np.zeros_like(dr)
