@@ -43,6 +43,10 @@ TOLS = [1e-2, 1e-4, 1e-6, 1e-8, 1e-10, 1e-12]
 
 
 # ------------------------------------------------------------------ scenes
+#: Scene letters (module docstring): a uniaxial sheet, b plate bending, c one plastic event, d the stiff case.
+SCENES = "abcd"
+
+
 def scene(name: str, quick: bool):
     n = 300 if quick else 1100
     if name in "acd":
@@ -186,6 +190,18 @@ METHODS = {
 }
 
 
+def check_arguments(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """Stop with a usage error naming a bad ``--budget``, scene letter or method."""
+    if args.budget is not None and not (np.isfinite(args.budget) and args.budget > 0):
+        parser.error(f"--budget must be a positive number of seconds, got {args.budget}")
+    bad = sorted(set(args.scenes) - set(SCENES)) or ([] if args.scenes else ["(none)"])
+    if bad:
+        parser.error(f"--scenes: no scene {', '.join(bad)}; known: {SCENES}")
+    unknown = [m for m in args.methods.split(",") if m not in METHODS]
+    if unknown:
+        parser.error(f"--methods: no method {', '.join(unknown)}; known: {', '.join(METHODS)}")
+
+
 def main(argv: list[str] | None = None) -> list[dict]:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--budget", type=float, default=None,
@@ -196,7 +212,9 @@ def main(argv: list[str] | None = None) -> list[dict]:
     parser.add_argument("--out", type=Path, default=None,
                         help="output folder (default results/, results/quick/bench_work_precision/ with --quick)")
     args = parser.parse_args(argv)
-    args.budget = args.budget or (2.0 if args.quick else 300.0)
+    check_arguments(parser, args)
+    if args.budget is None:
+        args.budget = 2.0 if args.quick else 300.0
     if args.quick:
         args.out = common.output_dir(NAME, True, args.out)
     else:

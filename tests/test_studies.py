@@ -345,3 +345,16 @@ def test_fold_quick(results):
     assert single["angle_end_mean"] == pytest.approx(0.0, abs=1e-6)  # a single layer stays planar by symmetry
     vtus = list((results / "quick" / "fold").glob("fold_*.vtu"))
     assert len(vtus) == bilayer["points_mean"]  # one ParaView frame per point of the path
+
+
+@pytest.mark.parametrize("argv, named", [(["--budget", "0"], "--budget"), (["--budget", "nan"], "--budget"),
+                                         (["--scenes", "az"], "no scene z"), (["--scenes", ""], "--scenes"),
+                                         (["--methods", "newton-cholmod,euler"], "no method euler")])
+def test_bench_work_precision_rejects_bad_arguments_before_any_run(argv, named, results, capsys):
+    import bench_work_precision as wp
+
+    with pytest.raises(SystemExit) as stop:
+        wp.main(["--quick", *argv])
+    assert stop.value.code == 2
+    assert named in capsys.readouterr().err
+    assert not any(results.iterdir())  # stopped before any folder or file was made
