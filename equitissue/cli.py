@@ -23,6 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .io.arguments import non_negative, non_negative_int, positive_finite, positive_int
+
 EXIT_OK, EXIT_NOT_CONVERGED, EXIT_BAD_INPUT = 0, 1, 2
 ELASTIC_SCENES = ("uniaxial", "shear", "bending")
 PLASTIC_SCENES = ("clamp-and-relax", "creep", "intercalation")
@@ -51,27 +53,6 @@ def _source_tree() -> Path:
     if not (root / "studies").is_dir():
         raise BadInput("studies, benchmarks and derivations live in the source tree; run from a git checkout")
     return root
-
-
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text}")
-    return value
-
-
-def _non_negative(text: str) -> float:
-    value = float(text)
-    if not np.isfinite(value) or value < 0:
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text}")
-    return value
-
-
-def _positive_finite(text: str) -> float:
-    value = float(text)
-    if not (np.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
-    return value
 
 
 def _script_names(prefix: str) -> str:
@@ -124,31 +105,31 @@ def _add_run(sub, common: argparse.ArgumentParser) -> None:
     run.add_argument("scene", help=f"one of {', '.join(ELASTIC_SCENES + PLASTIC_SCENES)} "
                                    "(the last three: plasticity; clamp-and-relax: stretch by --load, clamp the "
                                    "stripes, relax by link events, paper Fig. 5)")
-    run.add_argument("--n", type=_positive_int, default=400, help="number of particles (cells), default 400")
-    run.add_argument("--seed", type=_seed, default=0,
+    run.add_argument("--n", type=positive_int, default=400, help="number of particles (cells), default 400")
+    run.add_argument("--seed", type=non_negative_int, default=0,
                      help="random seed >= 0 of the sheet (and of plasticity), default 0")
-    run.add_argument("--k1", type=_non_negative, default=0.01, help="bend stiffness k1, units of k3 d0^2 (0.01)")
-    run.add_argument("--k2", type=_non_negative, default=0.01, help="twist stiffness k2, units of k3 d0^2 (0.01)")
-    run.add_argument("--k3", type=_positive_finite, default=1.0, help="stretch stiffness k3 > 0, force/length (1)")
-    run.add_argument("--load", type=_non_negative, default=1.0,
+    run.add_argument("--k1", type=non_negative, default=0.01, help="bend stiffness k1, units of k3 d0^2 (0.01)")
+    run.add_argument("--k2", type=non_negative, default=0.01, help="twist stiffness k2, units of k3 d0^2 (0.01)")
+    run.add_argument("--k3", type=positive_finite, default=1.0, help="stretch stiffness k3 > 0, force/length (1)")
+    run.add_argument("--load", type=non_negative, default=1.0,
                      help="total force per side in units of F0 = k3 d0 (uniaxial, shear, clamp-and-relax, creep); "
                           "bending uses load/10 (default 1)")
-    run.add_argument("--tol", type=_positive_finite, default=1e-10,
+    run.add_argument("--tol", type=positive_finite, default=1e-10,
                      help="residual tolerance: max |F_i|, |M_i| in F0, F0 d0; absolute (1e-10)")
     run.add_argument("--solver", default="auto", choices=["auto", "cholmod", "amg", "superlu"],
                      help="linear solver for Newton: auto, cholmod, amg or superlu (auto)")
-    run.add_argument("--events", type=_positive_int, default=None,
+    run.add_argument("--events", type=positive_int, default=None,
                      help="plastic scenes: number of link events (100 unless --until is given)")
-    run.add_argument("--until", type=_positive_finite, default=None,
+    run.add_argument("--until", type=positive_finite, default=None,
                      help="plastic scenes: simulated time to run to, in s (1/B); with --events: whichever first")
-    run.add_argument("--checkpoint-every", type=_positive_int, default=1000,
+    run.add_argument("--checkpoint-every", type=positive_int, default=1000,
                      help="plastic scenes: steps between checkpoints (<out>/checkpoint.npz; also every 300 s of "
                           "wall time and at the end); resume with 'equitissue resume' (1000)")
-    run.add_argument("--leap", type=_positive_finite, default=None, metavar="EPS",
+    run.add_argument("--leap", type=positive_finite, default=None, metavar="EPS",
                      help="plastic scenes: leap mode, several link events per equilibrium, each window's "
                           "predicted relative rate change below EPS (0.2 agrees with exact Gillespie at "
                           "N = 1100, studies/RESULTS.md); default: exact, one event per equilibrium")
-    run.add_argument("--leap-hops", type=_non_negative_int, default=2, metavar="K",
+    run.add_argument("--leap-hops", type=non_negative_int, default=2, metavar="K",
                      help="plastic scenes with --leap: no two events of a window within K link hops (2)")
     run.add_argument("--leap-conflicts", choices=("defer", "end"), default=None,
                      help="plastic scenes with --leap: at an event within K hops of one of the window, "
@@ -156,20 +137,6 @@ def _add_run(sub, common: argparse.ArgumentParser) -> None:
                           "and catching up the time it lost; 'end' ends the window there")
     run.add_argument("--out", type=Path, default=None, help="output folder (default results/<scene>)")
     run.add_argument("--json", action="store_true", help="print a machine-readable summary (also on failure)")
-
-
-def _non_negative_int(text: str) -> int:
-    value = int(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text}")
-    return value
-
-
-def _seed(text: str) -> int:
-    value = int(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text}")
-    return value
 
 
 def _prepare_out(out: Path) -> Path:

@@ -14,6 +14,7 @@ import argparse
 import time
 
 from equitissue.build import ball_points, delaunay_links, mean_link_length, sheet_points, slab_points
+from equitissue.io.arguments import non_negative_int
 
 
 def bench(name: str, make_points, n: int, seed: int) -> None:
@@ -30,12 +31,12 @@ def bench(name: str, make_points, n: int, seed: int) -> None:
     )
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--big", action="store_true", help="also N = 1e6")
     parser.add_argument("--3d", dest="three_d", action="store_true", help="also the slab and ball builders")
-    parser.add_argument("--seed", type=int, default=0)
-    args = parser.parse_args()
+    parser.add_argument("--seed", type=non_negative_int, default=0)
+    args = parser.parse_args(argv)
 
     sizes = [1_000, 10_000, 100_000] + ([1_000_000] if args.big else [])
     builders = [("sheet", sheet_points)]

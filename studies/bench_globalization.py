@@ -53,6 +53,7 @@ from pathlib import Path
 import numpy as np
 
 import equitissue as et
+from equitissue.io.arguments import positive_int
 from equitissue.solvers import threads
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -301,7 +302,7 @@ def _main_fold(args) -> list[dict]:
 
 def main(argv: list[str] | None = None) -> list[dict]:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--repeat", type=positive_int, default=3)
     ap.add_argument("--quick", action="store_true", help="small sheets, one repeat (a smoke run)")
     ap.add_argument("--out", type=Path, default=None, help="output folder")
     ap.add_argument("--cases", default=None,

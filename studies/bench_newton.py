@@ -31,6 +31,7 @@ import time
 import numpy as np
 
 import equitissue as et
+from equitissue.io.arguments import non_negative, positive_int
 from equitissue.io.progress import progress
 from equitissue.mechanics import kernels
 
@@ -174,8 +175,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("what", nargs="?", default="quick",
                         choices=["quick", "kernels", "newton", "large", "all", "_large"],
                         help="which measurement (default quick: about half a minute)")
-    parser.add_argument("--n", type=int, default=None, help="number of particles (default per measurement)")
-    parser.add_argument("--rk4-budget", type=float, default=None,
+    parser.add_argument("--n", type=positive_int, default=None, help="number of particles (default per measurement)")
+    parser.add_argument("--rk4-budget", type=non_negative, default=None,
                         help=f"wall seconds allowed for RK4 (0: skip RK4; default {QUICK_RK4_BUDGET:g} for quick, "
                              f"{FULL_RK4_BUDGET:g} otherwise)")
     args = parser.parse_args(argv)

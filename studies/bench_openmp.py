@@ -130,10 +130,12 @@ def main(argv: list[str] | None = None) -> list[dict]:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--out", type=Path, default=None)
-    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--repeat", type=int, default=3, help="rounds, >= 1 (default 3)")
     parser.add_argument("--cases", default="1100:3N,10000:3N,10000:6N")
     parser.add_argument("--no-busy", action="store_true")
     args = parser.parse_args(argv)
+    if args.repeat < 1:  # checked here: this parent process does not import equitissue
+        parser.error(f"argument --repeat: must be a positive integer, got {args.repeat}")
     cases = [(int(float(c.split(":")[0])), c.split(":")[1]) for c in args.cases.split(",")]
     if args.quick:
         cases, args.repeat, args.no_busy = [(300, "3N")], 2, True

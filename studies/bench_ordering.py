@@ -36,6 +36,7 @@ import numpy as np
 import scipy.sparse as sp
 
 import equitissue as et
+from equitissue.io.arguments import positive_int
 from equitissue.plasticity import PlasticityParams
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -197,7 +198,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     """Command line (module docstring); prints the table."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="300 cells, one round")
-    parser.add_argument("--repeat", type=int, default=3, help="rounds (default 3)")
+    parser.add_argument("--repeat", type=positive_int, default=3, help="rounds (default 3)")
     parser.add_argument("--sizes", default="1100,10000,100000", help="comma-separated sheet sizes")
     parser.add_argument("--out", type=Path, default=None, help="output folder")
     args = parser.parse_args(argv)

@@ -48,6 +48,7 @@ import scipy.sparse as sp
 
 import equitissue as et
 from equitissue.build import delaunay_links
+from equitissue.io.arguments import positive_finite, positive_int
 from equitissue.plasticity import Plasticity, PlasticityParams, pinned_blas_threads
 from equitissue.plasticity.observers import Observers
 from equitissue.plasticity.state import PHASES
@@ -431,9 +432,10 @@ def main(argv: list[str] | None = None) -> dict | None:
     ap.add_argument("--threads", action="store_true", help="BLAS threads against bit-reproducibility")
     ap.add_argument("--sizes", default=None, help="comma-separated sheet sizes (default 1100,10000,100000)")
     ap.add_argument("--scenes", default=",".join(SCENES), help="comma-separated, among fig5,fig8")
-    ap.add_argument("--runs", type=int, default=3, help="runs per scene and size (seeds 1..runs)")
+    ap.add_argument("--runs", type=positive_int, default=3, help="runs per scene and size (seeds 1..runs)")
     ap.add_argument("--out", type=Path, default=None, help="output folder")
-    ap.add_argument("--tol", type=float, default=None, help="equilibrium tolerance of every event (default 1e-9)")
+    ap.add_argument("--tol", type=positive_finite, default=None,
+                    help="equilibrium tolerance of every event (default 1e-9)")
     ap.add_argument("--profile", default=None, metavar="SCENE:N:EVENTS",
                     help="one run under cProfile: where an event's time goes (e.g. fig8:1100:200)")
     args = ap.parse_args(argv)

@@ -75,13 +75,13 @@ def run(n: int, planar: bool, tol: float, solver: str) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--sizes", default="1e3,3e3,1e4,3e4,1e5")
     parser.add_argument("--million", action="store_true", help="also N = 1e6 planar to tol 1e-8")
     parser.add_argument("--out", type=Path, default=Path("results"))
     parser.add_argument("--child", nargs=4, help=argparse.SUPPRESS)
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     if args.child:
         n, planar, tol, solver = args.child
         child(int(float(n)), bool(int(planar)), float(tol), solver)

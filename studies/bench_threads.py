@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 import equitissue as et
+from equitissue.io.arguments import positive_int
 from equitissue.solvers import threads
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -69,7 +70,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     """Run the measurement and print the table (see the module docstring)."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", default="1e3,3e3,1e4,3e4,1e5")
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--repeat", type=positive_int, default=3)
     ap.add_argument("--out", type=Path, default=Path("results/bench_threads"))
     args = ap.parse_args(argv)
     warm = et.random_sheet(200, seed=1)

@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 import equitissue as et
+from equitissue.io.arguments import positive_finite
 from equitissue.io.progress import progress
 from equitissue.mechanics.geometry import expmap, hat
 
@@ -191,9 +192,7 @@ METHODS = {
 
 
 def check_arguments(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
-    """Stop with a usage error naming a bad ``--budget``, scene letter or method."""
-    if args.budget is not None and not (np.isfinite(args.budget) and args.budget > 0):
-        parser.error(f"--budget must be a positive number of seconds, got {args.budget}")
+    """Stop with a usage error naming an unknown scene letter or method (``--budget``: its type)."""
     bad = sorted(set(args.scenes) - set(SCENES)) or ([] if args.scenes else ["(none)"])
     if bad:
         parser.error(f"--scenes: no scene {', '.join(bad)}; known: {SCENES}")
@@ -204,7 +203,7 @@ def check_arguments(parser: argparse.ArgumentParser, args: argparse.Namespace) -
 
 def main(argv: list[str] | None = None) -> list[dict]:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--budget", type=float, default=None,
+    parser.add_argument("--budget", type=positive_finite, default=None,
                         help="wall seconds per method and scene (default 300, 2 with --quick)")
     parser.add_argument("--scenes", default="abcd")
     parser.add_argument("--methods", default=",".join(METHODS))

@@ -42,6 +42,7 @@ import numpy as np
 
 import equitissue as et
 from equitissue.analysis import bending_modulus, tangent_uniaxial_moduli
+from equitissue.io.arguments import non_negative_int, positive_int
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_newton  # noqa: E402
@@ -310,8 +311,8 @@ def main(argv: list[str] | None = None) -> dict:
     """Command line: ``--quick``, ``--out``, ``--scheduler``, ``--workers``, ``--bench``; prints the table."""
     parser = common.parser(__doc__)
     parser.add_argument("--bench", action="store_true", help="the cost benchmark instead of the study")
-    parser.add_argument("--runs", type=int, default=3, help="benchmark runs (min, median, max)")
-    parser.add_argument("--profile", type=int, default=0, metavar="EVERY",
+    parser.add_argument("--runs", type=positive_int, default=3, help="benchmark runs (min, median, max)")
+    parser.add_argument("--profile", type=non_negative_int, default=0, metavar="EVERY",
                         help="profile the smooth part at N = 1100 with inertia_every=EVERY instead of the study")
     args = parser.parse_args(argv)
     if args.profile:

@@ -33,6 +33,7 @@ import time
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 
+from equitissue.io.arguments import positive_int
 from equitissue.sweep import run_sweep, summarise, to_csv
 
 #: Root of the studies' outputs: ``results/`` of the repository.
@@ -262,7 +263,7 @@ def parser(doc: str, *, sweep: bool = True) -> argparse.ArgumentParser:
                    help="output folder (default results/<script>/, with --quick results/quick/<script>/)")
     if sweep:
         p.add_argument("--scheduler", default=None, help="Dask scheduler address (default: local process pool)")
-        p.add_argument("--workers", type=int, default=None, help="local pool size (default: all cores)")
+        p.add_argument("--workers", type=positive_int, default=None, help="local pool size (default: all cores)")
     return p
 
 

@@ -15,15 +15,16 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 import equitissue as et  # noqa: E402
+from equitissue.io.arguments import non_negative_int, positive_int
 from equitissue.io.plot import plot_tissue  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> None:
     """Command line: ``--n``, ``--force`` (F/F0), ``--seed``, ``--out`` (PNG path)."""
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--n", type=int, default=1100, help="number of particles")
+    parser.add_argument("--n", type=positive_int, default=1100, help="number of particles")
     parser.add_argument("--force", type=float, default=1.0, help="total force per side, in F0 = k3 d0")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=non_negative_int, default=0)
     parser.add_argument("--out", type=Path, default=Path("results/demo.png"))
     args = parser.parse_args(argv)
 

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 import equitissue as et
+from equitissue.io.arguments import positive_finite, positive_int
 from equitissue.plasticity import Observers, Plasticity, PlasticityParams
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -118,11 +119,11 @@ def main(argv: list[str] | None = None) -> dict:
     """Command line (module docstring)."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--seeds", type=int, default=3)
-    ap.add_argument("--until", type=float, default=60.0)
+    ap.add_argument("--seeds", type=positive_int, default=3)
+    ap.add_argument("--until", type=positive_finite, default=60.0)
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--hops", default="global,3,1", help="comma-separated local_hops settings (global: None)")
-    ap.add_argument("--tol", type=float, default=1e-9, help="Newton tolerance of every re-equilibration (F0)")
+    ap.add_argument("--tol", type=positive_finite, default=1e-9, help="Newton tolerance of every re-equilibration (F0)")
     args = ap.parse_args(argv)
     hops = tuple(None if h == "global" else int(h) for h in args.hops.split(","))
     res = run(args.quick, args.out, seeds=args.seeds, until=args.until, hops=hops, tol=args.tol)

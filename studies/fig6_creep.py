@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 import equitissue as et
+from equitissue.io.arguments import positive_int
 from equitissue.plasticity import Plasticity, PlasticityError, PlasticityParams, pinned_blas_threads
 from equitissue.plasticity.observers import Observers
 
@@ -230,8 +231,8 @@ def run(quick: bool = False, out: Path | None = None, *, scheduler=None, workers
 def main(argv: list[str] | None = None) -> dict:
     """Command line: the common options and ``--n``, ``--seeds``; prints the summary."""
     parser = common.parser(__doc__)
-    parser.add_argument("--n", type=int, default=None, help="particles (default 400, quick 100)")
-    parser.add_argument("--seeds", type=int, default=None, help="seeds per group (default 3, quick 2)")
+    parser.add_argument("--n", type=positive_int, default=None, help="particles (default 400, quick 100)")
+    parser.add_argument("--seeds", type=positive_int, default=None, help="seeds per group (default 3, quick 2)")
     args = parser.parse_args(argv)
     res = run(**common.sweep_options(args), n=args.n, seeds=args.seeds)
     common.print_rows(res["rows"], 4)

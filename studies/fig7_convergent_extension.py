@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 import equitissue as et
+from equitissue.io.arguments import positive_int
 from equitissue.plasticity import Plasticity, PlasticityParams
 from equitissue.plasticity.observers import Observers
 
@@ -164,9 +165,10 @@ def run(quick: bool = False, out: Path | None = None, *, scheduler=None, workers
 def main(argv: list[str] | None = None) -> dict:
     """Command line: the common options and ``--n``, ``--seeds``, ``--long``; prints the summary."""
     parser = common.parser(__doc__)
-    parser.add_argument("--n", type=int, default=None, help="particles (default 400, quick 80)")
-    parser.add_argument("--seeds", type=int, default=None, help="seeds (default 3, quick 2)")
-    parser.add_argument("--long", type=int, default=None, help="events of the longer run (default 6000, quick 300)")
+    parser.add_argument("--n", type=positive_int, default=None, help="particles (default 400, quick 80)")
+    parser.add_argument("--seeds", type=positive_int, default=None, help="seeds (default 3, quick 2)")
+    parser.add_argument("--long", type=positive_int, default=None,
+                        help="events of the longer run (default 6000, quick 300)")
     args = parser.parse_args(argv)
     res = run(**common.sweep_options(args), n=args.n, seeds=args.seeds, long=args.long)
     common.print_rows(res["rows"], 4)

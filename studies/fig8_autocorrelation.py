@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 import equitissue as et
+from equitissue.io.arguments import non_negative, positive_finite, positive_int
 from equitissue.plasticity import Plasticity, PlasticityParams
 from equitissue.plasticity.observers import Observers
 
@@ -238,9 +239,10 @@ def run(quick: bool = False, out: Path | None = None, *, spread: float = 0.05, u
 def main(argv: list[str] | None = None) -> dict:
     """Command line: ``--quick``, ``--out``, ``--until``, ``--spread``, ``--n``; prints the summary."""
     parser = common.parser(__doc__, sweep=False)
-    parser.add_argument("--until", type=float, default=None, help="simulated time, s (default 600, quick 60)")
-    parser.add_argument("--spread", type=float, default=0.05, help="stationary rest-length spread / d0 (sets sigma)")
-    parser.add_argument("--n", type=int, default=None, help="particles (default 1100, quick 100)")
+    parser.add_argument("--until", type=positive_finite, default=None, help="simulated time, s (default 600, quick 60)")
+    parser.add_argument("--spread", type=non_negative, default=0.05,
+                        help="stationary rest-length spread / d0 (sets sigma)")
+    parser.add_argument("--n", type=positive_int, default=None, help="particles (default 1100, quick 100)")
     args = parser.parse_args(argv)
     res = run(**common.sweep_options(args), spread=args.spread, until=args.until, n=args.n)
     common.print_rows(res["rows"], 4)

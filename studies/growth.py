@@ -53,6 +53,7 @@ import numpy as np
 from scipy.spatial import ConvexHull
 
 import equitissue as et
+from equitissue.io.arguments import positive_int
 from equitissue.mechanics import cell_stress, cell_tension
 from equitissue.plasticity import Plasticity, PlasticityParams, builtin_events, pinned_blas_threads
 
@@ -264,8 +265,8 @@ def run(quick: bool = False, out: Path | None = None, *, scheduler=None, workers
 def main(argv: list[str] | None = None) -> dict:
     """Command line: the common options and ``--n``, ``--seeds``; prints the summary."""
     parser = common.parser(__doc__)
-    parser.add_argument("--n", type=int, default=None, help="particles (default 400, quick 100)")
-    parser.add_argument("--seeds", type=int, default=None, help="seeds per group (default 2, quick 1)")
+    parser.add_argument("--n", type=positive_int, default=None, help="particles (default 400, quick 100)")
+    parser.add_argument("--seeds", type=positive_int, default=None, help="seeds per group (default 2, quick 1)")
     args = parser.parse_args(argv)
     res = run(**common.sweep_options(args), n=args.n, seeds=args.seeds)
     common.print_rows(res["rows"], 4)

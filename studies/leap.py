@@ -43,6 +43,7 @@ from pathlib import Path
 import numpy as np
 
 import equitissue as et
+from equitissue.io.arguments import non_negative_int, positive_finite, positive_int
 from equitissue.plasticity import Plasticity, PlasticityParams, PlasticRun
 from equitissue.plasticity.observers import Observers
 
@@ -364,21 +365,21 @@ def run(quick: bool = False, out: Path | None = None, *, n: int | None = None, s
 def main(argv: list[str] | None = None) -> dict:
     """Command line (module docstring); prints the summary."""
     parser = common.parser(__doc__, sweep=False)
-    parser.add_argument("--n", type=int, default=None, help="particles (default 1100, quick 100)")
-    parser.add_argument("--seeds", type=int, default=None, help="seeds per case (default 3, quick 2)")
-    parser.add_argument("--until8", type=float, default=None, help="Fig. 8 simulated time, s (default 60)")
-    parser.add_argument("--until5", type=float, default=None, help="Fig. 5 simulated time, s (default 40)")
-    parser.add_argument("--eps", type=float, nargs="+", default=None, help="leap tolerances")
+    parser.add_argument("--n", type=positive_int, default=None, help="particles (default 1100, quick 100)")
+    parser.add_argument("--seeds", type=positive_int, default=None, help="seeds per case (default 3, quick 2)")
+    parser.add_argument("--until8", type=positive_finite, default=None, help="Fig. 8 simulated time, s (default 60)")
+    parser.add_argument("--until5", type=positive_finite, default=None, help="Fig. 5 simulated time, s (default 40)")
+    parser.add_argument("--eps", type=positive_finite, nargs="+", default=None, help="leap tolerances")
     parser.add_argument("--scenes", nargs="+", default=["fig8", "fig5"], choices=["fig8", "fig5"])
-    parser.add_argument("--hops", type=int, default=2, help="leap exclusion radius, link hops (default 2)")
+    parser.add_argument("--hops", type=non_negative_int, default=2, help="leap exclusion radius, link hops (default 2)")
     parser.add_argument("--defer", action="store_true",
                         help="leap runs with leap_conflicts='defer' (a conflict does not end the window)")
-    parser.add_argument("--big", type=int, default=None,
+    parser.add_argument("--big", type=positive_int, default=None,
                         help="instead: the Fig. 8 scene at this many cells in leap mode (--until8, one --eps)")
-    parser.add_argument("--stale-bench", type=int, default=None, metavar="N",
+    parser.add_argument("--stale-bench", type=positive_int, default=None, metavar="N",
                         help="instead: leap windows with and without the kept factor's first step, alternately, "
                              "from the final sheet of --big N --defer (--until8, default 3 s; --repeat)")
-    parser.add_argument("--repeat", type=int, default=3, help="runs per setting of --stale-bench (default 3)")
+    parser.add_argument("--repeat", type=positive_int, default=3, help="runs per setting of --stale-bench (default 3)")
     args = parser.parse_args(argv)
     if args.stale_bench is not None:
         rows = stale_bench(common.output_dir(NAME, args.quick, args.out), args.stale_bench, args.until8 or 3.0,

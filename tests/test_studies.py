@@ -358,3 +358,32 @@ def test_bench_work_precision_rejects_bad_arguments_before_any_run(argv, named, 
     assert stop.value.code == 2
     assert named in capsys.readouterr().err
     assert not any(results.iterdir())  # stopped before any folder or file was made
+
+
+#: Every numeric option of the studies, with a value its type rejects.
+BAD_OPTIONS = [
+    ("bench_build", "--seed", "-1"), ("bench_globalization", "--repeat", "0"), ("bench_newton", "--n", "0"),
+    ("bench_newton", "--rk4-budget", "inf"), ("bench_openmp", "--repeat", "0"), ("bench_ordering", "--repeat", "0"),
+    ("bench_threads", "--repeat", "-2"), ("bench_plasticity", "--runs", "0"), ("bench_plasticity", "--tol", "0"),
+    ("bench_work_precision", "--budget", "nan"), ("buckling", "--runs", "0"), ("buckling", "--profile", "-1"),
+    ("fig2_uniaxial", "--workers", "0"), ("demo", "--n", "0"), ("demo", "--seed", "-3"),
+    ("fig5_local", "--seeds", "0"), ("fig5_local", "--until", "-60"), ("fig5_local", "--tol", "0"),
+    ("fig5_relaxation", "--n", "-5"), ("fig5_relaxation", "--seeds", "0"), ("fig6_creep", "--n", "0"),
+    ("fig6_creep", "--seeds", "0"), ("growth", "--n", "0"), ("growth", "--seeds", "0"),
+    ("fig7_convergent_extension", "--n", "0"), ("fig7_convergent_extension", "--seeds", "0"),
+    ("fig7_convergent_extension", "--long", "0"), ("fig8_autocorrelation", "--until", "-5"),
+    ("fig8_autocorrelation", "--spread", "-0.1"), ("fig8_autocorrelation", "--n", "0"), ("leap", "--n", "0"),
+    ("leap", "--seeds", "0"), ("leap", "--until8", "0"), ("leap", "--until5", "-1"), ("leap", "--eps", "-1"),
+    ("leap", "--hops", "-1"), ("leap", "--big", "0"), ("leap", "--stale-bench", "0"), ("leap", "--repeat", "0"),
+]
+
+
+@pytest.mark.parametrize("study, option, value", BAD_OPTIONS)
+def test_studies_reject_bad_numbers_before_any_work(study, option, value, results, capsys):
+    """A bad number stops the study with a usage error (exit 2) that names the option; nothing is written."""
+    module = __import__(study)
+    with pytest.raises(SystemExit) as stop:
+        module.main(["--quick", option, value] if study not in ("bench_build", "demo") else [option, value])
+    assert stop.value.code == 2
+    assert f"argument {option}" in capsys.readouterr().err
+    assert not any(results.iterdir())
