@@ -37,7 +37,7 @@ demo: setup
 
 test: setup
 	$(PY) -m ruff check equitissue derivations tests studies
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n 2 --dist loadfile  # two workers, one per core; a file's tests share a worker
 
 test-slow: setup
 	$(PY) -m pytest -q -m "slow or stress"
