@@ -8,6 +8,7 @@ __all__ = [
     "InvalidLoadsError",
     "InvalidTissueError",
     "NoEquilibriumError",
+    "require_tissue",
 ]
 
 
@@ -97,3 +98,24 @@ class ConvergenceError(EquitissueError):
     def __init__(self, message: str, result: object = None) -> None:
         super().__init__(message)
         self.result = result
+
+
+def require_tissue(value, where: str) -> None:
+    """Refuse anything but a :class:`~equitissue.Tissue` where one is expected.
+
+    Parameters
+    ----------
+    value : object
+        What the caller was given as its tissue.
+    where : str
+        The public function or class that was called (named in the error).
+
+    Raises
+    ------
+    TypeError
+        ``value`` is not a Tissue.
+    """
+    from .tissue import Tissue
+
+    if not isinstance(value, Tissue):
+        raise TypeError(f"{where}: tissue must be a Tissue, not {type(value).__name__}")

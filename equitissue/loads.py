@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import InvalidLoadsError
+from .errors import InvalidLoadsError, require_tissue
 
 __all__ = ["Loads"]
 
@@ -84,6 +84,7 @@ class Loads:
         targets=None,
         rest_scale=None,
     ) -> None:
+        require_tissue(tissue, "Loads")
         n = tissue.n_particles
         self.n_particles = n
         self.rest_scale = None if rest_scale is None else _rest_scale(rest_scale, tissue.n_links)

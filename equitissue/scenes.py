@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import InvalidTissueError
+from .errors import InvalidTissueError, require_tissue
 from .loads import Loads
 
 __all__ = ["clamp", "force_unit", "plate_bending", "shear", "shear_displacement", "stretch", "stripes", "uniaxial"]
@@ -38,6 +38,7 @@ def force_unit(tissue) -> float:
     InvalidTissueError
         The tissue has no links (the unit is a mean over links).
     """
+    require_tissue(tissue, "force_unit")
     if tissue.n_links == 0:
         raise InvalidTissueError("links", "force_unit: the tissue has no links; F0 = k3 d0 is a mean over links")
     return float(np.mean(tissue.k3) * np.mean(tissue.rest_length))
@@ -69,6 +70,7 @@ def stripes(tissue, axis: str = "x", fraction: float = 0.1) -> tuple[np.ndarray,
     ValueError
         ``fraction`` is not in (0, 0.5).
     """
+    require_tissue(tissue, "scenes")
     if not 0 < fraction < 0.5:
         raise ValueError(f"fraction must be in (0, 0.5), got {fraction}")
     c = tissue.positions[:, _AXIS[axis]]
@@ -252,10 +254,10 @@ def stretch(tissue, strain: float, fraction: float = 0.1, lock_rotation: bool = 
     Raises
     ------
     ValueError
-        ``fraction`` not in (0, 0.5), ``strain <= -1``, or an empty stripe.
+        ``fraction`` not in (0, 0.5), ``strain`` not finite or <= -1, or an empty stripe.
     """
-    if not strain > -1:
-        raise ValueError(f"strain must be > -1, got {strain}")
+    if not (np.isfinite(strain) and strain > -1):
+        raise ValueError(f"strain must be a finite number > -1, got {strain}")
     low, high = stripes(tissue, "x", fraction)
     if len(low) == 0 or len(high) == 0:
         raise ValueError("a held stripe is empty: sample too small for this fraction")
@@ -294,8 +296,10 @@ def shear_displacement(tissue, strain: float, fraction: float = 0.1, lock_rotati
     Raises
     ------
     ValueError
-        ``fraction`` not in (0, 0.5) or an empty stripe.
+        ``strain`` not finite, ``fraction`` not in (0, 0.5), or an empty stripe.
     """
+    if not np.isfinite(strain):
+        raise ValueError(f"strain must be a finite number, got {strain}")
     low, high = stripes(tissue, "y", fraction)
     if len(low) == 0 or len(high) == 0:
         raise ValueError("a held stripe is empty: sample too small for this fraction")

@@ -79,12 +79,16 @@ def _per_link(field: str, value, n_links: int, positive: bool = False) -> np.nda
     return arr
 
 
-def _check_default_f_star(k3: np.ndarray) -> None:
-    """The default ``f_star = k3 d0 / 3`` needs ``k3 > 0``: say so, rather than blame ``f_star``."""
+def _check_default_f_star(k3: np.ndarray, rest_length: np.ndarray) -> None:
+    """The default ``f_star = k3 d0 / 3`` needs ``k3 > 0`` and a mean rest length ``d0 > 0``: say
+    so, rather than blame ``f_star``."""
     zero = k3 == 0
     if zero.any():
         raise InvalidTissueError("k3", "is 0, so the default f_star = k3 d0 / 3 would be 0 (Bell's rule divides by "
                                        "it): give k3 > 0 or f_star explicitly", _first(zero))
+    if len(rest_length) and not rest_length.mean() > 0:
+        raise InvalidTissueError("rest_length", "is 0 on every link, so the cell size d0 and the default f_star = "
+                                                "k3 d0 / 3 would be 0: give positive rest lengths or f_star explicitly")
 
 
 def _as_cell_type(value, n_particles: int, field: str = "cell_type") -> np.ndarray:
@@ -281,7 +285,7 @@ class Tissue:
         self.k2 = _per_link("k2", k2, n_links)
         self.k3 = _per_link("k3", k3, n_links)
         if f_star is None:
-            _check_default_f_star(self.k3)
+            _check_default_f_star(self.k3, self.rest_length)
             d0 = float(self.rest_length.mean()) if n_links else 1.0
             f_star = self.k3 * d0 / 3.0 if n_links else 1.0
             f_default = None if np.ndim(k3) else float(k3) * d0 / 3.0

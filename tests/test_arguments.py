@@ -59,3 +59,55 @@ def test_far_from_the_origin_the_failure_says_why(sheet):
     far = et.Tissue(sheet.positions + 1e6, sheet.links, k1=0.05, k2=0.05)
     r = et.equilibrate(far, et.scenes.uniaxial(far, et.force_unit(far)), tol=1e-12, max_iter=30)
     assert not r.converged and "tolerances are absolute" in r.message and "origin" in r.message
+
+
+@pytest.mark.parametrize("kwargs, name", [
+    ({"tolerance": 1e-6}, "'tolerance' for method='newton'"),
+    ({"method": "rk4", "max_rotation": 1.0}, "'max_rotation' for method='rk4'"),
+    ({"method": "rk4", "workspace": None}, "'workspace' for method='rk4'"),
+])
+def test_unknown_options_are_named_with_the_methods_own(sheet, kwargs, name):
+    with pytest.raises(TypeError, match=name) as error:
+        et.equilibrate(sheet, **kwargs)
+    assert "its options:" in str(error.value)
+
+
+NOT_A_TISSUE = np.zeros((4, 3))
+
+
+@pytest.mark.parametrize("call, where", [
+    (lambda: et.equilibrate(NOT_A_TISSUE), "equilibrate"),
+    (lambda: et.forces(NOT_A_TISSUE), "forces"),
+    (lambda: et.energy(None), "energy"),
+    (lambda: et.link_forces([1, 2]), "link_forces"),
+    (lambda: et.link_energies("sheet"), "link_energies"),
+    (lambda: et.force_unit(NOT_A_TISSUE), "force_unit"),
+    (lambda: et.Loads(NOT_A_TISSUE), "Loads"),
+    (lambda: et.scenes.uniaxial(NOT_A_TISSUE, 1.0), "scenes"),
+    (lambda: et.scenes.stretch(NOT_A_TISSUE, 0.1), "scenes"),
+    (lambda: et.remove_rigid_motion(et.random_sheet(10), NOT_A_TISSUE), "remove_rigid_motion"),
+    (lambda: et.continuation(NOT_A_TISSUE, lambda s: None, 0.0, 1.0), "continuation"),
+])
+def test_anything_but_a_tissue_is_a_type_error_that_names_the_call(call, where):
+    with pytest.raises(TypeError, match=f"^{where}: tissue must be a Tissue, not "):
+        call()
+
+
+def test_rigid_motion_of_another_particle_set_is_refused():
+    start, other = et.random_sheet(20, seed=0), et.random_sheet(30, seed=0)
+    with pytest.raises(ValueError, match="state has 30 particles, start has 20"):
+        et.remove_rigid_motion(start, other)
+    with pytest.raises(ValueError, match="loads are built for 30 particles, start has 20"):
+        et.remove_rigid_motion(start, start, et.Loads(other))
+
+
+def test_zero_rest_lengths_are_blamed_not_the_default_bell_force():
+    with pytest.raises(et.InvalidTissueError, match="^rest_length: is 0 on every link"):
+        et.Tissue(np.array([[0.0, 0, 0], [1, 0, 0]]), [[0, 1]], rest_length=0.0)
+
+
+@pytest.mark.parametrize("scene, strain", [("stretch", float("nan")), ("stretch", float("inf")), ("stretch", -1.0),
+                                           ("shear_displacement", float("inf")), ("shear_displacement", float("nan"))])
+def test_displacement_scenes_name_a_bad_strain(sheet, scene, strain):
+    with pytest.raises(ValueError, match="^strain must be a finite number"):
+        getattr(et.scenes, scene)(sheet, strain)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import require_tissue
 from .geometry import cross, planar_link_vectors
 
 __all__ = ["TWIST_RULES", "energy", "forces", "link_energies", "link_forces", "twist_torque"]
@@ -88,6 +89,7 @@ def link_forces(tissue, twist_rule: str = "energy") -> tuple[np.ndarray, np.ndar
     M_A, M_B : ndarray (L, 3)
         Torques on the two ends (eqs ``MA``, ``MB``), in ``F0 d0``.
     """
+    require_tissue(tissue, "link_forces")
     if twist_rule not in TWIST_RULES:
         raise ValueError(f"twist_rule must be one of {TWIST_RULES}, not {twist_rule!r}")
     if _exactly_planar(tissue):
@@ -169,6 +171,7 @@ def forces(tissue, loads=None, *, constrained: bool = True,
     InvalidLoadsError
         ``loads`` do not fit ``tissue``.
     """
+    require_tissue(tissue, "forces")
     n = tissue.n_particles
     a, b = tissue.links[:, 0], tissue.links[:, 1]
     F_A, M_A, M_B = link_forces(tissue, twist_rule)
@@ -206,6 +209,7 @@ def link_energies(tissue) -> np.ndarray:
     ndarray (L,)
         Energy of each link, in ``F0 d0 = k3 d0^2``.
     """
+    require_tissue(tissue, "link_energies")
     d, tA, tB, nA, nB = tissue.link_vectors()
     length = np.linalg.norm(d, axis=1)
     u = d / length[:, None]
@@ -242,6 +246,7 @@ def energy(tissue, loads=None) -> float:
     InvalidLoadsError
         ``loads`` do not fit ``tissue``.
     """
+    require_tissue(tissue, "energy")
     total = float(link_energies(tissue).sum())
     if loads is not None:
         loads.check(tissue)

@@ -66,7 +66,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..errors import ConvergenceError
+from ..errors import ConvergenceError, require_tissue
 from ..io.progress import progress as progress_bar
 from ..loads import Loads
 from ..mechanics.geometry import expmap
@@ -952,10 +952,7 @@ def _extent(positions: np.ndarray, cell_size: float) -> float:
 
 def _check_arguments(tissue, loads_at, start, stop, step, max_points, tol, measure) -> tuple[float, float, float]:
     """Reject bad arguments with errors that name them; ``(start, stop, step)`` as floats."""
-    from ..tissue import Tissue
-
-    if not isinstance(tissue, Tissue):
-        raise TypeError(f"tissue must be a Tissue, not {type(tissue).__name__}")
+    require_tissue(tissue, "continuation")
     if not callable(loads_at):
         raise TypeError("loads_at must be a callable loads_at(s) -> Loads")
     if measure is not None and not callable(measure):

@@ -6,7 +6,7 @@ import time
 
 import numpy as np
 
-from ..errors import ConvergenceError
+from ..errors import ConvergenceError, require_tissue
 from ..loads import Loads
 from . import dofs
 from .branch import branch_hint, follow_branch, met_indefinite, moves_with_s, scaled_loads
@@ -167,6 +167,7 @@ def equilibrate(
         not "auto", True or False; a Newton-only option (``max_iter``,
         ``linear_solver``) given to RK4.
     """
+    require_tissue(tissue, "equilibrate")
     _check_arguments(method, tol, linear_solver, max_iter, continuation, options)
     max_iter = 100 if max_iter is None else max_iter
     if validate:
@@ -245,6 +246,10 @@ def _check_arguments(method, tol, linear_solver, max_iter, continuation, options
         raise ValueError(f"continuation must be 'auto', True, False or 'path', not {continuation!r}")
     if continuation == "path" and method != "newton":
         raise ValueError("continuation='path' is a Newton option (arclength continuation); RK4 relaxes in time")
+    unknown = sorted(set(options) - _options_of(method))
+    if unknown:
+        raise TypeError(f"equilibrate: no option {', '.join(map(repr, unknown))} for method={method!r}; its "
+                        f"options: {', '.join(sorted(_options_of(method)))}")
     for name in ("max_time", "max_rotation", "max_link_change", "dt"):
         if name in options:
             positive(name, options[name], allow_none=True)
@@ -253,6 +258,15 @@ def _check_arguments(method, tol, linear_solver, max_iter, continuation, options
             raise ValueError("linear_solver is a Newton option; RK4 uses no linear solver")
         if max_iter is not None:
             raise ValueError("max_iter is a Newton option; RK4's limit is max_steps")
+
+
+def _options_of(method: str) -> set[str]:
+    """The keyword options ``equilibrate`` passes on to ``method``'s solver (and ``max_escapes``)."""
+    import inspect
+
+    solver = newton if method == "newton" else rk4
+    own = {"tissue", "loads", "tol", "linear_solver", "max_iter", "callback", "gauge"}
+    return {name for name in inspect.signature(solver).parameters if name not in own} | {"max_escapes"}
 
 
 def _offset_hint(result: Equilibrium, tissue, tol: float) -> None:

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import require_tissue
 from ..mechanics.geometry import expmap
 from . import dofs
 from .assembly import POSITION, ROTATION
@@ -92,7 +93,15 @@ def remove_rigid_motion(start, state, loads=None, *, planar: bool | None = None,
         A copy of ``state``; on every component free to move, its
         displacement from ``start`` has no component along that component's
         zero-mode rigid motions (positions in cell sizes).
+
+    Raises
+    ------
+    TypeError
+        ``start`` or ``state`` is not a Tissue.
+    ValueError
+        ``state`` (or ``loads``) has another number of particles than ``start``.
     """
+    _check_states(start, state, loads)
     if planar is None:
         planar = dofs.is_planar(start, loads) and dofs.is_planar(state, loads)
     out = state.copy()
@@ -100,6 +109,18 @@ def remove_rigid_motion(start, state, loads=None, *, planar: bool | None = None,
         members = dofs.rows_of(members, start.n_particles)
         (_planar_sweeps if planar else _sweeps)(start, out, members, T, sweeps)
     return out
+
+
+def _check_states(start, state, loads) -> None:
+    """Both states tissues of the same particles, and the loads built for them."""
+    for value in (start, state):
+        require_tissue(value, "remove_rigid_motion")
+    if state.n_particles != start.n_particles:
+        raise ValueError(f"remove_rigid_motion: state has {state.n_particles} particles, start has "
+                         f"{start.n_particles}: the gauge compares the same particles")
+    if loads is not None and loads.n_particles != start.n_particles:
+        raise ValueError(f"remove_rigid_motion: loads are built for {loads.n_particles} particles, start has "
+                         f"{start.n_particles}")
 
 
 class _Fit:
