@@ -111,3 +111,12 @@ def test_zero_rest_lengths_are_blamed_not_the_default_bell_force():
 def test_displacement_scenes_name_a_bad_strain(sheet, scene, strain):
     with pytest.raises(ValueError, match="^strain must be a finite number"):
         getattr(et.scenes, scene)(sheet, strain)
+
+
+def test_plasticity_names_a_wrong_params_or_tissue_type():
+    from equitissue.plasticity import Plasticity
+
+    with pytest.raises(TypeError, match="^Plasticity: params must be a PlasticityParams"):
+        Plasticity({"d_max": 2.0})
+    with pytest.raises(TypeError, match="^Plasticity.run: tissue must be a Tissue, not ndarray"):
+        Plasticity().run(NOT_A_TISSUE, events=1)

@@ -85,6 +85,22 @@ def test_failed_write_keeps_the_old_checkpoint(tmp_path, monkeypatch):
     with pytest.raises(OSError, match="disk full"):
         save_checkpoint(path, {"x": np.zeros(3)}, {"step": 2})
     assert load_checkpoint(path)[1]["step"] == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ck.npz"]  # the half-written file is gone
+
+
+def test_a_directory_is_no_checkpoint_and_nothing_is_run_or_written(tmp_path):
+    import equitissue as et
+
+    folder = tmp_path / "runs"
+    folder.mkdir()
+    with pytest.raises(IsADirectoryError, match="is a directory; a checkpoint is a file"):
+        save_checkpoint(folder, {"x": np.ones(3)}, {"step": 1})
+    t = et.random_sheet(40, seed=0)
+    with pytest.raises(IsADirectoryError, match="is a directory"):
+        Plasticity().run(t, et.Loads(t), events=3, checkpoint=folder, out=tmp_path / "out")
+    with pytest.raises(IsADirectoryError, match="save writes a file"):
+        et.io.save(folder, t)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["runs"] and not any(folder.iterdir())
 
 
 # -------------------------------------------------------------------- resume

@@ -33,7 +33,7 @@ import numpy as np
 
 from ..errors import EquitissueError
 
-__all__ = ["CheckpointError", "load_checkpoint", "previous_path", "save_checkpoint"]
+__all__ = ["CheckpointError", "check_checkpoint_path", "load_checkpoint", "previous_path", "save_checkpoint"]
 
 _META = "__meta__"
 _DIGEST = "__digest__"
@@ -135,6 +135,7 @@ def save_checkpoint(path: str | os.PathLike, arrays: dict[str, np.ndarray], meta
         ``meta`` is not JSON serialisable.
     """
     path = Path(path)
+    check_checkpoint_path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     bad = [k for k in arrays if k in (_META, _DIGEST)]
     if bad:
@@ -145,19 +146,41 @@ def save_checkpoint(path: str | os.PathLike, arrays: dict[str, np.ndarray], meta
         raise ValueError("object arrays cannot be checkpointed (no pickles)")
     digest = _digest(members, meta_bytes)
     tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as fh:
-        np.savez(fh, **members, **{_META: np.frombuffer(meta_bytes, np.uint8),
-                                   _DIGEST: np.frombuffer(digest.encode(), np.uint8)})
-        fh.flush()
-        os.fsync(fh.fileno())
-    if path.exists():
-        prev, link = previous_path(path), path.with_name(path.name + ".prevlink")
-        link.unlink(missing_ok=True)
-        os.link(path, link)
-        os.replace(link, prev)
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "wb") as fh:
+            np.savez(fh, **members, **{_META: np.frombuffer(meta_bytes, np.uint8),
+                                       _DIGEST: np.frombuffer(digest.encode(), np.uint8)})
+            fh.flush()
+            os.fsync(fh.fileno())
+        if path.exists():
+            prev, link = previous_path(path), path.with_name(path.name + ".prevlink")
+            link.unlink(missing_ok=True)
+            os.link(path, link)
+            os.replace(link, prev)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)  # the last good checkpoint, if any, is untouched
+        raise
     _fsync_dir(path.parent)
     return path
+
+
+def check_checkpoint_path(path: str | os.PathLike | None) -> None:
+    """Refuse a checkpoint path that is an existing directory, before anything is run or written.
+
+    Parameters
+    ----------
+    path : path or None
+        The checkpoint file (None: no checkpoints).
+
+    Raises
+    ------
+    IsADirectoryError
+        ``path`` is a directory (a checkpoint is a file in it).
+    """
+    if path is not None and Path(path).is_dir():
+        raise IsADirectoryError(f"checkpoint {str(path)!r} is a directory; a checkpoint is a file, e.g. "
+                                f"{str(Path(path) / 'run.ckpt.npz')!r}")
 
 
 def _read(path: Path) -> tuple[dict[str, np.ndarray], dict]:

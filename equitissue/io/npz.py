@@ -75,11 +75,14 @@ def save(path, tissue: Tissue, *, loads: Loads | None = None, result=None, param
         ``tissue`` is malformed, or ``loads`` were built for another tissue
         (nothing is written).
     OSError
-        The file cannot be written (nothing is left behind).
+        The file cannot be written (nothing is left behind); ``IsADirectoryError``
+        if ``path`` is a directory.
     """
     from .. import __version__
 
     path = Path(path)
+    if path.is_dir():
+        raise IsADirectoryError(f"{str(path)!r} is a directory; save writes a file, e.g. {str(path / 'tissue.npz')!r}")
     tissue.validate()
     arrays = tissue.to_arrays("tissue/")
     if loads is not None:

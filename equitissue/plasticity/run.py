@@ -18,6 +18,8 @@ from pathlib import Path
 
 from numpy.typing import ArrayLike
 
+from ..errors import require_tissue
+from ..io.checkpoint import check_checkpoint_path
 from ..loads import Loads
 from ..solvers.threads import limited
 from ..tissue import Tissue
@@ -63,6 +65,9 @@ class Plasticity:
 
     def __init__(self, params: PlasticityParams | None = None, events: Sequence | None = None,
                  link_rule: LinkRule | None = None) -> None:
+        if params is not None and not isinstance(params, PlasticityParams):
+            raise TypeError(f"Plasticity: params must be a PlasticityParams (e.g. PlasticityParams(d_max=2.0)), "
+                            f"not {type(params).__name__}")
         self.params = PlasticityParams() if params is None else params
         if events is not None:
             events = list(events)
@@ -184,9 +189,15 @@ class Plasticity:
             default: pass a ``link_rule``).
         InvalidTissueError, InvalidLoadsError
             Malformed input.
+        TypeError
+            ``tissue`` is not a Tissue.
+        IsADirectoryError
+            ``checkpoint`` is a directory (nothing is run).
         """
+        require_tissue(tissue, "Plasticity.run")
         if events is None and until is None:
             raise ValueError("give events= and/or until=")
+        check_checkpoint_path(checkpoint)
         targets = Targets(events, until, checkpoint_every, checkpoint_seconds, out, leap, leap_hops, leap_conflicts)
         schedule = LoadSchedule.of(loads, load_interval)
         with limited(blas_threads):
