@@ -390,6 +390,9 @@ def _cmd_info(args) -> int:
 
 
 def _cmd_resume(args) -> int:
+    if args.checkpoint.is_dir():
+        raise BadInput(f"{args.checkpoint}: is a directory; give the checkpoint file in it "
+                       "(a run writes <out>/checkpoint.npz)")
     if not args.checkpoint.is_file():
         raise BadInput(f"{args.checkpoint}: no such file")
     from equitissue.plasticity import Plasticity

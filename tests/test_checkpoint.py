@@ -100,6 +100,8 @@ def test_a_directory_is_no_checkpoint_and_nothing_is_run_or_written(tmp_path):
         Plasticity().run(t, et.Loads(t), events=3, checkpoint=folder, out=tmp_path / "out")
     with pytest.raises(IsADirectoryError, match="save writes a file"):
         et.io.save(folder, t)
+    with pytest.raises(et.EquitissueError, match="is a directory, not a saved tissue"):
+        et.io.load(folder)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["runs"] and not any(folder.iterdir())
 
 

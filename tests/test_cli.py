@@ -43,6 +43,7 @@ def test_non_convergence_exit_code(tmp_path):
     (("run", "uniaxial", "--n", "-4"), "positive integer"),
     (("run", "uniaxial", "--k1", "nan"), "finite number"),
     (("resume", "/nonexistent/checkpoint.npz"), "no such file"),
+    (("resume", "/"), "is a directory; give the checkpoint file in it"),
     (("study", "no_such_study"), "available"),
     (("frobnicate",), "invalid choice"),
 ])

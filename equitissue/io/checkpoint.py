@@ -180,7 +180,7 @@ def check_checkpoint_path(path: str | os.PathLike | None) -> None:
     """
     if path is not None and Path(path).is_dir():
         raise IsADirectoryError(f"checkpoint {str(path)!r} is a directory; a checkpoint is a file, e.g. "
-                                f"{str(Path(path) / 'run.ckpt.npz')!r}")
+                                f"{str(Path(path) / 'checkpoint.npz')!r}")
 
 
 def _read(path: Path) -> tuple[dict[str, np.ndarray], dict]:

@@ -152,6 +152,8 @@ def read_arrays(path, required: tuple[str, ...], kind: str = "equitissue file") 
         Missing, truncated or corrupt file, or a required field missing.
     """
     path = Path(path)
+    if path.is_dir():
+        raise EquitissueError(f"{path}: is a directory, not a saved tissue (.npz file)")
     if not path.exists():
         raise EquitissueError(f"{path}: no such file")
     try:
