@@ -40,7 +40,7 @@ test: setup
 	$(PY) -m pytest -q -n 2 --dist loadfile  # two workers, one per core; a file's tests share a worker
 
 test-slow: setup
-	$(PY) -m pytest -q -m "slow or stress"
+	$(PY) -m pytest -q -m "slow or stress" -n 2 --dist worksteal  # six long tests, balanced over two workers
 
 derive: setup
 	$(PY) -m derivations

@@ -84,7 +84,8 @@ class Loads:
         targets=None,
         rest_scale=None,
     ) -> None:
-        require_tissue(tissue, "Loads")
+        if not (hasattr(tissue, "n_particles") and hasattr(tissue, "positions")):  # (a size stand-in is fine)
+            require_tissue(tissue, "Loads")
         n = tissue.n_particles
         self.n_particles = n
         self.rest_scale = None if rest_scale is None else _rest_scale(rest_scale, tissue.n_links)
