@@ -275,7 +275,15 @@ def run_sweep(task: Callable[..., dict], params: Sequence[dict], out: str | os.P
     ------
     SweepError
         After all other points are done and saved, if some tasks raised.
+    TypeError
+        ``task`` is not callable or a point of ``params`` is not a dict (nothing is run).
     """
+    if not callable(task):
+        raise TypeError(f"run_sweep: task must be a callable task(**params) -> dict, not {type(task).__name__}")
+    bad = next((i for i, p in enumerate(params) if not isinstance(p, dict)), None)
+    if bad is not None:
+        raise TypeError(f"run_sweep: params[{bad}] must be a dict of keyword arguments, not "
+                        f"{type(params[bad]).__name__}")
     path = Path(out)
     path.parent.mkdir(parents=True, exist_ok=True)
     done = _current(load_records(path), path)

@@ -87,6 +87,17 @@ NOT_A_TISSUE = np.zeros((4, 3))
     (lambda: et.scenes.stretch(NOT_A_TISSUE, 0.1), "scenes"),
     (lambda: et.remove_rigid_motion(et.random_sheet(10), NOT_A_TISSUE), "remove_rigid_motion"),
     (lambda: et.continuation(NOT_A_TISSUE, lambda s: None, 0.0, 1.0), "continuation"),
+    (lambda: et.check_stability(NOT_A_TISSUE), "check_stability"),
+    (lambda: et.stiffness_matrix(NOT_A_TISSUE), "stiffness_matrix"),
+    (lambda: et.analysis.uniaxial_moduli(NOT_A_TISSUE), "uniaxial_moduli"),
+    (lambda: et.analysis.shear_modulus(NOT_A_TISSUE), "shear_modulus"),
+    (lambda: et.analysis.bending_modulus(NOT_A_TISSUE), "bending_modulus"),
+    (lambda: et.analysis.tangent_uniaxial_moduli(NOT_A_TISSUE), "tangent_uniaxial_moduli"),
+    (lambda: et.analysis.tangent_shear_modulus(NOT_A_TISSUE), "tangent_shear_modulus"),
+    (lambda: et.analysis.linear_response(NOT_A_TISSUE, None), "linear_response"),
+    (lambda: et.analysis.equilibrium_sensitivity(NOT_A_TISSUE), "equilibrium_sensitivity"),
+    (lambda: et.io.save("never-written.npz", NOT_A_TISSUE), "save"),
+    (lambda: et.io.vtk.tissue_mesh(NOT_A_TISSUE), "tissue_mesh"),
 ])
 def test_anything_but_a_tissue_is_a_type_error_that_names_the_call(call, where):
     with pytest.raises(TypeError, match=f"^{where}: tissue must be a Tissue, not "):
@@ -120,3 +131,12 @@ def test_plasticity_names_a_wrong_params_or_tissue_type():
         Plasticity({"d_max": 2.0})
     with pytest.raises(TypeError, match="^Plasticity.run: tissue must be a Tissue, not ndarray"):
         Plasticity().run(NOT_A_TISSUE, events=1)
+
+
+def test_a_sweep_refuses_a_task_or_point_of_the_wrong_kind_before_running(tmp_path):
+    out = tmp_path / "sweep.jsonl"
+    with pytest.raises(TypeError, match="^run_sweep: task must be a callable"):
+        et.sweep.run_sweep(5, [{}], out)
+    with pytest.raises(TypeError, match=r"^run_sweep: params\[1\] must be a dict"):
+        et.sweep.run_sweep(dict, [{}, [1, 2]], out)
+    assert not out.exists()

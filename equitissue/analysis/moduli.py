@@ -62,6 +62,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import scenes
+from ..errors import require_tissue
 from ..loads import Loads
 from ..solvers import dofs
 from ..solvers.equilibrate import equilibrate
@@ -152,6 +153,7 @@ def continuation(tissue, scene: Scene, forces: Sequence[float], *, workspace: Wo
     ConvergenceError
         If any step does not converge (never returns an unconverged point).
     """
+    require_tissue(tissue, "continuation")
     ws = Workspace() if workspace is None else workspace
     tols = np.broadcast_to(np.asarray(tol, float), (len(forces),))
     current, out = tissue, []
@@ -324,6 +326,7 @@ def uniaxial_moduli(tissue, forces: Sequence[float] | None = None, *, equilibria
     ConvergenceError
         An equilibrium of the continuation did not converge.
     """
+    require_tissue(tissue, "uniaxial_moduli")
     f = _default_forces(tissue, forces)
     gauge = UniaxialGauge.of(tissue, fraction)
     if equilibria is None:
@@ -423,6 +426,7 @@ def tangent_uniaxial_moduli(tissue, fraction: float = 0.1, region: tuple[float, 
     FactorizationError
         The stiffness matrix has a zero mode that is not a rigid motion.
     """
+    require_tissue(tissue, "tangent_uniaxial_moduli")
     gauge = UniaxialGauge.of(tissue, fraction)
     F = scenes.force_unit(tissue)
     dr = _tangent_response(tissue, scenes.uniaxial(tissue, F, fraction))
@@ -552,6 +556,7 @@ def shear_modulus(tissue, forces: Sequence[float] | None = None, *, equilibria: 
     ConvergenceError
         An equilibrium of the continuation did not converge.
     """
+    require_tissue(tissue, "shear_modulus")
     f = _default_forces(tissue, forces)
     gauge = ShearGauge.of(tissue, fraction)
     if equilibria is None:
@@ -607,6 +612,7 @@ def tangent_shear_modulus(tissue, fraction: float = 0.1, region: tuple[float, fl
     FactorizationError
         The stiffness matrix has a zero mode that is not a rigid motion.
     """
+    require_tissue(tissue, "tangent_shear_modulus")
     gauge = ShearGauge.of(tissue, fraction)
     F = scenes.force_unit(tissue)
     ref = tissue.positions
@@ -717,6 +723,7 @@ def bending_modulus(tissue, forces: Sequence[float] | None = None, *, deflection
     ConvergenceError
         An equilibrium of the continuation did not converge.
     """
+    require_tissue(tissue, "bending_modulus")
     low, high = scenes.stripes(tissue, "x", fraction)
     x = tissue.positions[:, 0]
     edge = float(x[low].max())

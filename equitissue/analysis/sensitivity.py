@@ -26,6 +26,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from ..errors import require_tissue
 from ..loads import Loads
 from ..mechanics.law import STIFFNESSES
 from ..mechanics.terms import link_terms
@@ -158,6 +159,7 @@ def linear_response(tissue, loads: Loads, *, pin_rigid: bool = False) -> tuple[n
         ``pin_rigid`` is False), or the pinned solve does not satisfy the
         full system.
     """
+    require_tissue(tissue, "linear_response")
     K, free, layout = stiffness_matrix(tissue, loads, return_layout=True)
     rhs = np.zeros((tissue.n_particles, layout.b))
     rhs[:, : len(POSITION[layout.b])] = loads.forces[:, POSITION[layout.b]]
@@ -238,6 +240,7 @@ def equilibrium_sensitivity(tissue, loads: Loads | None = None,
     NoEquilibriumError
         The loads admit no equilibrium (net force on a free body).
     """
+    require_tissue(tissue, "equilibrium_sensitivity")
     loads = Loads(tissue) if loads is None else loads
     K, free, layout = stiffness_matrix(tissue, loads, return_layout=True)
     planar = layout.planar

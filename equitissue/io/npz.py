@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import EquitissueError
+from ..errors import EquitissueError, require_tissue
 from ..loads import Loads
 from ..tissue import Tissue
 
@@ -80,6 +80,7 @@ def save(path, tissue: Tissue, *, loads: Loads | None = None, result=None, param
     """
     from .. import __version__
 
+    require_tissue(tissue, "save")
     path = Path(path)
     if path.is_dir():
         raise IsADirectoryError(f"{str(path)!r} is a directory; save writes a file, e.g. {str(path / 'tissue.npz')!r}")

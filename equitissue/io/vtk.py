@@ -23,6 +23,7 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
+from ..errors import require_tissue
 from ..mechanics.paper_form import link_forces
 
 __all__ = ["tissue_mesh", "write_frames", "write_series", "write_vtu"]
@@ -59,6 +60,7 @@ def tissue_mesh(tissue, loads=None, *, reference=None, reactions=None):
     ValueError
         ``reference`` or ``reactions`` do not have one row per particle.
     """
+    require_tissue(tissue, "tissue_mesh")
     import meshio
 
     d = tissue.link_lengths()

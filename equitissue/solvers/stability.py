@@ -34,6 +34,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import ArpackError, LinearOperator, eigsh, lobpcg
 
+from ..errors import require_tissue
 from ..loads import Loads
 from ..mechanics.geometry import expmap
 from ..mechanics.paper_form import energy
@@ -127,6 +128,7 @@ def check_stability(tissue: Tissue, loads: Loads | None = None, *, planar: bool 
     -------
     Stability
     """
+    require_tissue(tissue, "check_stability")
     from ..mechanics.law import optional_terms_needed
     from ..mechanics.terms import link_terms
     from .workspace import Workspace

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import require_tissue
 from ..loads import Loads
 from ..mechanics.law import optional_terms_needed
 from ..mechanics.terms import link_terms
@@ -56,6 +57,7 @@ def stiffness_matrix(tissue, loads: Loads | None = None, *, planar: bool | None 
     layout : DofLayout
         Only with ``return_layout=True``.
     """
+    require_tissue(tissue, "stiffness_matrix")
     loads = Loads(tissue) if loads is None else loads
     tissue = loads.applied_to(tissue)  # rest lengths times Loads.rest_scale, if set
     use_planar = dofs.is_planar(tissue, loads) if planar is None else planar
