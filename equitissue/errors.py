@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 __all__ = [
     "ConvergenceError",
     "EquitissueError",
@@ -115,7 +117,13 @@ def require_tissue(value, where: str) -> None:
     TypeError
         ``value`` is not a Tissue.
     """
+    if not isinstance(value, _tissue_class()):
+        raise TypeError(f"{where}: tissue must be a Tissue, not {type(value).__name__}")
+
+
+@functools.cache
+def _tissue_class() -> type:
+    """:class:`~equitissue.Tissue`, imported on first use (the tissue module imports this one)."""
     from .tissue import Tissue
 
-    if not isinstance(value, Tissue):
-        raise TypeError(f"{where}: tissue must be a Tissue, not {type(value).__name__}")
+    return Tissue

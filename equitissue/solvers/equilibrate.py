@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+import inspect
 import time
 
 import numpy as np
@@ -260,13 +262,12 @@ def _check_arguments(method, tol, linear_solver, max_iter, continuation, options
             raise ValueError("max_iter is a Newton option; RK4's limit is max_steps")
 
 
-def _options_of(method: str) -> set[str]:
+@functools.cache
+def _options_of(method: str) -> frozenset[str]:
     """The keyword options ``equilibrate`` passes on to ``method``'s solver (and ``max_escapes``)."""
-    import inspect
-
     solver = newton if method == "newton" else rk4
     own = {"tissue", "loads", "tol", "linear_solver", "max_iter", "callback", "gauge"}
-    return {name for name in inspect.signature(solver).parameters if name not in own} | {"max_escapes"}
+    return frozenset(name for name in inspect.signature(solver).parameters if name not in own) | {"max_escapes"}
 
 
 def _offset_hint(result: Equilibrium, tissue, tol: float) -> None:
