@@ -193,7 +193,9 @@ METHODS = {
 
 def check_arguments(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     """Stop with a usage error naming an unknown scene letter or method (``--budget``: its type)."""
-    bad = sorted(set(args.scenes) - set(SCENES)) or ([] if args.scenes else ["(none)"])
+    if not args.scenes:
+        parser.error(f"--scenes: give at least one scene letter of {SCENES}")
+    bad = sorted(set(args.scenes) - set(SCENES))
     if bad:
         parser.error(f"--scenes: no scene {', '.join(bad)}; known: {SCENES}")
     unknown = [m for m in args.methods.split(",") if m not in METHODS]
