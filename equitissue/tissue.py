@@ -166,12 +166,69 @@ def pair_keys(pairs: np.ndarray, n_particles: int) -> np.ndarray:
 
 
 class _LinkGraph:
-    """The link graph of one link set and what is derived from it (:meth:`Tissue.adjacency`)."""
+    """The link graph of one link set and what is derived from it (:meth:`Tissue.adjacency`).
+
+    ``derived`` may hold the components before the graph exists: carried over from the link set
+    an edit started from (:func:`_components_after`).
+    """
 
     __slots__ = ("derived", "graph", "links", "n")
 
     def __init__(self) -> None:
         self.n, self.links, self.graph, self.derived = 0, None, None, {}
+
+
+def _first_seen_labels(labels: np.ndarray) -> np.ndarray:
+    """Component labels renumbered by their lowest particle, as ``connected_components`` numbers them."""
+    seen, first = np.unique(labels, return_index=True)
+    order = np.empty(len(seen), dtype=labels.dtype)
+    order[np.argsort(first)] = np.arange(len(seen), dtype=labels.dtype)
+    out = np.empty_like(labels)
+    out[:] = order[np.searchsorted(seen, labels)]
+    return out
+
+
+def _components_after(known: tuple[int, np.ndarray], links: np.ndarray, added: np.ndarray | None,
+                      removed: np.ndarray | None) -> tuple[int, np.ndarray] | None:
+    """The components after a link edit, from those before it, where that is cheap; else None.
+
+    Added links merge components; a removed link leaves them as they were when its ends still
+    share a neighbour (or another link) in the new link set. Anything else (a removal that may
+    split a component) returns None, and the graph is traversed again.
+
+    Parameters
+    ----------
+    known : tuple of (int, ndarray (N,))
+        Components before the edit (:meth:`Tissue.components`).
+    links : ndarray (L, 2)
+        The links after the edit.
+    added, removed : ndarray (K, 2) or None
+        Particle pairs of the links added or removed.
+
+    Returns
+    -------
+    tuple of (int, ndarray (N,)) or None
+        As :meth:`Tissue.components` returns them, read-only.
+    """
+    n_comp, labels = known
+    if removed is not None:
+        for a, b in removed.tolist():
+            at_a, at_b = (links == a).any(axis=1), (links == b).any(axis=1)
+            if (at_a & at_b).any():
+                continue  # another link joins them
+            ends_a, ends_b = links[at_a].ravel(), links[at_b].ravel()
+            if not np.intersect1d(ends_a[ends_a != a], ends_b[ends_b != b]).size:
+                return None
+    if added is not None and len(added) and (labels[added[:, 0]] != labels[added[:, 1]]).any():
+        labels = labels.copy()
+        for a, b in added.tolist():
+            la, lb = labels[a], labels[b]
+            if la != lb:
+                labels[labels == max(la, lb)] = min(la, lb)
+        labels = _first_seen_labels(labels)
+        n_comp = int(labels.max(initial=-1)) + 1
+    labels.flags.writeable = False
+    return n_comp, labels
 
 
 class Tissue:
@@ -384,14 +441,25 @@ class Tissue:
             The component of each particle (read-only; components numbered as
             :func:`scipy.sparse.csgraph.connected_components` numbers them).
         """
+        known = self._known_components()
+        if known is not None:
+            return known
         graph, kept = self._link_graph()
-        if "components" not in kept:
-            from scipy.sparse.csgraph import connected_components
+        from scipy.sparse.csgraph import connected_components
 
-            n_comp, labels = connected_components(graph, directed=False)
-            labels.flags.writeable = False
-            kept["components"] = (int(n_comp), labels)
+        n_comp, labels = connected_components(graph, directed=False)
+        labels.flags.writeable = False
+        kept["components"] = (int(n_comp), labels)
         return kept["components"]
+
+    def _known_components(self) -> tuple[int, np.ndarray] | None:
+        """The components if they are kept for the current link set (else None; nothing is computed)."""
+        kept = self.__dict__.get("_link_graph_cache")
+        if kept is None or "components" not in kept.derived or kept.links is None:
+            return None
+        if kept.n != self.n_particles or not np.array_equal(kept.links, self.links):
+            return None
+        return kept.derived["components"]
 
     def _link_graph(self) -> tuple:
         """The adjacency matrix and a dict of what is derived from it, both kept per link set."""
@@ -399,18 +467,34 @@ class Tissue:
 
         n = self.n_particles
         kept = self.__dict__.get("_link_graph_cache")
-        if kept is not None and kept.graph is not None and kept.n == n and np.array_equal(kept.links, self.links):
+        current = kept is not None and kept.links is not None and kept.n == n and np.array_equal(kept.links, self.links)
+        if current and kept.graph is not None:
             return kept.graph, kept.derived
-        if kept is None or kept.graph is not None:  # none yet, or another link set's: a new one
+        if not current and (kept is None or kept.links is not None):  # none yet, or another link set's
             kept = self.__dict__["_link_graph_cache"] = _LinkGraph()
         a, b = self.links[:, 0], self.links[:, 1]
         kept.n, kept.links = n, self.links.copy()
         kept.graph = sp.csr_matrix((np.ones(2 * len(a)), (np.r_[a, b], np.r_[b, a])), shape=(n, n))
         return kept.graph, kept.derived
 
-    def _new_link_set(self) -> None:
-        """Give an edited link set a new, empty graph cache (shared by the copies made from now on)."""
-        self.__dict__["_link_graph_cache"] = _LinkGraph()
+    def _new_link_set(self, known: tuple[int, np.ndarray] | None = None, added: np.ndarray | None = None,
+                      removed: np.ndarray | None = None) -> None:
+        """Give an edited link set a new graph cache (shared by the copies made from now on).
+
+        Parameters
+        ----------
+        known : tuple, optional
+            The components before the edit (:meth:`_known_components`); with ``added`` or
+            ``removed`` (particle pairs) the new set's components are derived from them where
+            that is cheap (:func:`_components_after`), else found again when asked for.
+        added, removed : ndarray (K, 2), optional
+            The links the edit added or removed.
+        """
+        kept = self.__dict__["_link_graph_cache"] = _LinkGraph()
+        after = None if known is None else _components_after(known, self.links, added, removed)
+        if after is not None:
+            kept.n, kept.links = self.n_particles, self.links.copy()
+            kept.derived["components"] = after
 
     # ---------------------------------------------------------- serialisation
     def to_arrays(self, prefix: str = "tissue/") -> dict[str, np.ndarray]:
@@ -580,13 +664,14 @@ class Tissue:
             params[name] = _per_link(name, value, len(new), positive=name == "f_star")
         t0, n0, ell = stress_free_frames(self.positions, self.orientations, new, self.normal_rule)
         first = self.n_links
+        known = self._known_components()
         self.links = np.concatenate([self.links, new])
         self.t0 = np.concatenate([self.t0, t0])
         self.n0 = np.concatenate([self.n0, n0])
         self.rest_length = np.concatenate([self.rest_length, ell])
         for name, value in params.items():
             setattr(self, name, np.concatenate([getattr(self, name), value]))
-        self._new_link_set()
+        self._new_link_set(known, added=new)
         return np.arange(first, self.n_links)
 
     def remove_links(self, indices: Sequence[int] | np.ndarray) -> None:
@@ -618,9 +703,10 @@ class Tissue:
             raise InvalidTissueError("indices", f"link {idx[i]} given twice", i)
         keep = np.ones(self.n_links, dtype=bool)
         keep[idx] = False
+        known, removed = self._known_components(), self.links[idx]
         for name in (*self.LINK_GEOMETRY, *self.LINK_PARAMETERS):
             setattr(self, name, getattr(self, name)[keep])
-        self._new_link_set()
+        self._new_link_set(known, removed=removed)
 
     # -------------------------------------------------------- particle edits
     def add_particles(self, positions, orientations=None, cell_type=None) -> np.ndarray:

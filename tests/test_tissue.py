@@ -275,3 +275,32 @@ def test_components_are_kept_per_link_set_and_shared_with_copies_made_before_use
     assert n == expected[0] == 2 and np.array_equal(labels, expected[1])
     assert edited.components()[1] is labels and not labels.flags.writeable
     assert t.components()[0] == 1 and work.copy().components()[1] is labels
+
+
+def test_components_carried_over_link_edits_equal_a_fresh_traversal():
+    """Edits derive the new components from the old ones (merges, removals that cannot split);
+    splits and merges over a random sequence of edits equal connected_components of each set."""
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import connected_components
+
+    rng = np.random.default_rng(3)
+    splits = merges = carried = 0
+    for seed in range(6):
+        t = random_sheet(40, seed=seed)
+        last = t.components()[0]
+        for _ in range(60):
+            if rng.random() < 0.6 and t.n_links > 1:
+                t.remove_links(np.unique(rng.integers(0, t.n_links, size=rng.integers(1, 5))))
+            else:
+                a, b = rng.choice(t.n_particles, 2, replace=False)
+                if (np.sort(t.links, axis=1) == sorted((a, b))).all(axis=1).any():
+                    continue
+                t.add_links([[a, b]])
+            carried += t._known_components() is not None
+            n, labels = t.components()
+            a, b = t.links.T
+            graph = sp.csr_matrix((np.ones(2 * len(a)), (np.r_[a, b], np.r_[b, a])), shape=(t.n_particles,) * 2)
+            expected = connected_components(graph, directed=False)
+            assert n == expected[0] and np.array_equal(labels, expected[1]) and not labels.flags.writeable
+            splits, merges, last = splits + (n > last), merges + (n < last), n
+    assert splits >= 20 and merges >= 10 and carried >= 100  # most edits carried the components over

@@ -157,14 +157,17 @@ def planar_link_vectors(tissue) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         directions at ends A and B.
     """
     a, b = tissue.links[:, 0], tissue.links[:, 1]
-    pos = tissue.positions
-    d = pos[b, :2] - pos[a, :2]
-    R = tissue.orientations
-    c, s = R[:, 0, 0], R[:, 1, 0]
+    xy = tissue.positions[:, :2]
+    d = np.take(xy, b, axis=0)  # row gathers: about half the time of pos[b, :2]
+    d -= np.take(xy, a, axis=0)
+    cos_sin = tissue.orientations[:, :2, 0]
     t0 = tissue.t0
 
     def turn(i, v):
-        ci, si = c[i], s[i]
-        return np.stack([ci * v[:, 0] - si * v[:, 1], si * v[:, 0] + ci * v[:, 1]], axis=1)
+        cs = np.take(cos_sin, i, axis=0)
+        c, s, out = cs[:, 0], cs[:, 1], np.empty((len(i), 2))
+        np.subtract(c * v[:, 0], s * v[:, 1], out=out[:, 0])
+        np.add(s * v[:, 0], c * v[:, 1], out=out[:, 1])
+        return out
 
     return d, turn(a, t0[:, 0]), turn(b, t0[:, 1])

@@ -195,6 +195,7 @@ class Problem:
         self.twist = (not planar) and optional_terms_needed(tissue)
         self.workspace = workspace
         self._floor, self._floor_origin, self._floor_base = None, None, None
+        self._kept_gradient, self._kept_residual = (None, None, None), (None, 0.0)
         with clock("setup"):
             self.user_free = dofs.free_unknowns(loads, tissue.n_particles, planar)
             self.pins, self.soft = dofs.zero_mode_pins(tissue, loads, planar, self.user_free)
@@ -217,11 +218,19 @@ class Problem:
 
     # -------------------------------------------------------------- state
     def gradient(self, g_local: np.ndarray) -> np.ndarray:
-        """Gradient of Pi per particle block (N, b)."""
+        """Gradient of Pi per particle block (N, b), read-only.
+
+        The last one is kept: asked again for the same link gradients at the same state (a
+        step's trial, then the next iteration), it is returned without assembling it again.
+        """
+        if g_local is self._kept_gradient[0] and self.tissue.positions is self._kept_gradient[1]:
+            return self._kept_gradient[2]
         G = self.layout.gradient(g_local) - self.ext
         if self.loads.has_anchors:
             dr = self.tissue.positions - self.loads.anchor_points
             G[:, : self.p] += self.k0[:, None] * dr[:, self.pos]
+        G.flags.writeable = False
+        self._kept_gradient = (g_local, self.tissue.positions, G)
         return G
 
     def soft_clamps(self, G: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
@@ -289,11 +298,16 @@ class Problem:
         self._floor = None
 
     def residual(self, G: np.ndarray) -> float:
-        """Max over particles of |F_i| and |M_i| after constraints."""
+        """Max over particles of |F_i| and |M_i| after constraints (kept for the last ``G``)."""
+        if G is self._kept_residual[0]:
+            return self._kept_residual[1]
         Gm = G * self.user_free
         f = np.sqrt((Gm[:, : self.p] ** 2).sum(axis=1)).max(initial=0.0)
         m = np.sqrt((Gm[:, self.p :] ** 2).sum(axis=1)).max(initial=0.0)
-        return float(max(f, m))
+        value = float(max(f, m))
+        if not G.flags.writeable:  # a gradient of :meth:`gradient`: it cannot change under the kept value
+            self._kept_residual = (G, value)
+        return value
 
     def potential(self, link_energy: float) -> float:
         """Pi without the torque term (path dependent; handled per step)."""
