@@ -84,11 +84,17 @@ class Loads:
         targets=None,
         rest_scale=None,
     ) -> None:
-        if not (hasattr(tissue, "n_particles") and hasattr(tissue, "positions")):  # (a size stand-in is fine)
-            require_tissue(tissue, "Loads")
-        n = tissue.n_particles
+        require_tissue(tissue, "Loads")
+        self._fill(tissue.n_particles, tissue.n_links, tissue.positions, forces, torques, anchor_stiffness,
+                   anchor_points, free_translation, free_rotation, targets, rest_scale)
+
+    def _fill(self, n: int, n_links: int | None, positions, forces, torques, anchor_stiffness, anchor_points,
+              free_translation, free_rotation, targets, rest_scale) -> None:
+        """Check and set every field for ``n`` particles and ``n_links`` links (None: as ``rest_scale`` has)."""
         self.n_particles = n
-        self.rest_scale = None if rest_scale is None else _rest_scale(rest_scale, tissue.n_links)
+        if rest_scale is not None and n_links is None:
+            n_links = np.size(rest_scale)
+        self.rest_scale = None if rest_scale is None else _rest_scale(rest_scale, n_links)
         self.forces = _vectors("forces", forces, n)
         self.torques = _vectors("torques", torques, n)
         k0 = np.zeros(n) if anchor_stiffness is None else np.asarray(anchor_stiffness, float)
@@ -98,7 +104,7 @@ class Loads:
         if (self.anchor_stiffness < 0).any():
             i = int(np.flatnonzero(self.anchor_stiffness < 0)[0])
             raise InvalidLoadsError("anchor_stiffness", "must be non-negative", i)
-        points = tissue.positions if anchor_points is None else anchor_points
+        points = positions if anchor_points is None else anchor_points
         self.anchor_points = _checked("anchor_points", np.array(points, float), (n, 3))
         self.free_translation = _mask("free_translation", free_translation, n)
         self.free_rotation = _mask("free_rotation", free_rotation, n)
@@ -401,8 +407,10 @@ class Loads:
 
         Parameters
         ----------
-        tissue : Tissue
-            The tissue they apply to.
+        tissue : Tissue or None
+            The tissue they apply to. None: sized by the stored arrays themselves (e.g. the
+            entries of a plastic run's load schedule, checked against the run's tissue where
+            they apply).
         arrays : mapping of str to ndarray
             E.g. an open ``.npz`` archive; other keys are ignored.
         prefix : str, default "loads/"
@@ -421,7 +429,13 @@ class Loads:
         if missing:
             raise InvalidLoadsError(missing[0], "is missing from the stored arrays")
         keys = cls.FIELDS + cls.OPTIONAL  # an absent optional field is None (rest_scale: factor 1)
-        return cls(tissue, **{k: np.array(arrays[prefix + k]) for k in keys if prefix + k in arrays})
+        fields = dict.fromkeys(keys)
+        fields.update({k: np.array(arrays[prefix + k]) for k in keys if prefix + k in arrays})
+        if tissue is not None:
+            return cls(tissue, **fields)
+        loads = object.__new__(cls)
+        loads._fill(len(fields["forces"]), None, fields["anchor_points"], *(fields[k] for k in keys))
+        return loads
 
     # ---------------------------------------------------------------- queries
     def copy(self) -> Loads:

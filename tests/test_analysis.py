@@ -154,3 +154,14 @@ def test_secant_moduli_exceed_tangent_ones_on_a_soft_sheet():
     sec = analysis.uniaxial_moduli(sheet)
     lin = analysis.tangent_uniaxial_moduli(sheet)
     assert sec["E2D"] > 1.05 * lin["E2D"]
+
+
+@pytest.mark.parametrize("measure", ["uniaxial_moduli", "shear_modulus", "bending_modulus", "continuation"])
+@pytest.mark.parametrize("option", ["loads", "raise_on_failure"])
+def test_an_option_the_measurement_sets_is_named_before_any_solve(measure, option):
+    t = et.random_sheet(40, seed=1)
+    before = t.positions.copy()
+    args = (t, et.scenes.uniaxial, [0.1]) if measure == "continuation" else (t,)
+    with pytest.raises(TypeError, match=rf"^{measure}: '{option}' is set by the measurement"):
+        getattr(analysis, measure)(*args, **{option: None})
+    assert np.array_equal(t.positions, before)

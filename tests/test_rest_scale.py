@@ -81,3 +81,37 @@ def test_continuation_in_the_rest_length_follows_equilibrate():
     for i in (len(path) // 2, len(path) - 1):
         ref = et.equilibrate(path.states[i - 1], loads_at(float(path.parameter[i])), planar=True, tol=1e-12)
         np.testing.assert_allclose(path.states[i].positions, ref.tissue.positions, rtol=0, atol=1e-8)
+
+
+def test_stored_loads_read_without_a_tissue_keep_every_field_and_a_stand_in_is_no_tissue():
+    t = et.random_sheet(30, seed=1)
+    loads = et.scenes.uniaxial(t, force=0.2).anchor([3], 5.0)
+    loads.rest_scale = np.linspace(0.9, 1.1, t.n_links)
+    back = et.Loads.from_arrays(None, loads.to_arrays())  # sized by the arrays (a load schedule's entries)
+    for name in (*et.Loads.FIELDS, *et.Loads.OPTIONAL):
+        assert np.array_equal(getattr(back, name), getattr(loads, name), equal_nan=True), name
+    bad = loads.to_arrays()
+    bad["loads/rest_scale"] = bad["loads/rest_scale"].copy()
+    bad["loads/rest_scale"][4] = -1.0
+    with pytest.raises(et.InvalidLoadsError, match=r"rest_scale\[4\]"):
+        et.Loads.from_arrays(None, bad)
+
+    class Size:
+        n_particles, positions = 30, np.zeros((30, 3))
+
+    with pytest.raises(TypeError, match="^Loads: tissue must be a Tissue, not Size"):
+        et.Loads(Size())
+
+
+@pytest.mark.parametrize("form", ["constant", "schedule", "function"])
+def test_a_plastic_run_refuses_the_factor_before_running(form):
+    from equitissue.plasticity import Plasticity
+
+    t = et.random_sheet(40, seed=1)
+    scaled = et.Loads(t, rest_scale=0.95)
+    loads = {"constant": scaled, "schedule": [(0.0, et.Loads(t)), (1.0, scaled)],
+             "function": lambda s: scaled}[form]
+    before = t.rest_length.copy()
+    with pytest.raises(et.InvalidLoadsError, match="rest_scale: is one factor per link, and a plastic run"):
+        Plasticity().run(t, loads, events=5, seed=1, progress=False, load_interval=1.0 if form == "function" else None)
+    assert np.array_equal(t.rest_length, before)

@@ -118,6 +118,21 @@ def load_steps(n: int = 8, max_load: float = FIT_MAX_LOAD) -> np.ndarray:
     return max_load * np.arange(1, n + 1) / n
 
 
+#: Arguments of :func:`equitissue.equilibrate` that :func:`continuation` sets itself, and why.
+SET_BY_MEASUREMENT = {
+    "loads": "each solve's loads are the scene's at its force (pass the scene and the forces instead)",
+    "raise_on_failure": "a point that does not converge always raises ConvergenceError",
+}
+
+
+def _check_options(options: dict, where: str) -> None:
+    """Raise ``TypeError`` naming ``where`` if ``options`` hold one of :data:`SET_BY_MEASUREMENT`."""
+    fixed = sorted(set(options) & set(SET_BY_MEASUREMENT))
+    if fixed:
+        raise TypeError(f"{where}: {fixed[0]!r} is set by the measurement, not an option: "
+                        f"{SET_BY_MEASUREMENT[fixed[0]]}")
+
+
 def continuation(tissue, scene: Scene, forces: Sequence[float], *, workspace: Workspace | None = None,
                  tol: float | Sequence[float] = 1e-10, **options) -> list[Equilibrium]:
     """Equilibria under ``scene(tissue, F)`` for each ``F`` in ``forces``.
@@ -141,7 +156,7 @@ def continuation(tissue, scene: Scene, forces: Sequence[float], *, workspace: Wo
         Residual tolerance of each solve (force units ``F0``), one value or
         one per load.
     **options
-        Passed to :func:`equitissue.equilibrate`.
+        Passed to :func:`equitissue.equilibrate` (not those of :data:`SET_BY_MEASUREMENT`).
 
     Returns
     -------
@@ -152,8 +167,11 @@ def continuation(tissue, scene: Scene, forces: Sequence[float], *, workspace: Wo
     ------
     ConvergenceError
         If any step does not converge (never returns an unconverged point).
+    TypeError
+        An option is one the measurement sets itself (:data:`SET_BY_MEASUREMENT`).
     """
     require_tissue(tissue, "continuation")
+    _check_options(options, "continuation")
     ws = Workspace() if workspace is None else workspace
     tols = np.broadcast_to(np.asarray(tol, float), (len(forces),))
     current, out = tissue, []
@@ -327,6 +345,7 @@ def uniaxial_moduli(tissue, forces: Sequence[float] | None = None, *, equilibria
         An equilibrium of the continuation did not converge.
     """
     require_tissue(tissue, "uniaxial_moduli")
+    _check_options(options, "uniaxial_moduli")
     f = _default_forces(tissue, forces)
     gauge = UniaxialGauge.of(tissue, fraction)
     if equilibria is None:
@@ -557,6 +576,7 @@ def shear_modulus(tissue, forces: Sequence[float] | None = None, *, equilibria: 
         An equilibrium of the continuation did not converge.
     """
     require_tissue(tissue, "shear_modulus")
+    _check_options(options, "shear_modulus")
     f = _default_forces(tissue, forces)
     gauge = ShearGauge.of(tissue, fraction)
     if equilibria is None:
@@ -724,6 +744,7 @@ def bending_modulus(tissue, forces: Sequence[float] | None = None, *, deflection
         An equilibrium of the continuation did not converge.
     """
     require_tissue(tissue, "bending_modulus")
+    _check_options(options, "bending_modulus")
     low, high = scenes.stripes(tissue, "x", fraction)
     x = tissue.positions[:, 0]
     edge = float(x[low].max())

@@ -25,13 +25,31 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from types import SimpleNamespace
 
 import numpy as np
 
+from ..errors import InvalidLoadsError
 from ..loads import Loads
 
-__all__ = ["LoadSchedule"]
+__all__ = ["LoadSchedule", "require_plastic"]
+
+
+def require_plastic(loads: Loads) -> None:
+    """Refuse loads a plastic run cannot carry: a per-link ``rest_scale`` (the run changes the links).
+
+    Parameters
+    ----------
+    loads : Loads
+        Loads of a plastic run (constant, a schedule's entry, or a loads function's value).
+
+    Raises
+    ------
+    InvalidLoadsError
+        ``loads.rest_scale`` is set.
+    """
+    if loads.rest_scale is not None:
+        raise InvalidLoadsError("rest_scale", "is one factor per link, and a plastic run removes and inserts "
+                                "links: not supported in Plasticity.run (scale tissue.rest_length instead)")
 
 
 class LoadSchedule:
@@ -63,6 +81,8 @@ class LoadSchedule:
             raise ValueError(f"load schedule times must start at 0 and increase, got {times}")
         if any(not isinstance(x, Loads) for x in table):
             raise ValueError("a load schedule is a list of (time, Loads) pairs")
+        for x in table:
+            require_plastic(x)
         if function is not None and not (interval is not None and math.isfinite(interval) and interval > 0):
             raise ValueError(f"loads given as a function of time need load_interval > 0 (s), got {interval!r}")
         self.times, self.table, self.function, self.interval = times, list(table), function, interval
@@ -126,6 +146,7 @@ class LoadSchedule:
         out = self.function(start)
         if not isinstance(out, Loads):
             raise ValueError(f"the loads function returned {type(out).__name__} at t = {start}, not a Loads")
+        require_plastic(out)
         return out.copy()
 
     def next_change(self, t: float) -> float | None:
@@ -195,9 +216,7 @@ class LoadSchedule:
         if "times" in data:
             table = []
             for k in range(len(data["times"])):
-                n = len(arrays[f"schedule{k}/forces"])
-                size = SimpleNamespace(n_particles=n, positions=np.zeros((n, 3)))
-                table.append(Loads.from_arrays(size, arrays, f"schedule{k}/"))
+                table.append(Loads.from_arrays(None, arrays, f"schedule{k}/"))
             return cls(data["times"], table)
         if function is None:
             raise ValueError(f"the run's loads were the function {data['function']}, which a checkpoint cannot "

@@ -65,7 +65,7 @@ from .link_events import builtin_events
 from .observers import Observers, Recorder
 from .params import PlasticityParams
 from .protocol import LinkRule, default_link_rule, event_type
-from .schedule import LoadSchedule
+from .schedule import LoadSchedule, require_plastic
 
 __all__ = ["FORMAT", "PHASES", "Counters", "Setup", "Snapshot", "State", "Targets", "read_checkpoint",
            "read_targets", "write_checkpoint"]
@@ -186,6 +186,7 @@ class Setup:
             loads = schedule.at(0.0)
         loads = Loads(tissue) if loads is None else loads.copy()
         loads.check(tissue)
+        require_plastic(loads)
         if params.local_hops is not None and loads.is_constrained:
             raise ValueError("PlasticityParams.local_hops needs loads without fixed translations or rotations "
                              "(anchors are fine): the reactions of local solves are the anchor forces")
