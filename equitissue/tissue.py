@@ -188,13 +188,18 @@ def _first_seen_labels(labels: np.ndarray) -> np.ndarray:
     return out
 
 
+#: Most removed links whose components :func:`_components_after` derives (one scan of the links each).
+_CARRIED_REMOVALS = 8
+
+
 def _components_after(known: tuple[int, np.ndarray], links: np.ndarray, added: np.ndarray | None,
                       removed: np.ndarray | None) -> tuple[int, np.ndarray] | None:
     """The components after a link edit, from those before it, where that is cheap; else None.
 
     Added links merge components; a removed link leaves them as they were when its ends still
     share a neighbour (or another link) in the new link set. Anything else (a removal that may
-    split a component) returns None, and the graph is traversed again.
+    split a component, or more than :data:`_CARRIED_REMOVALS` removals, e.g. a leap window's)
+    returns None, and the graph is traversed again.
 
     Parameters
     ----------
@@ -212,13 +217,14 @@ def _components_after(known: tuple[int, np.ndarray], links: np.ndarray, added: n
     """
     n_comp, labels = known
     if removed is not None:
+        if len(removed) > _CARRIED_REMOVALS:
+            return None  # each removal scans the links: a traversal is cheaper for many
+        first, second = links[:, 0], links[:, 1]
         for a, b in removed.tolist():
-            at_a, at_b = (links == a).any(axis=1), (links == b).any(axis=1)
-            if (at_a & at_b).any():
-                continue  # another link joins them
-            ends_a, ends_b = links[at_a].ravel(), links[at_b].ravel()
-            if not np.intersect1d(ends_a[ends_a != a], ends_b[ends_b != b]).size:
-                return None
+            near_a = np.concatenate([second[first == a], first[second == a]])
+            near_b = np.concatenate([second[first == b], first[second == b]])
+            if not (b in near_a or np.intersect1d(near_a, near_b).size):
+                return None  # neither another link nor a common neighbour joins them
     if added is not None and len(added) and (labels[added[:, 0]] != labels[added[:, 1]]).any():
         labels = labels.copy()
         for a, b in added.tolist():
