@@ -434,7 +434,7 @@ class Loads:
         if tissue is not None:
             return cls(tissue, **fields)
         loads = object.__new__(cls)
-        loads._fill(len(fields["forces"]), None, fields["anchor_points"], *(fields[k] for k in keys))
+        loads._fill(len(fields["forces"]), None, fields["anchor_points"], **fields)
         return loads
 
     # ---------------------------------------------------------------- queries
