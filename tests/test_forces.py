@@ -126,3 +126,51 @@ def test_fast_cross_and_hat_give_numpys_bits():
     x, y, z, o = v[:, 0], v[:, 1], v[:, 2], np.zeros(20)
     stacked = np.stack([np.stack([o, -z, y], -1), np.stack([z, o, -x], -1), np.stack([-y, x, o], -1)], -2)
     assert K.tobytes() == stacked.tobytes()  # signed zeros included
+
+
+def _walk(law, state, loads, steps=4, h=0.05):
+    """Explicit steps along the law's forces; at each state the law's and ``forces``' bytes."""
+    pairs = []
+    for _ in range(steps):
+        F, M = law(state)
+        pairs.append(((F.tobytes(), M.tobytes()), tuple(a.tobytes() for a in forces(state, loads))))
+        state.positions = state.positions + h * F
+        state.orientations = expmap(h * M) @ state.orientations
+    return pairs
+
+
+@pytest.mark.parametrize("scene", ["planar", "lifted_by_loads", "anchored_off_plane", "spatial"])
+def test_force_law_gives_the_bits_of_forces_along_a_relaxation(scene, state3d):
+    # RK4 evaluates force_law's function (the checks and the planarity test made once); it must be forces
+    from equitissue.mechanics import paper_form as pf
+    sheet = et.random_sheet(60, seed=2, k1=0.05, k2=0.05)
+    loads = et.scenes.uniaxial(sheet, force=0.5 * et.force_unit(sheet))
+    if scene == "lifted_by_loads":  # planar at the start, out of the plane after the first step
+        loads = et.Loads(sheet, forces=loads.forces + np.array([0.0, 0.0, 1e-3]))
+    elif scene == "anchored_off_plane":
+        lift = np.zeros((60, 3))
+        lift[:, 2] = np.random.default_rng(3).uniform(0.0, 0.2, 60)
+        loads = et.Loads(sheet, anchor_stiffness=np.full(60, 0.1), anchor_points=sheet.positions + lift)
+    elif scene == "spatial":
+        sheet, loads = state3d.copy(), None
+    state = sheet.copy()
+    pairs = _walk(pf.force_law(loads), state, loads)
+    assert all(ours == theirs for ours, theirs in pairs)
+    assert pf._exactly_planar(state) == (scene == "planar")
+
+
+def test_rk4_trajectory_is_that_of_forces_at_every_stage():
+    from equitissue.mechanics import paper_form as pf
+    from equitissue.solvers import relax
+    sheet = et.random_sheet(60, seed=2, k1=0.05, k2=0.05)
+    loads = et.scenes.uniaxial(sheet, force=et.force_unit(sheet))
+    ours = relax.rk4(sheet, loads, tol=1e-30, max_steps=50)
+    plain = relax.force_law
+    try:
+        relax.force_law = lambda loads, twist_rule: (lambda state: pf.forces(state, loads, twist_rule=twist_rule))
+        theirs = relax.rk4(sheet, loads, tol=1e-30, max_steps=50)
+    finally:
+        relax.force_law = plain
+    assert ours.tissue.positions.tobytes() == theirs.tissue.positions.tobytes()
+    assert ours.tissue.orientations.tobytes() == theirs.tissue.orientations.tobytes()
+    assert np.array_equal(ours.history, theirs.history) and ours.residual > 0

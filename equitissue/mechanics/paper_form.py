@@ -14,7 +14,7 @@ import numpy as np
 from ..errors import require_tissue
 from .geometry import cross, planar_link_vectors
 
-__all__ = ["TWIST_RULES", "energy", "forces", "link_energies", "link_forces", "twist_torque"]
+__all__ = ["TWIST_RULES", "energy", "force_law", "forces", "link_energies", "link_forces", "twist_torque"]
 
 #: Twist torque conventions: ``"energy"`` (default) ``k2 n_A x n_B``, minus the gradient of
 #: ``k2 (1 - n_A.n_B)``; ``"reference"`` the authors' public code: the normals projected
@@ -90,9 +90,18 @@ def link_forces(tissue, twist_rule: str = "energy") -> tuple[np.ndarray, np.ndar
         Torques on the two ends (eqs ``MA``, ``MB``), in ``F0 d0``.
     """
     require_tissue(tissue, "link_forces")
+    _require_rule(twist_rule)
+    return _link_forces(tissue, twist_rule, _exactly_planar(tissue))
+
+
+def _require_rule(twist_rule: str) -> None:
     if twist_rule not in TWIST_RULES:
         raise ValueError(f"twist_rule must be one of {TWIST_RULES}, not {twist_rule!r}")
-    if _exactly_planar(tissue):
+
+
+def _link_forces(tissue, twist_rule: str, planar: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`link_forces` without the checks; ``planar``: the tissue is exactly planar."""
+    if planar:
         return _planar_link_forces(tissue)
     d, tA, tB, nA, nB = tissue.link_vectors()
     length = np.linalg.norm(d, axis=1)
@@ -172,16 +181,80 @@ def forces(tissue, loads=None, *, constrained: bool = True,
         ``loads`` do not fit ``tissue``.
     """
     require_tissue(tissue, "forces")
-    n = tissue.n_particles
-    a, b = tissue.links[:, 0], tissue.links[:, 1]
-    F_A, M_A, M_B = link_forces(tissue, twist_rule)
-    F = np.zeros((n, 3))
-    M = np.zeros((n, 3))
-    for k in range(3):
-        F[:, k] = np.bincount(a, F_A[:, k], n) - np.bincount(b, F_A[:, k], n)
-        M[:, k] = np.bincount(a, M_A[:, k], n) + np.bincount(b, M_B[:, k], n)
+    _require_rule(twist_rule)
     if loads is not None:
         loads.check(tissue)
+    planar = _exactly_planar(tissue)
+    return _net_forces(tissue, loads, _link_forces(tissue, twist_rule, planar), planar, constrained)
+
+
+def force_law(loads=None, *, twist_rule: str = "energy"):
+    """:func:`forces` for a sequence of states of one tissue, the checks made once.
+
+    What RK4 evaluates four times per step (section "Numerical solution",
+    eqs ``relaxF``, ``relaxM``). The returned function gives the bits of
+    ``forces(state, loads, twist_rule=twist_rule)``; it skips the
+    validation of ``loads`` (the caller checks them once, e.g.
+    ``loads.check(tissue)``) and, where the first state is exactly planar and
+    the loads keep it in the plane (forces in-plane, torques about z,
+    anchors in the plane), the planarity test of every later state: such a
+    relaxation stays exactly planar, since every force it moves by has zero
+    z, and every torque zero x and y, components.
+
+    Parameters
+    ----------
+    loads : Loads, optional
+        External forces, torques, anchors and constraints (already checked).
+    twist_rule : {"energy", "reference"}
+        Twist torque convention (:func:`twist_torque`).
+
+    Returns
+    -------
+    callable
+        ``law(state) -> (F, M)``, constrained as :func:`forces`.
+
+    Raises
+    ------
+    ValueError
+        Unknown ``twist_rule``.
+    """
+    _require_rule(twist_rule)
+    stays = None
+
+    def law(state) -> tuple[np.ndarray, np.ndarray]:
+        nonlocal stays
+        planar = bool(stays) or _exactly_planar(state)
+        if stays is None:
+            stays = planar and _keeps_plane(loads)
+        return _net_forces(state, loads, _link_forces(state, twist_rule, planar), planar, True)
+
+    return law
+
+
+def _keeps_plane(loads) -> bool:
+    """The loads push and turn only in the z = 0 plane, exactly (no loads: True)."""
+    if loads is None:
+        return True
+    anchored_off = (loads.anchor_stiffness != 0) & (loads.anchor_points[:, 2] != 0)
+    return not (loads.forces[:, 2].any() or loads.torques[:, :2].any() or anchored_off.any())
+
+
+def _net_forces(tissue, loads, link: tuple, planar: bool, constrained: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Sum the link forces and torques on the particles and add the loads (:func:`forces`).
+
+    Where the link terms are planar (``planar``), their z forces and x, y
+    torques are zero and are not summed: the sums would be zero too.
+    """
+    n = tissue.n_particles
+    a, b = tissue.links[:, 0], tissue.links[:, 1]
+    F_A, M_A, M_B = link
+    F = np.zeros((n, 3))
+    M = np.zeros((n, 3))
+    for k in ((0, 1) if planar else range(3)):
+        F[:, k] = np.bincount(a, F_A[:, k], n) - np.bincount(b, F_A[:, k], n)
+    for k in ((2,) if planar else range(3)):
+        M[:, k] = np.bincount(a, M_A[:, k], n) + np.bincount(b, M_B[:, k], n)
+    if loads is not None:
         F += loads.forces + loads.anchor_forces(tissue.positions)
         M += loads.torques
         if constrained:

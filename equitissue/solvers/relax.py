@@ -17,7 +17,7 @@ import numpy as np
 from ..loads import Loads
 from ..mechanics.geometry import expmap
 from ..mechanics.paper_form import energy as total_energy
-from ..mechanics.paper_form import forces
+from ..mechanics.paper_form import force_law
 from .result import Equilibrium, Reason, Stop, StopRule, equilibrium
 
 __all__ = ["rk4", "stable_step"]
@@ -100,11 +100,12 @@ def rk4(
     if loads.has_targets:  # displacement control: prescribed coordinates start at their targets
         work.positions = loads.prescribed(work.positions)
     history: list[float] = []
+    law = force_law(loads, twist_rule=twist_rule)  # loads checked above, once
 
     def rates(P, R0, phi):
         work.positions = P
         work.orientations = expmap(phi) @ R0
-        return forces(work, loads, twist_rule=twist_rule)
+        return law(work)
 
     stop_rule = StopRule(tol, max_steps, "max_steps", Reason.DIVERGED_MAX_STEPS, max_time, callback, t_start)
     step = 0
