@@ -199,7 +199,9 @@ def force_law(loads=None, *, twist_rule: str = "energy"):
     the loads keep it in the plane (forces in-plane, torques about z,
     anchors in the plane), the planarity test of every later state: such a
     relaxation stays exactly planar, since every force it moves by has zero
-    z, and every torque zero x and y, components.
+    z, and every torque zero x and y, components. So the states passed must
+    be those of one relaxation driven by these forces (as RK4's stages are),
+    not arbitrary states of the tissue.
 
     Parameters
     ----------
