@@ -183,6 +183,28 @@ class Loads:
         """True if some fixed coordinate has a prescribed target (displacement control)."""
         return bool((~np.isnan(self.targets) & ~self.free_translation).any())
 
+    def in_plane(self, tol: float = 0.0) -> bool:
+        """True if these loads push and turn only in the z = 0 plane.
+
+        Forces in the plane and torques about z exactly; anchors and displacement
+        targets within ``tol`` of the plane.
+
+        Parameters
+        ----------
+        tol : float, default 0.0
+            Largest |z| of an anchor point (of a particle with an anchor) or a target.
+
+        Returns
+        -------
+        bool
+        """
+        if np.abs(self.forces[:, 2]).max() > 0 or np.abs(self.torques[:, :2]).max() > 0:
+            return False
+        anchored = self.anchor_stiffness > 0
+        if anchored.any() and np.abs(self.anchor_points[anchored, 2]).max() > tol:
+            return False
+        return not np.nanmax(np.abs(self.targets[:, 2]), initial=0.0) > tol
+
     def fix(self, particles, axes: str = "xyz") -> Loads:
         """Fix the translations of ``particles`` along ``axes`` (eq ``relaxF``).
 

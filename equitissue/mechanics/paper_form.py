@@ -196,8 +196,8 @@ def force_law(loads=None, *, twist_rule: str = "energy"):
     ``forces(state, loads, twist_rule=twist_rule)``; it skips the
     validation of ``loads`` (the caller checks them once, e.g.
     ``loads.check(tissue)``) and, where the first state is exactly planar and
-    the loads keep it in the plane (forces in-plane, torques about z,
-    anchors in the plane), the planarity test of every later state: such a
+    the loads keep it in the plane (:meth:`Loads.in_plane`: forces in-plane,
+    torques about z, anchors in the plane), the planarity test of every later state: such a
     relaxation stays exactly planar, since every force it moves by has zero
     z, and every torque zero x and y, components. So the states passed must
     be those of one relaxation driven by these forces (as RK4's stages are),
@@ -227,18 +227,10 @@ def force_law(loads=None, *, twist_rule: str = "energy"):
         nonlocal stays
         planar = bool(stays) or _exactly_planar(state)
         if stays is None:
-            stays = planar and _keeps_plane(loads)
+            stays = planar and (loads is None or loads.in_plane())
         return _net_forces(state, loads, _link_forces(state, twist_rule, planar), planar, True)
 
     return law
-
-
-def _keeps_plane(loads) -> bool:
-    """The loads push and turn only in the z = 0 plane, exactly (no loads: True)."""
-    if loads is None:
-        return True
-    anchored_off = (loads.anchor_stiffness != 0) & (loads.anchor_points[:, 2] != 0)
-    return not (loads.forces[:, 2].any() or loads.torques[:, :2].any() or anchored_off.any())
 
 
 def _net_forces(tissue, loads, link: tuple, planar: bool, constrained: bool) -> tuple[np.ndarray, np.ndarray]:

@@ -61,15 +61,7 @@ def is_planar(tissue, loads) -> bool:
         t0, n0 = tissue.t0, tissue.n0
         if np.abs(t0[:, :, 2]).max() > _PLANAR_TOL or np.abs(n0[:, :, 2]).min() < 1.0 - _PLANAR_TOL:
             return False
-    if loads is not None:
-        if np.abs(loads.forces[:, 2]).max() > 0 or np.abs(loads.torques[:, :2]).max() > 0:
-            return False
-        anchored = loads.anchor_stiffness > 0
-        if anchored.any() and np.abs(loads.anchor_points[anchored, 2]).max() > _PLANAR_TOL:
-            return False
-        if np.nanmax(np.abs(loads.targets[:, 2]), initial=0.0) > _PLANAR_TOL:
-            return False
-    return True
+    return loads is None or loads.in_plane(_PLANAR_TOL)
 
 
 def free_unknowns(loads, n_particles: int, planar: bool) -> np.ndarray:
